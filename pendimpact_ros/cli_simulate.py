@@ -1,0 +1,85 @@
+"""
+``simulate``: one offline run of the absorber, metrics as a table or JSON.
+
+Example: ``simulate config/paper_single.yaml --set absorber.restitution=0.8 --json``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from typing import Sequence
+
+from pendimpact_ros import cli
+from pendimpact_ros.errors import ConfigError
+from pendimpact_ros.metrics import METRIC_DESCRIPTIONS, METRIC_NAMES, METRIC_UNITS
+from pendimpact_ros.params import load
+from pendimpact_ros.simulator import Simulator
+
+DESCRIPTION = """\
+Simulate the impact vibration absorber offline from its initial state and print the
+metrics of the run:
+
+""" + '\n'.join(f'  {name:24s} [{METRIC_UNITS[name]}] {METRIC_DESCRIPTIONS[name]}'
+                for name in METRIC_NAMES) + """
+
+Parameters come from CONFIG (a ROS 2 parameter file such as config/paper_single.yaml,
+the same the node reads) and --set overrides; without CONFIG the built-in defaults
+are the paper's single-stop case.
+
+exit codes: 0 ok, 1 the integration failed, 2 invalid input"""
+
+
+def build_parser(prog: str) -> cli.ArgumentParser:
+    """Return the argument parser of ``simulate``."""
+    parser = cli.ArgumentParser(prog=prog, description=DESCRIPTION)
+    cli.add_parameter_arguments(parser)
+    parser.add_argument('--duration', type=float, default=300.0, metavar='T',
+                        help='simulated time [s] (default: %(default)s)')
+    parser.add_argument('--steady-periods', type=int, default=20, metavar='N',
+                        help='excitation periods at the end over which a_ss and '
+                             'impacts_per_period are taken (default: %(default)s)')
+    parser.add_argument('--json', action='store_true',
+                        help='print one JSON object (metrics and run facts) instead of a table')
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``simulate`` / ``pendimpact-simulate``."""
+    prog = cli.program_name('simulate')
+    args = build_parser(prog).parse_args(argv)
+    return cli.run_main(prog, lambda: _simulate(args))
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    params = load(args.config, args.overrides)
+    if not (math.isfinite(args.duration) and args.duration > 0):
+        raise ConfigError(f'--duration {args.duration!r} is invalid: allowed is a finite '
+                          'number > 0 [s]')
+    result = Simulator(params).run(args.duration, steady_periods=args.steady_periods)
+    report: dict[str, object] = dict(result.metrics.to_dict())
+    report.update(status='ok', duration=args.duration, steady_periods=args.steady_periods,
+                  impacts=result.impacts, steps=result.steps,
+                  rejected_steps=result.rejected_steps,
+                  rhs_evaluations=result.rhs_evaluations,
+                  wall_time=result.wall_time,
+                  absorber=params.absorber_type)
+    if args.json:
+        # allow_nan=False would raise on a NaN metric; null is what JSON readers expect.
+        clean = {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                 for k, v in report.items()}
+        print(json.dumps(clean))
+    else:
+        for name in METRIC_NAMES:
+            print(f'{name:24s} {report[name]:14.8g} {METRIC_UNITS[name]}')
+        print(f'{"impacts":24s} {result.impacts:14d}')
+        print(f'{"wall time":24s} {result.wall_time:14.4g} s '
+              f'(real-time factor {args.duration / max(result.wall_time, 1e-12):.3g})')
+    sys.stdout.flush()
+    return cli.EXIT_OK
+
+
+if __name__ == '__main__':
+    sys.exit(main())
