@@ -209,6 +209,10 @@ class RunResult:
     wall_time: float
 
 
+#: Parameters a running simulator cannot change: they decide what is being simulated.
+STRUCTURAL = ('absorber.type', 'model.gravity', 'model.formulation', 'model.integrator',
+              'model.rtol', 'model.atol', 'model.euler_step')
+
 _EMPTY_S = np.empty((0, K.NS))
 _EMPTY_E = np.empty((0, K.NE))
 
@@ -350,6 +354,43 @@ class Simulator:
                               'number')
         model.set_external_force(self._P, float(force))
         self._W[K.W_FSAL] = 0.0
+
+    def check_params(self, params: Params) -> None:
+        """
+        Raise ConfigError if ``params`` cannot replace the current ones now.
+
+        Structural parameters (``absorber.type``, ``model.*``) cannot change on a running
+        simulator, and new stops must leave the absorber where it is inside them.
+        """
+        for name in STRUCTURAL:
+            if params[name] != self.params[name]:
+                raise ConfigError(
+                    f'{name} cannot change while the simulation runs (it is '
+                    f'{self.params[name]!r}); start a new simulation instead')
+        x, xd, s, sd = self.state
+        try:
+            params.with_overrides({'initial.state': [x, xd, s, sd]})
+        except ConfigError as exc:
+            raise ConfigError(
+                f'the new stops would leave the absorber outside them at s = {s:.6g}: '
+                f'reset first ({exc})') from None
+
+    def set_params(self, params: Params) -> None:
+        """
+        Replace the parameters from now on, keeping the state (see :meth:`check_params`).
+
+        The excitation takes the new ``excitation.*`` values, phase-continuously; the
+        external force stays; a new ``initial.state`` applies at the next reset.
+        """
+        self.check_params(params)
+        force = self.external_force
+        self.params = params
+        self._P = model.pack(params)
+        model.set_external_force(self._P, force)
+        self._W[K.W_FSAL] = 0.0
+        if self.in_contact is None or K.gap(self._P, self._y[K.Y_S], self.in_contact) != 0.0:
+            # The stops may have moved: decide afresh whether the absorber rests on one.
+            K.init_mode(self._P, self._y, self._W)
 
     def reset(self, state: Sequence[float] | None = None) -> None:
         """
