@@ -13,8 +13,8 @@ order 4 (Shampine 1986). Events are located on that polynomial:
   is divided by theta^k there (k = 1 after a bounce, 2 when leaving from rest, 3 when
   a contact phase ends), which removes the root at the start without hiding a return
   inside the same step;
-* persistent contact begins when an impact sequence would accumulate (the time left
-  to its accumulation point falls below ZENO_TIME) or the absorber rests on a stop
+* persistent contact begins when an impact sequence would accumulate (its next bounce
+  would be shorter than the shortest flight resolved) or the absorber rests on a stop
   that the free motion presses into; the constrained motion is integrated with
   ds/dt = 0, and the contact ends where its force turns tensile (a root of the force,
   found by bracketing on sample points of the step and regula falsi).
@@ -38,13 +38,15 @@ from pendimpact_ros.model import (
     P_OMEGA, P_R, P_RTOL, P_STOP_LABEL, P_STOP_POS, P_STOP_SIGN, potential_energy,
 )
 
-# An impact sequence whose accumulation point is nearer than this [s] is ended by a
-# plastic impact and persistent contact. The remaining bounces would stay within
-# |a| (1 - r)^2 ZENO_TIME^2 / 8 of the stop (1e-13 rad here): below any tolerance.
-ZENO_TIME = 1e-6
-# A flight shorter than this [s] after an impact also ends in contact, whatever r is,
-# so that r -> 1 cannot produce an unbounded rate of vanishing bounces.
-MIN_FLIGHT = 1e-9
+# The shortest flight the impact model resolves, as a fraction of the system's shortest
+# period T = 2 pi / max(lambda, Omega, omega) (see time_scale). A bounce that would be
+# shorter, or an impact that follows the previous one sooner, is plastic: the flights
+# skipped stay within |a| (MIN_FLIGHT_FRACTION T)^2 / 8 of the stop (1e-11 rad for the
+# paper's case). This ends every Zeno accumulation in persistent contact, and bounds the
+# work per simulated second whatever r and the clearance are: without it a bouncing
+# sequence costs ~ log(1/eps) / (1 - r) impacts, and for r -> 1 a rattle between two stops
+# grows like 1 / sqrt(clearance) as the clearance vanishes.
+MIN_FLIGHT_FRACTION = 1e-5
 # Events at one instant beyond this count mean the model cannot decide what to do.
 MAX_EVENTS_AT_ONE_TIME = 64
 # Weight of the previous error in the PI step-size controller.
@@ -109,7 +111,9 @@ W_EULER_PREV = 31   # euler: the state at the previous grid point (6 values)
 W_ERR_OLD = 37      # error norm of the last accepted step, for the PI controller
 W_FIXED_H = 38      # > 0: take steps of exactly this size, without error control (tests)
 W_YMAX = 39         # largest |y_i| so far of the 4 controlled components: the error scale
-W_SIZE = 43
+W_LAST_IMPACT_T = 43     # time and stop of the last impact, to recognise a rattle
+W_LAST_IMPACT_STOP = 44
+W_SIZE = 45
 
 # Sample rows.
 S_T, S_X, S_XD, S_XDD, S_S, S_SD, S_SDD = 0, 1, 2, 3, 4, 5, 6
@@ -155,6 +159,7 @@ def new_workspace(sample_rate: float) -> np.ndarray:
     W = np.zeros(W_SIZE)
     W[W_MODE] = -1.0
     W[W_DEP_STOP] = -1.0
+    W[W_LAST_IMPACT_STOP] = -1.0
     W[W_SAMPLE_RATE] = sample_rate
     W[W_LAST_EVENT_T] = -np.inf
     W[W_WIN_START] = np.inf
@@ -183,6 +188,15 @@ def _open_window(W: np.ndarray, y: np.ndarray) -> None:
     W[W_WIN_WORK] = y[Y_WORK]
     W[W_WIN_DAMP] = y[Y_DAMP]
     W[W_WIN_IMP] = W[W_LOSS_IMPACT]
+
+
+@njit
+def time_scale(P: np.ndarray) -> float:
+    """Shortest period of the system, 2 pi / max(lambda, Omega, omega) [s]."""
+    fastest = max(math.sqrt(P[P_LAM2]), P[P_OMEGA])
+    if int(P[P_KIND]) == KIND_PENDULUM:
+        fastest = max(fastest, math.sqrt(P[P_G] / P[P_L]))
+    return float(TWO_PI / fastest)
 
 
 @njit
@@ -667,14 +681,19 @@ def _impact(P: np.ndarray, y: np.ndarray, j: int, residual: float, t: float,
     t_before = kinetic_energy(P, y[Y_XD], pos, y[Y_SD])
     xd_b = y[Y_XD]
     sd_b = y[Y_SD]
+    min_flight = MIN_FLIGHT_FRACTION * time_scale(P)
+    if W[W_LAST_IMPACT_STOP] >= 0.0 and t - W[W_LAST_IMPACT_T] < min_flight:
+        r = 0.0       # the flight that ends here was too short to resolve
+    W[W_LAST_IMPACT_T] = t
+    W[W_LAST_IMPACT_STOP] = j
     xd_a, sd_a, impulse = impact_velocities(P, xd_b, pos, sd_b, j, r)
     vn_a = -r * vn
     an = normal_accel_free(P, y[Y_X], xd_a, pos, sd_a, j, theta)
     contact = False
-    if an < 0.0 and (vn_a <= 0.0 or 2.0 * vn_a <= -an * (1.0 - r) * ZENO_TIME
-                     or 2.0 * vn_a <= -an * MIN_FLIGHT):
-        # The impacts accumulate: end the sequence with a plastic impact (the
-        # remaining bounces would dissipate exactly this normal kinetic energy).
+    if an < 0.0 and (vn_a <= 0.0 or 2.0 * vn_a <= -an * min_flight):
+        # Pressed onto the stop, the next bounce would be too short to resolve: end the
+        # accumulation with a plastic impact (the remaining bounces would dissipate
+        # exactly this normal kinetic energy) and rest on the stop.
         xd_a, sd_a, impulse = impact_velocities(P, xd_b, pos, sd_b, j, 0.0)
         sd_a = 0.0
         vn_a = 0.0

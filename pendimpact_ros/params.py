@@ -328,8 +328,8 @@ class Params:
 
     def to_yaml(self, node_name: str = NODE_NAME) -> str:
         """Return a ROS 2 parameter file holding every parameter."""
-        return yaml.safe_dump({node_name: {'ros__parameters': self.to_nested()}},
-                              sort_keys=False)
+        return str(yaml.safe_dump({node_name: {'ros__parameters': self.to_nested()}},
+                                  sort_keys=False))
 
     @property
     def absorber_type(self) -> str:

@@ -423,9 +423,12 @@ class Simulator:
         xdd, sdd = model.accel_free(self._P, state[0], state[1], state[2], state[3], 0.0)
         W[K.W_EULER_XDD] = xdd
         W[K.W_EULER_SDD] = sdd
+        W[K.W_LAST_IMPACT_STOP] = -1.0
         if W[K.W_SAMPLE_RATE] > 0.0:
-            # The next sample is the first grid time at or after now.
-            W[K.W_NEXT_SAMPLE] = math.ceil(self._t * W[K.W_SAMPLE_RATE] - 1e-9)
+            # The next sample is the first grid time at or after now that has not been
+            # given out yet: after a reset the grid goes on, no time is sampled twice.
+            W[K.W_NEXT_SAMPLE] = max(W[K.W_NEXT_SAMPLE],
+                                     math.ceil(self._t * W[K.W_SAMPLE_RATE] - 1e-9))
         K.init_mode(self._P, self._y, W)
         K.reset_accumulators(W, self._y, np.inf)
         x, xd, s, sd = self.state
