@@ -551,14 +551,19 @@ def _liftoff(P: np.ndarray, y: np.ndarray, C: np.ndarray, h: float, theta0: floa
 @njit
 def _x_extremum(C: np.ndarray, a: float, b: float) -> float:
     """Return theta of an interior extremum of x on [a, b], or -1 if there is none."""
-    c = np.empty(4)
-    c[0] = C[0, Y_X]
-    c[1] = 2.0 * C[1, Y_X]
-    c[2] = 3.0 * C[2, Y_X]
-    c[3] = 4.0 * C[3, Y_X]
-    fa = _poly(c, 3, a)
-    fb = _poly(c, 3, b)
+    # dx/dtheta at the ends, without allocating: this runs on every step.
+    c0 = C[0, Y_X]
+    c1 = 2.0 * C[1, Y_X]
+    c2 = 3.0 * C[2, Y_X]
+    c3 = 4.0 * C[3, Y_X]
+    fa = c0 + a * (c1 + a * (c2 + a * c3))
+    fb = c0 + b * (c1 + b * (c2 + b * c3))
     if (fa > 0.0 and fb < 0.0) or (fa < 0.0 and fb > 0.0):
+        c = np.empty(4)
+        c[0] = c0
+        c[1] = c1
+        c[2] = c2
+        c[3] = c3
         return _sign_change_root(c, 3, a, b, fa, fb)
     return -1.0
 

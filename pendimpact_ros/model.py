@@ -20,7 +20,9 @@ the Lagrangian gives m1 + m2). Classical absorber (paper eq. (8))::
     M = [[1 + mu, mu], [mu, mu]],   Q = [-lam^2 x - b dx + p0 sin theta + f, 0]
 
 whose free flight is the structure alone with d2y/dt2 = -d2x/dt2. Stops are gap
-functions g_j = sigma_j (s - b_j) >= 0 with w = grad g = (0, sigma_j). Impacts follow
+functions g_j = sigma_j (s - b_j) >= 0 with w = grad g = (0, sigma_j): phi and 2 pi - phi
+for the single stop (its two faces), alpha +- phi for the double stop, c +- y for the
+classical absorber. Impacts follow
 Newton's law in generalized coordinates with the physical (exact) mass matrix, which
 at phi = 0 is the paper's eq. (6) and for the classical absorber its eq. (9).
 
@@ -117,7 +119,10 @@ def pack(params: Params) -> FloatArray:
         # The paper's eq. (8) is already the exact equation of the classical absorber.
         P[P_M11] = P[P_M11_EXACT] = 1.0 + mu
     if kind == 'single':
-        _set_stops(P, [(0.0, 1.0, 0.0)])
+        # One bar at the vertical, with two faces: the pendulum swings on the side
+        # phi >= 0, and one that goes over the top comes down onto the bar's other face,
+        # at phi = 2 pi. Both faces are the single stop (label 0).
+        _set_stops(P, [(0.0, 1.0, 0.0), (2.0 * math.pi, -1.0, 0.0)])
     elif kind == 'double':
         alpha = float(v['absorber.clearance_angle'])
         _set_stops(P, [(-alpha, 1.0, -1.0), (alpha, -1.0, 1.0)])

@@ -352,10 +352,11 @@ def _check_consistency(v: Mapping[str, Any]) -> None:
     """Check what no single parameter can check alone."""
     kind = v['absorber.type']
     x0, xd0, s0, sd0 = v['initial.state']
-    if kind == 'single' and s0 < 0.0:
+    if kind == 'single' and not 0.0 <= s0 <= 2.0 * math.pi:
         raise ConfigError(
             f'initial.state = {list(v["initial.state"])!r} is invalid: the single stop '
-            f'needs the pendulum angle s >= 0 (the stop is at the vertical), got {s0:g}')
+            f'needs the pendulum angle 0 <= s <= 2 pi (the stop is at the vertical), got '
+            f'{s0:g}')
     if kind == 'double':
         alpha = v['absorber.clearance_angle']
         if abs(s0) > alpha:
@@ -368,7 +369,7 @@ def _check_consistency(v: Mapping[str, Any]) -> None:
             raise ConfigError(
                 f'initial.state = {list(v["initial.state"])!r} is invalid: the classical '
                 f'absorber needs |y| <= absorber.gap = {gap:g} m, got {s0:g}')
-    if kind in ('single', 'double') and abs(s0) >= _HALF_PI:
+    if kind == 'double' and abs(s0) >= _HALF_PI:
         raise ConfigError(
             f'initial.state = {list(v["initial.state"])!r} is invalid: the pendulum angle '
             f'must stay below pi/2, got {s0:g}')

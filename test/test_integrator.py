@@ -21,7 +21,7 @@ from pendimpact_ros.metrics import bare_amplitude
 from pendimpact_ros.params import Params
 from pendimpact_ros.simulator import Simulator, Status
 import pytest
-from scipy import optimize, special
+from scipy import integrate, optimize, special
 
 TIGHT = {'model.rtol': 1e-12, 'model.atol': 1e-14}
 
@@ -436,3 +436,19 @@ def test_interpreted_path_gives_the_compiled_results(tmp_path: Path) -> None:
     np.testing.assert_allclose(x, out.samples.x, rtol=0, atol=1e-12)
     np.testing.assert_allclose(t, out.impacts.t, rtol=0, atol=1e-12)
     assert len(t) > 3
+
+
+def test_over_the_top_the_pendulum_strikes_the_back_face_of_the_single_stop() -> None:
+    # Leaving the stop at phi' = 2 rad/s > 2 omega, a nearly massless pendulum goes over the
+    # top and comes down onto the other face of the bar, at phi = 2 pi, after
+    # int_0^2pi dphi / sqrt(phi0'^2 - 2 omega^2 (1 - cos phi)), as fast as it left.
+    w, rate = 0.75, 2.0
+    p = params(absorber__type='single', absorber__mass_ratio=1e-12, excitation__amplitude=0.0,
+               initial__state=[0.0, 0.0, 0.0, rate], model__rtol=1e-12, model__atol=1e-15)
+    out = Simulator(p).advance_to(20.0)
+    first = next(iter(out.impacts))
+    t_hit = integrate.quad(lambda f: 1 / math.sqrt(rate ** 2 - 2 * w ** 2 * (1 - math.cos(f))),
+                           0.0, 2 * math.pi, epsabs=1e-14, epsrel=1e-13)[0]
+    assert first.stop == 0 and first.s == 2 * math.pi
+    assert abs(first.t - t_hit) < 1e-9
+    assert first.v_before == pytest.approx(-rate * 9.81 / w ** 2, rel=1e-9)

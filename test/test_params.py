@@ -141,7 +141,8 @@ def test_each_invalid_value_names_parameter_value_and_allowed(name: str) -> None
 
 
 @pytest.mark.parametrize('values, words', [
-    ({'absorber.type': 'single', 'initial.state': [0, 0, -0.01, 0]}, 's >= 0'),
+    ({'absorber.type': 'single', 'initial.state': [0, 0, -0.01, 0]}, '0 <= s <= 2 pi'),
+    ({'absorber.type': 'single', 'initial.state': [0, 0, 6.3, 0]}, '0 <= s <= 2 pi'),
     ({'absorber.type': 'double', 'initial.state': [0, 0, 0.2, 0]}, 'clearance_angle = 0.1'),
     ({'absorber.type': 'classical', 'initial.state': [0, 0, -1.5, 0]}, 'absorber.gap = 1'),
     ({'absorber.type': 'none', 'initial.state': [0, 0, 0.1, 0]}, 'no absorber coordinate'),
