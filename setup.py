@@ -43,8 +43,23 @@ EXTRAS_REQUIRE = {
         'ros-jazzy-rosgraph-msgs',
         'ros-jazzy-ament-package',
     ],
+    # MCAP logs (`record.path`, `simulate --record`, `mcap-recover`).  1.6 added
+    # Writer.flush(), which bounds what a killed writer loses.  The recorder builds its
+    # messages with the ROS message packages (not rclpy): the `ros` extra or a ROS install.
+    'record': [
+        'mcap>=1.6',
+    ],
+    # The live Rerun view (`rerun.mode`, `simulate --rerun`) and `review`, which decodes logs
+    # with mcap-ros2-support.  The viewer and its file format change between minor releases.
+    'viz': [
+        'rerun-sdk==0.41.*',
+        'mcap>=1.6',
+        'mcap-ros2-support>=0.6',
+    ],
     'test': [
         'pytest>=8',
+        # A reader of our logs that we did not write; bare .mcap files need 0.11.
+        'rosbags>=0.11',
         'scipy>=1.11',
         # The ament linter wheels do not pull flake8 or its plugins.  These are the plugins
         # that ament_flake8's Jazzy package.xml depends on (its ament_flake8.ini sets the
@@ -116,6 +131,8 @@ setup(
     name=PACKAGE,
     version=MANIFEST.findtext('version').strip(),
     packages=find_packages(exclude=['test', 'test.*']),
+    # The MCAP schemas (pendimpact_ros/msgdefs.py).
+    package_data={PACKAGE: ['*.json']},
     data_files=data_files(),
     python_requires='>=3.10',
     install_requires=INSTALL_REQUIRES,
