@@ -14,7 +14,7 @@ pendimpact_sim:
     absorber:
       type: none                # no absorber: s and ds/dt stay 0
     model:
-      integrator: event         # event (RK5(4)) or euler (paper eq. (7))
+      integrator: event         # event (RK 8(5,3)) or euler (paper eq. (7))
       rtol: 1.0e-9              # relative tolerance per step [-]
       atol: 1.0e-12             # absolute tolerance per step [m, m/s]
     initial:

@@ -20,7 +20,7 @@ pendimpact_sim:
       gap: 1.0                  # c, centre to each wall [m]
     model:
       formulation: exact        # the paper's eq. (8) is exact for this absorber
-      integrator: event         # event (RK5(4) + located impacts) or euler (paper eq. (7))
+      integrator: event         # event (RK 8(5,3) + located impacts) or euler (paper eq. (7))
       rtol: 1.0e-9              # relative tolerance per step [-]
       atol: 1.0e-12             # absolute tolerance per step [m, m/s]
     initial:

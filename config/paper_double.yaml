@@ -20,7 +20,7 @@ pendimpact_sim:
     model:
       gravity: 9.81             # g [m/s^2]
       formulation: exact        # exact (Lagrange) or paper (the paper's eq. (5))
-      integrator: event         # event (RK5(4) + located impacts) or euler (paper eq. (7))
+      integrator: event         # event (RK 8(5,3) + located impacts) or euler (paper eq. (7))
       rtol: 1.0e-9              # relative tolerance per step [-]
       atol: 1.0e-12             # absolute tolerance per step [m, rad, m/s, rad/s]
     initial:

@@ -1,9 +1,12 @@
 """
 The compiled inner loop: integration between impacts, impacts, contact phases.
 
-Between events the motion is integrated with the Dormand-Prince 5(4) pair (FSAL, error
-per unit step controlled on the mechanical state) and its continuous extension of
-order 4 (Shampine 1986). Events are located on that polynomial:
+Between events the motion is integrated with the Dormand-Prince 8(5,3) pair (DOP853:
+FSAL, an 8th-order solution with error estimates of orders 5 and 3, controlled on the
+mechanical state relative to each coordinate's amplitude) and its continuous extension
+of order 7, whose three extra stages are computed only for the steps that need it: a
+stop within reach, a sample time, an extremum of x. Events are located on that
+polynomial:
 
 * impacts: the first root in the step of each gap polynomial g_j(theta) is isolated
   between the critical points of the polynomial (so a graze that dips below zero and
@@ -30,6 +33,7 @@ import math
 
 import numpy as np
 
+from pendimpact_ros import tableau
 from pendimpact_ros._jit import njit
 from pendimpact_ros.model import (
     accel_contact, accel_free, applied_force, contact_force, contact_lever,
@@ -51,25 +55,22 @@ MIN_FLIGHT_FRACTION = 1e-5
 MAX_EVENTS_AT_ONE_TIME = 64
 # Weight of the previous error in the PI step-size controller.
 PI_BETA = 0.04
+# Bounds of the step-size change per step (those of DOP853).
+STEP_SHRINK_MAX = 1.0 / 3.0
+STEP_GROWTH_MAX = 6.0
 TWO_PI = 2.0 * math.pi
 
-# Dormand-Prince 5(4) tableau.
-C2, C3, C4, C5 = 1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0
-A21 = 1.0 / 5.0
-A31, A32 = 3.0 / 40.0, 9.0 / 40.0
-A41, A42, A43 = 44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0
-A51, A52, A53, A54 = 19372.0 / 6561.0, -25360.0 / 2187.0, 64448.0 / 6561.0, -212.0 / 729.0
-A61, A62, A63 = 9017.0 / 3168.0, -355.0 / 33.0, 46732.0 / 5247.0
-A64, A65 = 49.0 / 176.0, -5103.0 / 18656.0
-B1, B3, B4 = 35.0 / 384.0, 500.0 / 1113.0, 125.0 / 192.0
-B5, B6 = -2187.0 / 6784.0, 11.0 / 84.0
-# Error estimate: 5th minus 4th order weights.
-E1, E3, E4 = 71.0 / 57600.0, -71.0 / 16695.0, 71.0 / 1920.0
-E5, E6, E7 = -17253.0 / 339200.0, 22.0 / 525.0, -1.0 / 40.0
-# Shampine's dense output.
-D1, D3 = -12715105075.0 / 11282082432.0, 87487479700.0 / 32700410799.0
-D4, D5 = -10690763975.0 / 1880347072.0, 701980252875.0 / 199316789632.0
-D6, D7 = -1453857185.0 / 822651844.0, 69997945.0 / 29380423.0
+# The DOP853 tableau (pendimpact_ros.tableau); numba freezes these arrays into the code.
+RK_C = tableau.C
+RK_A = tableau.A
+RK_B = tableau.B
+RK_E3 = tableau.E3
+RK_E5 = tableau.E5
+RK_D = tableau.D
+DENSE_BASIS = tableau.DENSE_BASIS
+NDENSE = tableau.DENSE_DEGREE       # the extension has the powers theta^1 .. theta^7
+NK = tableau.N_STAGES_DENSE         # rows of the stage array K
+ERROR_EXPONENT = 1.0 / 8.0          # the error estimate is of order 7
 
 NY = 6          # x, xd, s, sd, work_in, loss_damping
 NERR = 4        # components under error control
@@ -250,16 +251,20 @@ def _rhs(P: np.ndarray, mode: int, y: np.ndarray, theta: float, out: np.ndarray)
 
 @njit
 def _dense(y0: np.ndarray, C: np.ndarray, theta: float, out: np.ndarray) -> None:
-    """Evaluate the continuous extension y0 + sum_i C[i] theta^(i+1) at theta in [0, 1]."""
+    """Evaluate the extension y0 + sum_k C[k] theta^(k+1) at theta in [0, 1]."""
     for i in range(NY):
-        out[i] = y0[i] + theta * (C[0, i] + theta * (C[1, i] + theta * (
-            C[2, i] + theta * C[3, i])))
+        v = C[NDENSE - 1, i]
+        for k in range(NDENSE - 2, -1, -1):
+            v = v * theta + C[k, i]
+        out[i] = y0[i] + theta * v
 
 
 @njit
 def _dense1(y0: np.ndarray, C: np.ndarray, theta: float, i: int) -> float:
-    return float(y0[i] + theta * (C[0, i] + theta * (C[1, i] + theta * (
-        C[2, i] + theta * C[3, i]))))
+    v = C[NDENSE - 1, i]
+    for k in range(NDENSE - 2, -1, -1):
+        v = v * theta + C[k, i]
+    return float(y0[i] + theta * v)
 
 
 # -- polynomial roots on [0, 1] ---------------------------------------------------------
@@ -315,61 +320,45 @@ def _sign_change_root(c: np.ndarray, n: int, a: float, b: float, fa: float,
 
 
 @njit
-def _critical_points(c: np.ndarray, n: int, out: np.ndarray) -> int:
+def roots_in_unit(c: np.ndarray, n: int, out: np.ndarray) -> int:
     """
-    Write the roots in (0, 1) of the derivative of the polynomial c (degree <= 4).
+    Write the real roots in (0, 1) of the polynomial c of degree n, increasing.
 
-    The roots of c'' (at most 2, in closed form) split [0, 1] into intervals where c'
-    is monotone; c' has at most one root in each, found by regula falsi.
+    Each derivative is monotone between the roots of the next one, so the roots are
+    isolated from the (linear) (n-1)-th derivative down to c itself, with one bracketed
+    root finding per monotone interval. Returns how many were written (a root of even
+    multiplicity that never changes sign is only found if it falls on a breakpoint).
     """
-    d = np.zeros(4)       # c' coefficients
-    for i in range(1, n + 1):
-        d[i - 1] = i * c[i]
-    nd = n - 1
-    if nd <= 0:
-        return 0
-    # Roots of c'' = d' in (0, 1).
-    e2 = 3.0 * d[3] if nd >= 3 else 0.0
-    e1 = 2.0 * d[2] if nd >= 2 else 0.0
-    e0 = d[1]
-    breaks = np.zeros(4)
-    nb = 0
-    breaks[nb] = 0.0
-    nb += 1
-    if e2 != 0.0:
-        disc = e1 * e1 - 4.0 * e2 * e0
-        if disc > 0.0:
-            sq = math.sqrt(disc)
-            q = -0.5 * (e1 + math.copysign(sq, e1))
-            r1 = q / e2
-            r2 = e0 / q if q != 0.0 else r1
-            lo, hi = min(r1, r2), max(r1, r2)
-            if 0.0 < lo < 1.0:
-                breaks[nb] = lo
-                nb += 1
-            if 0.0 < hi < 1.0 and hi != lo:
-                breaks[nb] = hi
-                nb += 1
-    elif e1 != 0.0:
-        r = -e0 / e1
-        if 0.0 < r < 1.0:
-            breaks[nb] = r
-            nb += 1
-    breaks[nb] = 1.0
-    nb += 1
-    count = 0
-    for k in range(nb - 1):
-        a = breaks[k]
-        b = breaks[k + 1]
-        fa = _poly(d, nd, a)
-        fb = _poly(d, nd, b)
-        if fa == 0.0 and a > 0.0:
-            out[count] = a
-            count += 1
-        elif (fa > 0.0 and fb < 0.0) or (fa < 0.0 and fb > 0.0):
-            out[count] = _sign_change_root(d, nd, a, b, fa, fb)
-            count += 1
-    return count
+    der = np.zeros((n + 1, n + 1))
+    for i in range(n + 1):
+        der[0, i] = c[i]
+    for k in range(1, n + 1):
+        for i in range(n + 1 - k):
+            der[k, i] = (i + 1) * der[k - 1, i + 1]
+    roots = np.zeros(n + 1)
+    found = np.zeros(n + 1)
+    nr = 0
+    for k in range(n - 1, -1, -1):
+        deg = n - k
+        nf = 0
+        a = 0.0
+        fa = _poly(der[k], deg, a)
+        for m in range(nr + 1):
+            b = roots[m] if m < nr else 1.0
+            fb = _poly(der[k], deg, b)
+            if fa == 0.0 and a > 0.0:
+                found[nf] = a
+                nf += 1
+            elif (fa > 0.0 and fb < 0.0) or (fa < 0.0 and fb > 0.0):
+                found[nf] = _sign_change_root(der[k], deg, a, b, fa, fb)
+                nf += 1
+            a, fa = b, fb
+        for m in range(nf):
+            roots[m] = found[m]
+        nr = nf
+    for m in range(nr):
+        out[m] = roots[m]
+    return nr
 
 
 @njit
@@ -388,8 +377,11 @@ def first_descent_root(c: np.ndarray, n: int) -> float:
             bound += c[i]
     if bound > 0.0:
         return -1.0       # positive on [0, 1] whatever theta is: the usual case
-    crit = np.zeros(3)
-    nc = _critical_points(c, n, crit)
+    d = np.zeros(max(n, 1))
+    for i in range(1, n + 1):
+        d[i - 1] = i * c[i]
+    crit = np.zeros(max(n, 1))
+    nc = roots_in_unit(d, n - 1, crit) if n >= 2 else 0
     a = 0.0
     fa = c[0]
     for k in range(nc + 1):
@@ -407,63 +399,113 @@ def first_descent_root(c: np.ndarray, n: int) -> float:
 @njit
 def _try_step(P: np.ndarray, mode: int, y: np.ndarray, theta0: float, h: float,
               K: np.ndarray, W: np.ndarray, ys: np.ndarray, y1: np.ndarray) -> float:
-    """One Dormand-Prince step from y; fills K[1..6] and y1, returns the error norm."""
+    """One DOP853 step from y; fills K[1..12] and y1, returns the error norm."""
     om = P[P_OMEGA]
     if W[W_FSAL] == 0.0:
         _rhs(P, mode, y, theta0, K[0])
         W[W_RHS] += 1.0
         W[W_FSAL] = 1.0
+    for s in range(1, 12):
+        for i in range(NY):
+            acc = 0.0
+            for j in range(s):
+                acc += RK_A[s, j] * K[j, i]
+            ys[i] = y[i] + h * acc
+        _rhs(P, mode, ys, theta0 + om * RK_C[s] * h, K[s])
     for i in range(NY):
-        ys[i] = y[i] + h * A21 * K[0, i]
-    _rhs(P, mode, ys, theta0 + om * C2 * h, K[1])
-    for i in range(NY):
-        ys[i] = y[i] + h * (A31 * K[0, i] + A32 * K[1, i])
-    _rhs(P, mode, ys, theta0 + om * C3 * h, K[2])
-    for i in range(NY):
-        ys[i] = y[i] + h * (A41 * K[0, i] + A42 * K[1, i] + A43 * K[2, i])
-    _rhs(P, mode, ys, theta0 + om * C4 * h, K[3])
-    for i in range(NY):
-        ys[i] = y[i] + h * (A51 * K[0, i] + A52 * K[1, i] + A53 * K[2, i]
-                            + A54 * K[3, i])
-    _rhs(P, mode, ys, theta0 + om * C5 * h, K[4])
-    for i in range(NY):
-        ys[i] = y[i] + h * (A61 * K[0, i] + A62 * K[1, i] + A63 * K[2, i]
-                            + A64 * K[3, i] + A65 * K[4, i])
-    _rhs(P, mode, ys, theta0 + om * h, K[5])
-    for i in range(NY):
-        y1[i] = y[i] + h * (B1 * K[0, i] + B3 * K[2, i] + B4 * K[3, i]
-                            + B5 * K[4, i] + B6 * K[5, i])
-    _rhs(P, mode, y1, theta0 + om * h, K[6])
-    W[W_RHS] += 6.0
+        acc = 0.0
+        for j in range(12):
+            acc += RK_B[j] * K[j, i]
+        y1[i] = y[i] + h * acc
+    _rhs(P, mode, y1, theta0 + om * h, K[12])
+    W[W_RHS] += 12.0
     rtol = P[P_RTOL]
     atol = P[P_ATOL]
-    acc = 0.0
+    err5 = 0.0
+    err3 = 0.0
     for i in range(NERR):
-        e = h * (E1 * K[0, i] + E3 * K[2, i] + E4 * K[3, i] + E5 * K[4, i]
-                 + E6 * K[5, i] + E7 * K[6, i])
+        e5 = 0.0
+        e3 = 0.0
+        for j in range(13):
+            e5 += RK_E5[j] * K[j, i]
+            e3 += RK_E3[j] * K[j, i]
         # Relative to the component's amplitude so far, not to its value now: each
         # coordinate of an oscillation crosses zero twice a period, where a scale of
         # |y| would collapse to atol and force a burst of tiny (and rejected) steps.
         sc = atol + rtol * max(W[W_YMAX + i], abs(y1[i]))
-        acc += (e / sc) ** 2
-    return math.sqrt(acc / NERR)
+        err5 += (e5 / sc) ** 2
+        err3 += (e3 / sc) ** 2
+    if err5 == 0.0 and err3 == 0.0:
+        return 0.0
+    # DOP853's estimate: the 5th-order one, damped where the 3rd-order one is larger.
+    return abs(h) * err5 / math.sqrt((err5 + 0.01 * err3) * NERR)
 
 
 @njit
-def _dense_coefficients(y: np.ndarray, y1: np.ndarray, K: np.ndarray, h: float,
-                        C: np.ndarray) -> None:
-    # y(theta) - y0 = p1 theta + p2 theta^2 + p3 theta^3 + p4 theta^4, the expanded form
-    # of Hairer's y0 + theta (dy + (1 - theta) (b + theta (c + (1 - theta) d))).
+def _dense_prepare(P: np.ndarray, mode: int, y: np.ndarray, y1: np.ndarray,
+                   K: np.ndarray, h: float, theta0: float, W: np.ndarray, ys: np.ndarray,
+                   C: np.ndarray) -> None:
+    """Compute the three extra stages and the powers of theta of the extension."""
+    om = P[P_OMEGA]
+    for s in range(13, NK):
+        for i in range(NY):
+            acc = 0.0
+            for j in range(s):
+                acc += RK_A[s, j] * K[j, i]
+            ys[i] = y[i] + h * acc
+        _rhs(P, mode, ys, theta0 + om * RK_C[s] * h, K[s])
+    W[W_RHS] += 3.0
     for i in range(NY):
         dy = y1[i] - y[i]
-        hk1 = h * K[0, i]
-        hk7 = h * K[6, i]
-        d = h * (D1 * K[0, i] + D3 * K[2, i] + D4 * K[3, i] + D5 * K[4, i]
-                 + D6 * K[5, i] + D7 * K[6, i])
-        C[0, i] = hk1
-        C[1, i] = 3.0 * dy - 2.0 * hk1 - hk7 + d
-        C[2, i] = -2.0 * dy + hk1 + hk7 - 2.0 * d
-        C[3, i] = d
+        f0 = dy
+        f1 = h * K[0, i] - dy
+        f2 = 2.0 * dy - h * (K[12, i] + K[0, i])
+        f3 = 0.0
+        f4 = 0.0
+        f5 = 0.0
+        f6 = 0.0
+        for j in range(NK):
+            f3 += RK_D[0, j] * K[j, i]
+            f4 += RK_D[1, j] * K[j, i]
+            f5 += RK_D[2, j] * K[j, i]
+            f6 += RK_D[3, j] * K[j, i]
+        f3 *= h
+        f4 *= h
+        f5 *= h
+        f6 *= h
+        for k in range(NDENSE):
+            C[k, i] = (f0 * DENSE_BASIS[0, k] + f1 * DENSE_BASIS[1, k]
+                       + f2 * DENSE_BASIS[2, k] + f3 * DENSE_BASIS[3, k]
+                       + f4 * DENSE_BASIS[4, k] + f5 * DENSE_BASIS[5, k]
+                       + f6 * DENSE_BASIS[6, k])
+
+
+@njit
+def _stops_out_of_reach(P: np.ndarray, y: np.ndarray, y1: np.ndarray, K: np.ndarray,
+                        h: float, W: np.ndarray) -> bool:
+    """
+    Return True when no stop can be reached within the step, without the extension.
+
+    |s(t) - s(t0)| <= h max |ds/dt|, and the stage derivatives sample ds/dt across the
+    step; the margin covers the growth of ds/dt between sample points. Most steps of a
+    swing pass this test and never pay for the extension's three extra stages.
+    """
+    n = int(P[P_NSTOPS])
+    if n == 0:
+        return True
+    dep = int(W[W_DEP_STOP])
+    if dep >= 0:
+        return False
+    vmax = 0.0
+    amax = 0.0
+    for j in range(13):
+        vmax = max(vmax, abs(K[j, Y_S]))
+        amax = max(amax, abs(K[j, Y_SD]))
+    reach = 1.25 * h * (vmax + 0.25 * h * amax)
+    for j in range(n):
+        if min(gap(P, y[Y_S], j), gap(P, y1[Y_S], j)) <= reach:
+            return False
+    return True
 
 
 # -- events within an accepted step -------------------------------------------------
@@ -479,18 +521,18 @@ def _first_impact(P: np.ndarray, y: np.ndarray, C: np.ndarray, W: np.ndarray,
     for j in range(int(P[P_NSTOPS])):
         sign = P[P_STOP_SIGN + 2 * j]
         gc[0] = gap(P, y[Y_S], j)
-        for i in range(4):
+        for i in range(NDENSE):
             gc[i + 1] = sign * C[i, Y_S]
-        n = 4
+        n = NDENSE
         if j == dep:
             # Leaving this stop: g = 0 at theta = 0 by construction. Divide by theta^k
             # so that the root at the start disappears; if the leading coefficient
             # left is not positive (the departure is within round-off), divide once
             # more rather than report the start itself as a return.
             k = int(W[W_DEP_ORDER])
-            while k <= 4 and gc[k] <= 0.0:
+            while k <= NDENSE and gc[k] <= 0.0:
                 k += 1
-            if k > 4:
+            if k > NDENSE:
                 continue
             for i in range(n - k + 1):
                 gc[i] = gc[i + k]
@@ -551,40 +593,41 @@ def _liftoff(P: np.ndarray, y: np.ndarray, C: np.ndarray, h: float, theta0: floa
 @njit
 def _x_extremum(C: np.ndarray, a: float, b: float) -> float:
     """Return theta of an interior extremum of x on [a, b], or -1 if there is none."""
-    # dx/dtheta at the ends, without allocating: this runs on every step.
-    c0 = C[0, Y_X]
-    c1 = 2.0 * C[1, Y_X]
-    c2 = 3.0 * C[2, Y_X]
-    c3 = 4.0 * C[3, Y_X]
-    fa = c0 + a * (c1 + a * (c2 + a * c3))
-    fb = c0 + b * (c1 + b * (c2 + b * c3))
+    fa = 0.0
+    fb = 0.0
+    for k in range(NDENSE - 1, -1, -1):
+        fa = fa * a + (k + 1) * C[k, Y_X]
+        fb = fb * b + (k + 1) * C[k, Y_X]
     if (fa > 0.0 and fb < 0.0) or (fa < 0.0 and fb > 0.0):
-        c = np.empty(4)
-        c[0] = c0
-        c[1] = c1
-        c[2] = c2
-        c[3] = c3
-        return _sign_change_root(c, 3, a, b, fa, fb)
+        c = np.empty(NDENSE)
+        for k in range(NDENSE):
+            c[k] = (k + 1) * C[k, Y_X]
+        return _sign_change_root(c, NDENSE - 1, a, b, fa, fb)
     return -1.0
 
 
 @njit
-def _track(P: np.ndarray, y: np.ndarray, C: np.ndarray, t0: float, h: float,
-           th_end: float, W: np.ndarray, ys: np.ndarray) -> None:
-    """Update the extrema of x and the steady window over theta in [0, th_end]."""
+def _track(y: np.ndarray, C: np.ndarray, have_dense: bool, t0: float, h: float,
+           th_end: float, x_end: float, W: np.ndarray, ys: np.ndarray) -> None:
+    """
+    Update the extrema of x and the steady window over theta in [0, th_end].
+
+    Without the extension (``have_dense`` False) the caller has made sure that x has no
+    interior extremum and that the window does not open inside the step.
+    """
     th_win = 2.0
     if W[W_WIN_ACTIVE] != 0.0:
         th_win = 0.0
-    elif W[W_WIN_START] <= t0 + th_end * h:
+    elif have_dense and W[W_WIN_START] <= t0 + th_end * h:
         th_win = max(0.0, (W[W_WIN_START] - t0) / h) if h > 0.0 else 0.0
         th_win = min(th_win, th_end)
         _dense(y, C, th_win, ys)
         _open_window(W, ys)
-    x_end = _dense1(y, C, th_end, Y_X)
     _note_x(W, x_end, True)
-    th = _x_extremum(C, 0.0, th_end)
-    if th >= 0.0:
-        _note_x(W, _dense1(y, C, th, Y_X), th >= th_win)
+    if have_dense:
+        th = _x_extremum(C, 0.0, th_end)
+        if th >= 0.0:
+            _note_x(W, _dense1(y, C, th, Y_X), th >= th_win)
 
 
 @njit
@@ -753,7 +796,7 @@ def advance_event(P: np.ndarray, y: np.ndarray, K: np.ndarray, W: np.ndarray,
         Packed constants (``model.pack``).
     y : ndarray, shape (6,)
         State, updated in place.
-    K : ndarray, shape (7, 6)
+    K : ndarray, shape (NK, 6)
         Stage derivatives; K[0] is reused between steps (FSAL) while W[W_FSAL] is 1.
     W : ndarray, shape (W_SIZE,)
         Workspace, updated in place.
@@ -774,16 +817,20 @@ def advance_event(P: np.ndarray, y: np.ndarray, K: np.ndarray, W: np.ndarray,
     ys = np.empty(NY)
     y1 = np.empty(NY)
     dy = np.empty(NY)
-    C = np.empty((4, NY))
-    gc = np.empty(5)
+    C = np.empty((NDENSE, NY))
+    gc = np.empty(NDENSE + 1)
     om = P[P_OMEGA]
     rate = W[W_SAMPLE_RATE]
     if W[W_H] <= 0.0:
         # A first step a small fraction of the fastest period; the controller grows it.
         W[W_H] = 1e-3 / max(om, 1.0, math.sqrt(P[P_LAM2]))
+    # Within round-off of t_end counts as there: a step of that size would underflow.
+    t_close = 4e-16 * max(1.0, abs(t_end))
     while True:
         t0 = W[W_T]
-        if t0 >= t_end:
+        if t0 >= t_end - t_close:
+            if t0 < t_end:
+                W[W_T] = t_end
             break
         if ne >= E.shape[0]:
             return EVENTS_FULL, ns, ne
@@ -802,6 +849,8 @@ def advance_event(P: np.ndarray, y: np.ndarray, K: np.ndarray, W: np.ndarray,
             if h > h_room:
                 h = h_room
                 truncated = True
+                if t_end - (t0 + h) <= t_close:
+                    h = t_end - t0
         if h <= 1e-15 * max(1.0, abs(t0)):
             return FAIL_STEP_UNDERFLOW, ns, ne
         mode = int(W[W_MODE])
@@ -816,7 +865,7 @@ def advance_event(P: np.ndarray, y: np.ndarray, K: np.ndarray, W: np.ndarray,
             err = 0.0
         if err > 1.0:
             W[W_REJECTED] += 1.0
-            W[W_H] = h * max(0.1, 0.9 * err ** -0.2)
+            W[W_H] = h * max(0.2, 0.9 * err ** -ERROR_EXPONENT)
             continue
         W[W_STEPS] += 1.0
         for i in range(NERR):
@@ -827,25 +876,42 @@ def advance_event(P: np.ndarray, y: np.ndarray, K: np.ndarray, W: np.ndarray,
         # keeps rejected steps rare.
         err_old = max(W[W_ERR_OLD], 1e-4)
         e = max(err, 1e-10)
-        factor = 0.9 * e ** (-0.2 + 0.75 * PI_BETA) * err_old ** -PI_BETA
-        factor = min(5.0, max(0.2, factor))
+        factor = 0.9 * e ** (-ERROR_EXPONENT + 0.75 * PI_BETA) * err_old ** -PI_BETA
+        factor = min(STEP_GROWTH_MAX, max(STEP_SHRINK_MAX, factor))
         W[W_ERR_OLD] = e
         h_next = h * factor
         W[W_H] = max(W[W_H], h_next) if truncated else h_next
-        _dense_coefficients(y, y1, K, h, C)
+        # The extension costs three more evaluations: build it only when the step
+        # needs it (a stop within reach, a contact force to watch, a sample time, an
+        # extremum of x, the start of the steady window).
+        have_dense = False
+        th_ev = -1.0
+        j_ev = -1
         if mode < 0:
-            th_ev, j_ev = _first_impact(P, y, C, W, gc)
+            if not _stops_out_of_reach(P, y, y1, K, h, W):
+                _dense_prepare(P, mode, y, y1, K, h, theta0, W, ys, C)
+                have_dense = True
+                th_ev, j_ev = _first_impact(P, y, C, W, gc)
         else:
+            _dense_prepare(P, mode, y, y1, K, h, theta0, W, ys, C)
+            have_dense = True
             th_ev = _liftoff(P, y, C, h, theta0, mode, ys)
             j_ev = mode
-        t1 = t_end if (truncated and t0 + h >= t_end) else t0 + h
+        t1 = t_end if (truncated and t0 + h >= t_end - t_close) else t0 + h
         if th_ev < 0.0:
-            ns = _emit_samples(P, mode, y, C, t0, h, t1, theta0, W, S, ns, ys, dy)
-            _track(P, y, C, t0, h, 1.0, W, ys)
+            if not have_dense and (
+                    (rate > 0.0 and W[W_NEXT_SAMPLE] / rate <= t1)
+                    or (y[Y_XD] > 0.0) != (y1[Y_XD] > 0.0)
+                    or (W[W_WIN_ACTIVE] == 0.0 and W[W_WIN_START] <= t1)):
+                _dense_prepare(P, mode, y, y1, K, h, theta0, W, ys, C)
+                have_dense = True
+            if have_dense:
+                ns = _emit_samples(P, mode, y, C, t0, h, t1, theta0, W, S, ns, ys, dy)
+            _track(y, C, have_dense, t0, h, 1.0, y1[Y_X], W, ys)
             for i in range(NY):
                 y[i] = y1[i]
             for i in range(NY):
-                K[0, i] = K[6, i]
+                K[0, i] = K[12, i]
             W[W_T] = t1
             W[W_THETA] = _wrap(theta0 + om * h)
             W[W_DEP_STOP] = -1.0
@@ -853,7 +919,7 @@ def advance_event(P: np.ndarray, y: np.ndarray, K: np.ndarray, W: np.ndarray,
         # An event at theta th_ev: finish the step there.
         t_ev = t0 + th_ev * h
         ns = _emit_samples(P, mode, y, C, t0, h, t_ev, theta0, W, S, ns, ys, dy)
-        _track(P, y, C, t0, h, th_ev, W, ys)
+        _track(y, C, True, t0, h, th_ev, _dense1(y, C, th_ev, Y_X), W, ys)
         _dense(y, C, th_ev, ys)
         residual = gap(P, ys[Y_S], j_ev) if mode < 0 else 0.0
         for i in range(NY):

@@ -199,7 +199,7 @@ SPECS: tuple[ParamSpec, ...] = (
               'exact (Lagrange, (m1+m2) on x) or paper (the paper eqs. (1)/(5): m1 on x)',
               choices=FORMULATIONS, read_only=True),
     ParamSpec('model.integrator', 'str', 'event', '-',
-              'event (embedded Runge-Kutta 5(4), located impacts, persistent contact) or '
+              'event (embedded Runge-Kutta 8(5,3), located impacts, persistent contact) or '
               "euler (the paper's explicit Euler scheme, eq. (7))",
               choices=INTEGRATORS, read_only=True),
     ParamSpec('model.rtol', 'float', 1e-9, '-',

@@ -244,7 +244,7 @@ class Simulator:
         self._P = model.pack(params)
         self._euler = params['model.integrator'] == 'euler'
         self._y = np.zeros(K.NY)
-        self._K = np.zeros((7, K.NY))
+        self._K = np.zeros((K.NK, K.NY))
         self._W = K.new_workspace(float(sample_rate))
         if fixed_step is not None:
             if not (math.isfinite(fixed_step) and fixed_step > 0.0):

@@ -15,7 +15,7 @@ import subprocess
 import sys
 
 import numpy as np
-from pendimpact_ros import kernel, model
+from pendimpact_ros import kernel, model, tableau
 from pendimpact_ros.errors import ConfigError, IntegrationError
 from pendimpact_ros.metrics import bare_amplitude
 from pendimpact_ros.params import Params
@@ -262,7 +262,8 @@ LONG_CASES = {
 @pytest.mark.parametrize('case', LONG_CASES)
 def test_energy_balance_closes_over_300_s(case: str) -> None:
     # input work = change of T + V + damping loss + impact loss, to 100 rtol of the work
-    # (1e-7 at the default tolerance), and the residual falls with the tolerance.
+    # (1e-7 at the default tolerance), and the residual falls with the tolerance (the
+    # energy integrals ride along outside the error control, so not in proportion).
     residuals = []
     for rtol in (1e-9, 1e-11):
         sim = Simulator(Params(LONG_CASES[case]).with_overrides({'model.rtol': rtol}))
@@ -271,7 +272,7 @@ def test_energy_balance_closes_over_300_s(case: str) -> None:
         assert budget.work_in > 50.0      # the excitation did real work
         assert abs(budget.residual) < 100 * rtol * budget.work_in, budget
         residuals.append(abs(budget.residual))
-    assert residuals[1] < residuals[0] / 10
+    assert residuals[1] < residuals[0] / 3
 
 
 @pytest.mark.parametrize('case', ['single', 'double', 'classical', 'single r=0',
@@ -303,15 +304,15 @@ def _x_at(p: Params, t_end: float, **kw: object) -> np.ndarray:
     return np.concatenate([out.samples.x, out.samples.s])
 
 
-def test_measured_order_is_five() -> None:
-    # Smooth motion (no stop within reach): the global error of fixed steps h falls as h^5.
+def test_measured_order_is_eight() -> None:
+    # Smooth motion (no stop within reach): the global error of fixed steps h falls as h^8.
     p = params(absorber__type='double', absorber__clearance_angle=1.5,
                initial__state=[0.5, 0.0, 0.3, 0.0])
     ref = _x_at(p.with_overrides({'model.rtol': 1e-13, 'model.atol': 1e-15}), 20.0)
-    steps = [0.2, 0.1, 0.05, 0.025]
+    steps = [1.0, 0.5, 0.25]
     errors = [np.max(np.abs(_x_at(p, 20.0, fixed_step=h) - ref)) for h in steps]
     orders = np.log2(np.array(errors[:-1]) / errors[1:])
-    assert np.all((orders > 4.6) & (orders < 5.4)), (errors, orders)
+    assert np.all((orders > 7.4) & (orders < 8.6)), (errors, orders)
 
 
 def test_euler_scheme_converges_to_the_event_driven_answer() -> None:
@@ -452,3 +453,16 @@ def test_over_the_top_the_pendulum_strikes_the_back_face_of_the_single_stop() ->
     assert first.stop == 0 and first.s == 2 * math.pi
     assert abs(first.t - t_hit) < 1e-9
     assert first.v_before == pytest.approx(-rate * 9.81 / w ** 2, rel=1e-9)
+
+
+def test_tableau_satisfies_the_order_conditions() -> None:
+    # The quadrature conditions sum b c^k = 1 / (k + 1) up to k = 7, consistent rows, and
+    # an extension that starts at y0 with slope f0 and ends at y1 with slope f1.
+    assert np.allclose([tableau.B @ tableau.C[:12] ** k for k in range(8)],
+                       [1 / (k + 1) for k in range(8)], rtol=0, atol=1e-14)
+    assert np.allclose(tableau.A.sum(axis=1), tableau.C, atol=1e-14)
+    assert tableau.E5.sum() == pytest.approx(0.0, abs=1e-14)
+    ones = tableau.DENSE_BASIS.sum(axis=1)                 # phi_j(1)
+    slopes = tableau.DENSE_BASIS @ np.arange(1, 8)         # phi_j'(1)
+    assert np.allclose(ones, [1, 0, 0, 0, 0, 0, 0]) and tableau.DENSE_BASIS[0, 0] == 1
+    assert np.allclose(slopes, [1, -1, -1, 0, 0, 0, 0])

@@ -17,6 +17,7 @@ STRICT = (
     'pendimpact_ros/model.py',
     'pendimpact_ros/params.py',
     'pendimpact_ros/simulator.py',
+    'pendimpact_ros/tableau.py',
 )
 
 # The pure core as DESIGN.md names it; each of these that exists must be in STRICT.
