@@ -25,6 +25,7 @@ import dataclasses
 import difflib
 import math
 from pathlib import Path
+import re
 import types
 from typing import Any, Iterable, Mapping, Sequence
 
@@ -392,6 +393,28 @@ def _check_consistency(v: Mapping[str, Any]) -> None:
 # -- files and overrides ------------------------------------------------------------
 
 
+class _Loader(yaml.SafeLoader):
+    """YAML that reads 1e-4 as a number, as ROS 2's parameter parser does."""
+
+
+# YAML 1.1 (PyYAML) wants a decimal point in a float, so 1e-4 would be the string
+# '1e-4'; ROS 2 reads it as a double, and so must every program here. Quoted, it stays
+# a string.
+_Loader.add_implicit_resolver(
+    'tag:yaml.org,2002:float',
+    re.compile(r'''^(?:[-+]?[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+
+                 |[-+]?[0-9][0-9_]*\.[0-9_]*
+                 |[-+]?\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+                 |[-+]?\.(?:inf|Inf|INF)
+                 |\.(?:nan|NaN|NAN))$''', re.X),
+    list('-+0123456789.'))
+
+
+def yaml_load(text: str) -> Any:
+    """Parse YAML as the ROS 2 parameter parser would (see _Loader)."""
+    return yaml.load(text, Loader=_Loader)  # noqa: S506 - a SafeLoader subclass
+
+
 def flatten(mapping: Mapping[str, Any], *, where: str = '') -> dict[str, Any]:
     """Turn nested and dotted keys into ``{dotted name: value}``; unknown names raise."""
     if not isinstance(mapping, Mapping):
@@ -422,7 +445,7 @@ def read_param_file(path: str | Path, *, node_name: str = NODE_NAME) -> dict[str
     except OSError as exc:
         raise ConfigError(f'{where}cannot read parameter file: {exc.strerror}') from None
     try:
-        document = yaml.safe_load(text)
+        document = yaml_load(text)
     except yaml.YAMLError as exc:
         raise ConfigError(f'{where}not valid YAML: {_one_line(exc)}') from None
     if document is None:
@@ -459,7 +482,7 @@ def parse_override(text: str) -> tuple[str, Any]:
         raise ConfigError(f'--set {text!r}: expected NAME=VALUE, e.g. absorber.restitution=0.6')
     spec(name)
     try:
-        value = yaml.safe_load(raw) if raw.strip() else ''
+        value = yaml_load(raw) if raw.strip() else ''
     except yaml.YAMLError:
         value = raw
     if spec(name).kind == 'str' and not isinstance(value, str):

@@ -172,3 +172,14 @@ def test_bad_files(tmp_path: Path) -> None:
             Params.from_yaml(path)
         assert str(path) in str(info.value), info.value
         assert '\n' not in str(info.value)
+
+
+def test_exponent_floats_are_numbers_as_in_ros(tmp_path: Path) -> None:
+    # YAML 1.1 alone reads 1e-4 as a string; ROS 2's parameter parser reads a double.
+    assert parse_override('model.euler_step=1e-4') == ('model.euler_step', 1e-4)
+    assert parse_override('initial.state=[0, 1E-3, 0, -2e2]')[1] == [0, 1e-3, 0, -200.0]
+    f = tmp_path / 'p.yaml'
+    f.write_text(f'{NODE_NAME}:\n  ros__parameters:\n    model: {{rtol: 1e-10, '
+                 "euler_step: 5e-4}\n    record: {path: '1e-4'}\n")
+    p = Params.from_yaml(f)
+    assert (p['model.rtol'], p['model.euler_step'], p['record.path']) == (1e-10, 5e-4, '1e-4')
