@@ -17,6 +17,7 @@ HERE = os.path.dirname(os.path.realpath(__file__))
 # with its module, e.g. 'sim': 'pendimpact_ros.node:main'.
 PROGRAMS = {
     'simulate': 'pendimpact_ros.cli_simulate:main',
+    'sweep': 'pendimpact_ros.cli_sweep:main',
 }
 
 INSTALL_REQUIRES = [
@@ -55,6 +56,14 @@ EXTRAS_REQUIRE = {
         'rerun-sdk==0.41.*',
         'mcap>=1.6',
         'mcap-ros2-support>=0.6',
+    ],
+    # `sweep` draws its plots with matplotlib (imported only when plotting).
+    'plot': [
+        'matplotlib>=3.8',
+    ],
+    # `sweep --executor dask --scheduler ADDRESS`: the cluster's workers need it too.
+    'dask': [
+        'dask[distributed]>=2024.8',
     ],
     'test': [
         'pytest>=8',

@@ -869,7 +869,7 @@ class DaskBackend:
 
     def run(self, chunks: Iterator[list[Task]]) -> Iterator[list[Outcome]]:
         """Keep a few chunks per worker thread queued on the cluster."""
-        pending = self._distributed.as_completed()
+        pending = self._distributed.as_completed(loop=self._client.loop)
         in_flight = 0
         for first in itertools.islice(chunks, 2 * self.slots):
             pending.add(self._client.submit(run_tasks, first, pure=False))
