@@ -393,7 +393,7 @@ def _check_consistency(v: Mapping[str, Any]) -> None:
 # -- files and overrides ------------------------------------------------------------
 
 
-class _Loader(yaml.SafeLoader):
+class _Loader(yaml.SafeLoader):  # type: ignore[misc]  # yaml has no type information
     """YAML that reads 1e-4 as a number, as ROS 2's parameter parser does."""
 
 
@@ -402,11 +402,11 @@ class _Loader(yaml.SafeLoader):
 # a string.
 _Loader.add_implicit_resolver(
     'tag:yaml.org,2002:float',
-    re.compile(r'''^(?:[-+]?[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+
+    re.compile(r"""^(?:[-+]?[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+
                  |[-+]?[0-9][0-9_]*\.[0-9_]*
                  |[-+]?\.[0-9_]+(?:[eE][-+]?[0-9]+)?
                  |[-+]?\.(?:inf|Inf|INF)
-                 |\.(?:nan|NaN|NAN))$''', re.X),
+                 |\.(?:nan|NaN|NAN))$""", re.X),
     list('-+0123456789.'))
 
 
