@@ -17,6 +17,7 @@ HERE = os.path.dirname(os.path.realpath(__file__))
 # with its module, e.g. 'sim': 'pendimpact_ros.node:main'.
 PROGRAMS = {
     'simulate': 'pendimpact_ros.cli_simulate:main',
+    'sim': 'pendimpact_ros.node:main',
     'sweep': 'pendimpact_ros.cli_sweep:main',
 }
 
