@@ -142,7 +142,8 @@ def check_impacts() -> None:
         p_b, p_a = momentum(log, ab, False, arm), momentum(log, ab, True, arm)
         dp = np.max(np.abs(p_a - p_b)) / np.max(np.abs(p_b))
         print(f'   {name}: {res["impacts"]} impacts, {res["contacts"]} contact phases, '
-              f'{res["grazes"]} grazing impacts found between step ends (turning-point and polynomial searches)')
+              f'{res["grazes"]} grazing impacts found between step ends (turning-point '
+              'and polynomial searches)')
         report('   max |v+ + r v-| / max |v-|', dv / scale, 1e-14)
         report('   max |p+ - p-| / max |p-|', dp, 1e-14)
 
