@@ -133,9 +133,12 @@ def _sweep(prog: str, args: argparse.Namespace) -> int:
         print(f'{prog}: interrupted after {done} of {summary.runs} runs{failed}; they are in '
               f'{results}: run the same command again to resume', file=sys.stderr)
         return cli.EXIT_INTERRUPTED
-    rate = summary.ran / summary.wall_time if summary.wall_time > 0 else 0.0
-    line = (f'{prog}: {summary.ran} runs in {summary.wall_time:.2f} s ({rate:.0f} runs/s, '
-            f'{what}){before}{failed}; table {results}')
+    total = summary.ran + summary.bare_ran
+    rate = total / summary.wall_time if summary.wall_time > 0 else 0.0
+    bare = f' (+{summary.bare_ran} bare)' if summary.bare_ran else ''
+    line = (f'{prog}: {summary.ran} runs{bare} in {summary.wall_time:.2f} s ({rate:.0f} '
+            f'runs/s, {what}, started in {summary.startup_time:.2f} s){before}{failed}; '
+            f'table {results}')
     if not args.no_plots:
         # matplotlib is imported only when plotting.
         importer.join()

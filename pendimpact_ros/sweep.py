@@ -1197,16 +1197,20 @@ class Summary:
     """
     What :func:`execute` did.
 
-    ``ran`` runs were done now, ``resumed`` were in the table before, ``failed`` rows of
+    ``ran`` runs (and ``bare_ran`` bare-structure runs) were done now, ``resumed`` were in the table before, ``failed`` rows of
     the table (old and new) have an error status; ``complete`` is False if the sweep was
-    interrupted (Ctrl-C), with what was done kept.
+    interrupted (Ctrl-C), with what was done kept. ``startup_time`` [s] is spent loading
+    the engine and starting the workers, ``wall_time`` [s] running (the bare-structure
+    runs included).
     """
 
     runs: int
     ran: int
+    bare_ran: int
     resumed: int
     failed: int
     wall_time: float
+    startup_time: float
     complete: bool
 
 
@@ -1277,14 +1281,16 @@ def execute(sweep: Sweep, out: Path, backend: Backend, *, bare: bool = True,
         work.extend(tasks_for(sweep, out, table.pending, name))
     resumed = len(results.done)
     progress = Progress(len(work), done_before=resumed, stream=stream, live=bar)
-    ran = 0
-    start = time.monotonic()
+    ran = bare_ran = 0
+    start = started = time.monotonic()
     complete = False
     try:
         if work:
             if preload:
                 warm_up(work)
             backend.start()
+            started = time.monotonic()
+            progress.start = started
             if on_start is not None:
                 on_start()
             size = chunk_size(len(work), backend.slots)
@@ -1292,6 +1298,7 @@ def execute(sweep: Sweep, out: Path, backend: Backend, *, bare: bool = True,
                 for outcome in outcomes:
                     tables[outcome.table].append(outcome)
                     ran += outcome.table == 'results'
+                    bare_ran += outcome.table == 'bare'
                 for table in tables.values():
                     table.flush()
                 progress.update(outcomes)
@@ -1305,5 +1312,6 @@ def execute(sweep: Sweep, out: Path, backend: Backend, *, bare: bool = True,
         for table in tables.values():
             table.close()
     failed = sum(1 for row in results.done.values() if row[-1] != OK)
-    return Summary(runs=len(sweep), ran=ran, resumed=resumed, failed=failed,
-                   wall_time=time.monotonic() - start, complete=complete)
+    return Summary(runs=len(sweep), ran=ran, bare_ran=bare_ran, resumed=resumed,
+                   failed=failed, wall_time=time.monotonic() - started,
+                   startup_time=started - start, complete=complete)

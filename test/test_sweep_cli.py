@@ -66,7 +66,7 @@ def test_small_sweep_end_to_end(tmp_path: Path) -> None:
     # Not a terminal: no progress bar, one final line.
     lines = done.stderr.splitlines()
     assert len(lines) == 1, done.stderr
-    assert lines[0].startswith('sweep: 6 runs in ') and '2 jobs' in lines[0]
+    assert lines[0].startswith('sweep: 6 runs (+3 bare) in ') and '2 jobs' in lines[0]
     assert str(out / 'results.csv') in lines[0] and '7 plots' in lines[0]
     table = rows(out / 'results.csv')
     assert table[0] == ['excitation.frequency', 'absorber.mass_ratio', *METRIC_NAMES,

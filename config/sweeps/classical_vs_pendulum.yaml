@@ -11,7 +11,6 @@ set:
   absorber.pendulum_frequency: 0.75   # pendulums only
   absorber.clearance_angle: 0.1       # double stop only
   absorber.gap: 1.0                   # classical only
-  model.rtol: 1.0e-8                  # as in fig7_frequency.yaml
 duration: 300
 steady_periods: 20
 vary:

@@ -10,10 +10,8 @@ base: ../paper_single.yaml
 set:
   absorber.mass_ratio: 0.04
   absorber.restitution: 0.6
-  # 1e-8 instead of the default 1e-9 makes the sweep about 1.6 times faster; a_max
-  # stays within 5e-7 relative of a run at 1e-11 (README, "Sweeps and the paper's
-  # figures").
-  model.rtol: 1.0e-8
+  # model.rtol stays at the engine's default, 1e-9: a_max is then within 1e-7 relative
+  # of a run at 1e-11 (README, "Sweeps and the paper's figures").
 duration: 300          # s per run
 steady_periods: 20     # a_ss, impacts_per_period: the last 20 excitation periods
 vary:

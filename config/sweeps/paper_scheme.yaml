@@ -11,7 +11,6 @@ set:
   absorber.pendulum_frequency: 0.75
   absorber.mass_ratio: 0.04
   absorber.restitution: 0.6
-  model.rtol: 1.0e-8        # event integrator only, as in fig7_frequency.yaml
   model.euler_step: 1.0e-3  # euler only [s]
 duration: 300
 steady_periods: 20
