@@ -7,8 +7,8 @@ program as a user does, into a fresh output folder, once with ``--jobs 1`` and o
 with ``--jobs 2``, alternating, so that a neighbour's load hits both alike; the best
 and the median of the repeats are reported. The numba cache is loaded once before
 (the first run after a change to the engine compiles it, about 10 s, which is not
-what is measured). The sweep's own final line gives the time of its run phase (engine loaded, workers
-started).
+what is measured). The sweep's own final line gives the time of its run phase
+(engine loaded, workers started).
 
 The machine's own parallel efficiency is measured too (two processes spinning in pure
 Python against one): on a shared 2-core machine it is often well below 2, and no

@@ -1197,9 +1197,10 @@ class Summary:
     """
     What :func:`execute` did.
 
-    ``ran`` runs (and ``bare_ran`` bare-structure runs) were done now, ``resumed`` were in the table before, ``failed`` rows of
-    the table (old and new) have an error status; ``complete`` is False if the sweep was
-    interrupted (Ctrl-C), with what was done kept. ``startup_time`` [s] is spent loading
+    ``ran`` runs (and ``bare_ran`` bare-structure runs) were done now, ``resumed`` were
+    in the table before, ``failed`` rows of the table (old and new) have an error
+    status; ``complete`` is False if the sweep was interrupted (Ctrl-C), with what was
+    done kept. ``startup_time`` [s] is spent loading
     the engine and starting the workers, ``wall_time`` [s] running (the bare-structure
     runs included).
     """
