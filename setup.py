@@ -19,6 +19,7 @@ PROGRAMS = {
     'simulate': 'pendimpact_ros.cli_simulate:main',
     'sim': 'pendimpact_ros.node:main',
     'sweep': 'pendimpact_ros.cli_sweep:main',
+    'mcap-recover': 'pendimpact_ros.cli_mcap_recover:main',
 }
 
 INSTALL_REQUIRES = [
