@@ -109,7 +109,13 @@ def _sweep(prog: str, args: argparse.Namespace) -> int:
                               'are for offline sweeps; with --live, record on the node '
                               '(record.path) instead')
         sweep_live.check_sweep(sweep)
-        backend = sweep_live.LiveBackend(args.node, timeout=args.live_timeout)
+        backend = sweep_live.LiveBackend(args.node, sweep=sweep, timeout=args.live_timeout)
+        # Connect and check the node now: a refusal must come before anything is written.
+        try:
+            backend.start()
+        except BaseException:
+            backend.close()
+            raise
         mode = 'live'
         what = f'live on {args.node}'
     elif args.executor == 'dask':
