@@ -20,6 +20,7 @@ PROGRAMS = {
     'sim': 'pendimpact_ros.node:main',
     'sweep': 'pendimpact_ros.cli_sweep:main',
     'mcap-recover': 'pendimpact_ros.cli_mcap_recover:main',
+    'review': 'pendimpact_ros.cli_review:main',
 }
 
 INSTALL_REQUIRES = [

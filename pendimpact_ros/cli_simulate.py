@@ -2,6 +2,10 @@
 ``simulate``: one offline run of the absorber, metrics as a table or JSON.
 
 Example: ``simulate config/paper_single.yaml --set absorber.restitution=0.8 --json``
+
+``--record RUN.mcap`` and ``--rerun RUN.rrd`` write the run as the node would: the same
+MCAP log (:mod:`pendimpact_ros.recorder`) and the same Rerun views
+(:mod:`pendimpact_ros.visualiser`), with samples at ``--sample-rate``.
 """
 
 from __future__ import annotations
@@ -10,13 +14,13 @@ import argparse
 import json
 import math
 import sys
-from typing import Sequence
+from typing import Any, Sequence
 
 from pendimpact_ros import cli
-from pendimpact_ros.errors import ConfigError
+from pendimpact_ros.errors import ConfigError, IntegrationError
 from pendimpact_ros.metrics import METRIC_DESCRIPTIONS, METRIC_NAMES, METRIC_UNITS
-from pendimpact_ros.params import load
-from pendimpact_ros.simulator import Simulator
+from pendimpact_ros.params import load, Params
+from pendimpact_ros.simulator import Output, Simulator
 
 DESCRIPTION = """\
 Simulate the impact vibration absorber offline from its initial state and print the
@@ -27,7 +31,9 @@ metrics of the run:
 
 Parameters come from CONFIG (a ROS 2 parameter file such as config/paper_single.yaml,
 the same the node reads) and --set overrides; without CONFIG the built-in defaults
-are the paper's single-stop case.
+are the paper's single-stop case. --record and --rerun write the motion sampled at
+--sample-rate as the node's MCAP log and as Rerun views (open them with `review` and
+`rerun`).
 
 exit codes: 0 ok, 1 the integration failed, 2 invalid input"""
 
@@ -43,6 +49,15 @@ def build_parser(prog: str) -> cli.ArgumentParser:
                              'impacts_per_period are taken (default: %(default)s)')
     parser.add_argument('--json', action='store_true',
                         help='print one JSON object (metrics and run facts) instead of a table')
+    parser.add_argument('--record', metavar='FILE.mcap',
+                        help='write the run to an MCAP log, as the node records it')
+    parser.add_argument('--overwrite', action='store_true',
+                        help='let --record and --rerun replace existing files')
+    parser.add_argument('--rerun', metavar='FILE.rrd',
+                        help='write the Rerun views of the run to an .rrd file')
+    parser.add_argument('--sample-rate', type=float, default=100.0, metavar='HZ',
+                        help='samples per simulated second for --record and --rerun '
+                             '(default: %(default)s)')
     return parser
 
 
@@ -58,7 +73,18 @@ def _simulate(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.duration) and args.duration > 0):
         raise ConfigError(f'--duration {args.duration!r} is invalid: allowed is a finite '
                           'number > 0 [s]')
-    result = Simulator(params).run(args.duration, steady_periods=args.steady_periods)
+    outputs = _Outputs(args, params)
+    try:
+        simulator = Simulator(params, sample_rate=outputs.sample_rate)
+        try:
+            result = simulator.run(args.duration, steady_periods=args.steady_periods)
+        except IntegrationError as exc:
+            # Keep what was simulated before the failure: it shows how it came about.
+            outputs.write(getattr(exc, 'output', None))
+            raise
+        outputs.write(result.output)
+    finally:
+        outputs.close()
     report: dict[str, object] = dict(result.metrics.to_dict())
     report.update(status='ok', duration=args.duration, steady_periods=args.steady_periods,
                   impacts=result.impacts, steps=result.steps,
@@ -79,6 +105,48 @@ def _simulate(args: argparse.Namespace) -> int:
               f'(real-time factor {args.duration / max(result.wall_time, 1e-12):.3g})')
     sys.stdout.flush()
     return cli.EXIT_OK
+
+
+class _Outputs:
+    """The files --record and --rerun ask for, opened before the run so errors come first."""
+
+    def __init__(self, args: argparse.Namespace, params: Params) -> None:
+        self.sample_rate = 0.0
+        self._recorder: Any = None
+        self._visualiser: Any = None
+        if args.record is None and args.rerun is None:
+            return
+        if not (math.isfinite(args.sample_rate) and 0.0 < args.sample_rate <= 1e5):
+            raise ConfigError(f'--sample-rate {args.sample_rate!r} is invalid: allowed is a '
+                              'number in (0, 100000] [Hz]')
+        self.sample_rate = float(args.sample_rate)
+        try:
+            if args.record is not None:
+                from pendimpact_ros.recorder import Recorder
+
+                self._recorder = Recorder(args.record, params, overwrite=args.overwrite,
+                                          sample_rate=self.sample_rate)
+            if args.rerun is not None:
+                from pendimpact_ros.visualiser import Visualiser
+
+                self._visualiser = Visualiser(params, mode='save', path=args.rerun,
+                                              overwrite=args.overwrite)
+        except BaseException:
+            self.close()
+            raise
+
+    def write(self, output: Output | None) -> None:
+        if output is None:
+            return
+        if self._recorder is not None:
+            self._recorder.record_output(output)
+        if self._visualiser is not None:
+            self._visualiser.log_output(output)
+
+    def close(self) -> None:
+        for sink in (self._recorder, self._visualiser):
+            if sink is not None:
+                sink.close()
 
 
 if __name__ == '__main__':
