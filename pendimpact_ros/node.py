@@ -90,6 +90,7 @@ from pendimpact_ros.urdf import robot_description
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -299,14 +300,25 @@ class SimNode(Node):
         self._clock_published = -math.inf
         self._clock_wall = -math.inf
 
-        self._pub_joints = self.create_publisher(JointState, 'joint_states', qos.STATE)
-        self._pub_accel = self.create_publisher(Imu, 'main_mass/accel', qos.STATE)
-        self._pub_impacts = self.create_publisher(Float64MultiArray, 'impacts', qos.IMPACTS)
-        self._pub_fields = self.create_publisher(String, 'impacts/fields', qos.LATCHED)
-        self._pub_urdf = self.create_publisher(String, 'robot_description', qos.LATCHED)
-        self._pub_clock = self.create_publisher(ClockMsg, '/clock', qos.CLOCK)
+        # Without the default QoS-event handlers on the publishers: each one adds two
+        # entities to every wait of the executor, which at 1000 ticks a second costs
+        # more than the publishing. (An incompatible subscriber still gets rclpy's
+        # warning on its own side; the subscriptions below keep theirs.)
+        quiet = PublisherEventCallbacks(use_default_callbacks=False)
+        self._pub_joints = self.create_publisher(JointState, 'joint_states', qos.STATE,
+                                                 event_callbacks=quiet)
+        self._pub_accel = self.create_publisher(Imu, 'main_mass/accel', qos.STATE,
+                                                event_callbacks=quiet)
+        self._pub_impacts = self.create_publisher(Float64MultiArray, 'impacts', qos.IMPACTS,
+                                                  event_callbacks=quiet)
+        self._pub_fields = self.create_publisher(String, 'impacts/fields', qos.LATCHED,
+                                                 event_callbacks=quiet)
+        self._pub_urdf = self.create_publisher(String, 'robot_description', qos.LATCHED,
+                                               event_callbacks=quiet)
+        self._pub_clock = self.create_publisher(ClockMsg, '/clock', qos.CLOCK,
+                                                event_callbacks=quiet)
         self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics',
-                                               qos.DIAGNOSTICS)
+                                               qos.DIAGNOSTICS, event_callbacks=quiet)
         self.create_subscription(Float64MultiArray, 'excitation', self._on_excitation,
                                  qos.COMMANDS)
         self.create_subscription(WrenchStamped, 'external_force', self._on_force,
