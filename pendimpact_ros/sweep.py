@@ -23,10 +23,11 @@ A sweep file (DESIGN.md section 4) names a parameter file, overrides, and what v
 ``results.csv`` (:class:`ResultsTable`), so that a second call with the same output
 folder resumes. The module imports no ROS and no plotting library.
 
-Per-run outputs are hooks into modules written apart from the sweep: ``record`` calls
-``pendimpact_ros.recorder.record_run(path, params, result)`` and ``rerun`` calls
-``pendimpact_ros.visualiser.save_run(path, params, result)`` after each run, with the
-:class:`~pendimpact_ros.simulator.RunResult` of a run sampled at ``sim.publish_rate``.
+Per-run outputs go through the writers of ``simulate --record/--rerun``, written apart
+from the sweep: ``record`` gives each run's output (sampled at ``sim.publish_rate``) to a
+``pendimpact_ros.recorder.Recorder``, ``rerun`` to a ``pendimpact_ros.visualiser
+.Visualiser`` saving an .rrd file. :data:`OUTPUT_WRITERS` names them; a sweep file that
+asks for one that this installation lacks is refused with "not available yet".
 """
 
 from __future__ import annotations
@@ -83,10 +84,10 @@ MANIFEST_FILE = 'sweep.json'
 STATUS = 'status'
 OK = 'ok'
 
-#: Per-run output kinds: sweep-file key -> (module, hook function, file suffix).
-OUTPUT_HOOKS = {
-    'record': ('pendimpact_ros.recorder', 'record_run', '.mcap'),
-    'rerun': ('pendimpact_ros.visualiser', 'save_run', '.rrd'),
+#: Per-run output kinds: sweep-file key -> (module, writer class, file suffix).
+OUTPUT_WRITERS = {
+    'record': ('pendimpact_ros.recorder', 'Recorder', '.mcap'),
+    'rerun': ('pendimpact_ros.visualiser', 'Visualiser', '.rrd'),
 }
 
 #: Version of the output folder's layout, part of the fingerprint.
@@ -283,7 +284,7 @@ def parse_sweep(document: Any, *, path: Path) -> Sweep:
     sets = _sets(document.get('sets'), where, set(axes))
     columns = tuple(axes) + tuple(dict.fromkeys(k for s in sets for k in s))
     outputs = {key: _output_pattern(document[key], f'{where}{key}: ', key)
-               for key in OUTPUT_HOOKS if document.get(key) not in (None, False)}
+               for key in OUTPUT_WRITERS if document.get(key) not in (None, False)}
 
     runs: list[Run] = []
     seen: dict[tuple[Any, ...], int] = {}
@@ -448,7 +449,7 @@ def _sets(sets: Any, where: str, varied: set[str]) -> list[dict[str, Any]]:
 
 def _output_pattern(value: Any, where: str, key: str) -> str:
     """Validate a per-run output pattern; check that its writer is installed."""
-    module, hook, suffix = OUTPUT_HOOKS[key]
+    suffix = OUTPUT_WRITERS[key][2]
     if value is True:
         value = f'runs/{{index:04d}}{suffix}'
     if not isinstance(value, str) or not value:
@@ -465,32 +466,61 @@ def _output_pattern(value: Any, where: str, key: str) -> str:
     if not value.endswith(suffix):
         raise ConfigError(f'{where}{value!r}: the file name must end in {suffix}')
     try:
-        output_hook(key)
+        output_writer(key)
     except ConfigError as exc:
         raise ConfigError(f'{where}{exc}') from None
     return value
 
 
-def output_hook(key: str) -> Callable[..., None]:
+def output_writer(key: str) -> Any:
     """
-    Return the function that writes the per-run output ``key`` ('record' or 'rerun').
+    Return the class that writes the per-run output ``key`` ('record' or 'rerun').
 
     Raises
     ------
     ConfigError
-        If the module that writes it is not installed (yet) or has no sweep hook.
+        If the module that writes it is not installed (yet), cannot be imported (its
+        extra is missing), or lacks the class.
 
     """
-    module_name, hook_name, suffix = OUTPUT_HOOKS[key]
+    module_name, class_name, suffix = OUTPUT_WRITERS[key]
     if importlib.util.find_spec(module_name) is None:
         raise ConfigError(f'per-run {suffix} files are not available yet: this '
                           f'installation has no {module_name}')
-    module = importlib.import_module(module_name)
-    hook = getattr(module, hook_name, None)
-    if not callable(hook):
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise ConfigError(f'per-run {suffix} files need {module_name}, which cannot be '
+                          f'imported here ({exc}); install the extra it needs') from None
+    writer = getattr(module, class_name, None)
+    if writer is None:
         raise ConfigError(f'per-run {suffix} files are not available yet: '
-                          f'{module_name} has no {hook_name}(path, params, result)')
-    return hook  # type: ignore[no-any-return]
+                          f'{module_name} has no {class_name}')
+    return writer
+
+
+def write_output(key: str, path: Path, params: Params, result: Any) -> None:
+    """
+    Write one run's output (a :class:`~pendimpact_ros.simulator.RunResult`) to ``path``.
+
+    The file is the sweep's own, inside its output folder: one left by an interrupted
+    run is replaced.
+    """
+    writer_class = output_writer(key)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if key == 'record':
+        writer = writer_class(path, params, overwrite=True,
+                              sample_rate=float(params['sim.publish_rate']))
+        try:
+            writer.record_output(result.output)
+        finally:
+            writer.close()
+    else:
+        writer = writer_class(params, mode='save', path=str(path), overwrite=True)
+        try:
+            writer.log_output(result.output)
+        finally:
+            writer.close()
 
 
 def _number(value: Any, where: str, allowed: str, *, positive: bool = False) -> float:
@@ -638,8 +668,7 @@ def run_task(task: Task) -> Outcome:
         result = Simulator(params, sample_rate=rate).run(
             task.duration, steady_periods=task.steady_periods)
         for key, file_name in task.outputs.items():
-            Path(file_name).parent.mkdir(parents=True, exist_ok=True)
-            output_hook(key)(Path(file_name), params, result)
+            write_output(key, Path(file_name), params, result)
         metrics = tuple(float(getattr(result.metrics, name)) for name in METRIC_NAMES)
         return Outcome(task.table, task.index, metrics, OK, time.perf_counter() - start)
     except PendimpactError as exc:

@@ -214,35 +214,64 @@ def test_missing_sweep_file(tmp_path: Path) -> None:
 
 
 def test_outputs_need_their_writer(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setitem(sw.OUTPUT_HOOKS, 'record',
-                        ('pendimpact_ros.no_such_recorder', 'record_run', '.mcap'))
+    monkeypatch.setitem(sw.OUTPUT_WRITERS, 'record',
+                        ('pendimpact_ros.no_such_recorder', 'Recorder', '.mcap'))
     path = small(tmp_path, 'record: true\n')
     with pytest.raises(ConfigError) as caught:
         sw.load_sweep(path)
     assert str(caught.value).startswith(f'{path}: record: ')
     assert 'not available yet' in str(caught.value)
     assert 'pendimpact_ros.no_such_recorder' in str(caught.value)
+    monkeypatch.setitem(sw.OUTPUT_WRITERS, 'rerun', ('json', 'Visualiser', '.rrd'))
+    with pytest.raises(ConfigError, match='rerun: per-run .rrd files are not available yet: '
+                                          'json has no Visualiser'):
+        sw.load_sweep(small(tmp_path, 'rerun: true\n'))
 
 
-def test_outputs_call_the_hook_per_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    written: list[tuple[Path, float, int]] = []
+class FakeRecorder:
+    """Stands for pendimpact_ros.recorder.Recorder, writing down what it is given."""
 
-    def record_run(path: Path, params: Params, result: Any) -> None:
-        written.append((path, params['excitation.frequency'], len(result.output.samples)))
+    made: list[tuple[Path, float, float, int]] = []
 
+    def __init__(self, path: Path, params: Params, *, overwrite: bool,
+                 sample_rate: float) -> None:
+        self.entry = [path, params['excitation.frequency'], sample_rate, 0]
+        assert overwrite
+
+    def record_output(self, output: Any) -> None:
+        self.entry[3] += len(output.samples)
+
+    def close(self) -> None:
+        FakeRecorder.made.append(tuple(self.entry))  # type: ignore[arg-type]
+
+
+def test_outputs_go_to_the_writer_per_run(tmp_path: Path,
+                                          monkeypatch: pytest.MonkeyPatch) -> None:
     module = types.ModuleType('fake_recorder')
-    module.record_run = record_run  # type: ignore[attr-defined]
+    module.Recorder = FakeRecorder  # type: ignore[attr-defined]
     monkeypatch.setitem(sys.modules, 'fake_recorder', module)
     monkeypatch.setattr(sw.importlib.util, 'find_spec', lambda name: object())
-    monkeypatch.setitem(sw.OUTPUT_HOOKS, 'record', ('fake_recorder', 'record_run', '.mcap'))
+    monkeypatch.setitem(sw.OUTPUT_WRITERS, 'record', ('fake_recorder', 'Recorder', '.mcap'))
+    FakeRecorder.made.clear()
     sweep = sw.load_sweep(small(tmp_path, 'record: runs/r{index:02d}.mcap\n'))
     summary = sw.execute(sweep, tmp_path / 'out', sw.SerialBackend(), bare=False)
     assert summary.failed == 0
-    assert [w[0] for w in written] == [tmp_path / 'out' / 'runs' / f'r{i:02d}.mcap'
-                                       for i in range(6)]
-    assert written[2][1] == 1.5
+    made = FakeRecorder.made
+    assert [m[0] for m in made] == [tmp_path / 'out' / 'runs' / f'r{i:02d}.mcap'
+                                    for i in range(6)]
+    assert (tmp_path / 'out' / 'runs').is_dir()
+    assert made[2][1] == 1.5
     # Sampled at sim.publish_rate (100 Hz) for 20 s.
-    assert all(w[2] == 2001 for w in written)
+    assert all(m[2] == 100.0 and m[3] == 2001 for m in made)
+
+
+def test_record_writes_an_mcap_per_run(tmp_path: Path) -> None:
+    sweep = sw.load_sweep(small(tmp_path, 'record: true\n', duration=5.0))
+    summary = sw.execute(sweep, tmp_path / 'out', sw.SerialBackend(), bare=False)
+    assert summary.failed == 0, sw.read_results(tmp_path / 'out' / 'results.csv').rows
+    for index in range(6):
+        data = (tmp_path / 'out' / 'runs' / f'{index:04d}.mcap').read_bytes()
+        assert data[:8] == b'\x89MCAP0\r\n' and data[-8:] == b'\x89MCAP0\r\n'
 
 
 # -- values, tables and resume ------------------------------------------------------
