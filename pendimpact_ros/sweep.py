@@ -582,15 +582,20 @@ def parse_value(name: str, text: str) -> Any:
 # -- bare-structure reference runs ------------------------------------------------------
 
 
+#: Parameters that do not change the structure without absorber: the absorber's, and the
+#: formulation (the two differ only in the absorber's mass on x).
+BARE_IRRELEVANT = ('absorber.', 'model.formulation')
+
+
 def bare_columns(sweep: Sweep) -> tuple[str, ...]:
     """Return the varied parameters that change the structure without absorber."""
-    return tuple(c for c in sweep.columns if not c.startswith('absorber.'))
+    return tuple(c for c in sweep.columns if not c.startswith(BARE_IRRELEVANT))
 
 
 def bare_params(params: Params) -> Params:
     """Return ``params`` for the structure alone: no absorber, absorber coordinates 0."""
     x0, xd0, _, _ = params['initial.state']
-    return params.with_overrides({'absorber.type': 'none',
+    return params.with_overrides({'absorber.type': 'none', 'model.formulation': 'exact',
                                   'initial.state': [x0, xd0, 0.0, 0.0]})
 
 

@@ -176,7 +176,8 @@ class _Plotter:
             ax.text(0.99, 0.01, f'{failed} failed runs not shown', transform=ax.transAxes,
                     ha='right', va='bottom', fontsize=8, color='firebrick')
         if len(self.curves) > 1 or bare_lines:
-            ax.legend(fontsize=7, loc='best', ncols=2 if len(self.curves) > 6 else 1)
+            ax.legend(fontsize=7, loc='best', framealpha=0.85,
+                      ncols=2 if len(self.curves) > 6 else 1)
         # No creation time or version in the file: the same data give the same bytes.
         figure.savefig(self.out / f'{metric}.png', metadata={'Software': None})
 

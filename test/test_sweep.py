@@ -427,6 +427,13 @@ def test_bare_runs_share_absorber_variations(tmp_path: Path) -> None:
     assert rows[1]['a_max'] == direct.a_max
 
 
+def test_the_formulation_does_not_make_another_bare_run(tmp_path: Path) -> None:
+    sweep = sw.load_sweep(small(tmp_path, 'sets: [{model.formulation: exact}, '
+                                          '{model.formulation: paper}]\n'))
+    assert len(sweep) == 12
+    assert [run.values for run in sw.bare_runs(sweep)] == [(1.2,), (1.5,), (1.8,)]
+
+
 def test_chunks_are_few_and_not_too_big() -> None:
     assert sw.chunk_size(1005, 2) == 32
     assert sw.chunk_size(100, 2) == 4
