@@ -82,10 +82,11 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from pendimpact_ros import qos
 from pendimpact_ros import ros_messages as rm
-from pendimpact_ros.cli import EXIT_OK, EXIT_USAGE
-from pendimpact_ros.errors import ConfigError, IntegrationError
+from pendimpact_ros.cli import EXIT_FAILED, EXIT_OK, EXIT_USAGE
+from pendimpact_ros.errors import ConfigError, IntegrationError, RecorderError
 from pendimpact_ros.params import NODE_NAME, Params, ParamSpec, SPEC_BY_NAME, SPECS
 from pendimpact_ros.simulator import Output, Simulator, Status
+from pendimpact_ros.sinks import open_sinks
 from pendimpact_ros.urdf import robot_description
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 import rclpy
@@ -171,6 +172,9 @@ class Sink(Protocol):
 
     def close(self) -> None:
         """Finish; the node calls it once, when it shuts down."""
+
+    # A sink may also have on_published(topic, message, sim_time): it then receives what
+    # the node publishes besides the core output (/diagnostics), e.g. to record it.
 
 
 def parameter_descriptor(spec: ParamSpec) -> ParameterDescriptor:
@@ -755,6 +759,7 @@ class SimNode(Node):
         array = DiagnosticArray(status=[status])
         rm.set_stamp(array.header.stamp, self._sim.t)
         self._pub_diag.publish(array)
+        self._share('/diagnostics', array)
 
     # -- sinks and lifetime -------------------------------------------------------
 
@@ -805,6 +810,15 @@ class SimNode(Node):
         self.get_logger().error(f'{type(sink).__name__} failed and was removed: {exc}')
         self._sinks.remove(sink)
 
+    def _share(self, topic: str, message: Any) -> None:
+        for sink in list(self._sinks):
+            take = getattr(sink, 'on_published', None)
+            if take is not None:
+                try:
+                    take(topic, message, self._sim.t)
+                except Exception as exc:  # noqa: B902 - a broken sink must not stop the rig
+                    self._drop_sink(sink, exc)
+
     def close(self) -> None:
         """Close every sink; safe to call more than once."""
         if self._closed:
@@ -824,12 +838,10 @@ class SimNode(Node):
             f'absorber {p.absorber_type}, {self._rate:g} Hz, real-time factor '
             f'{rtf:g}{" (as fast as possible)" if rtf == 0.0 else ""}'
             f'{", paused" if self._paused else ""}')
-        ignored = [name for name in ('record.path', 'rerun.path', 'rerun.url')
-                   if p[name]] + (['rerun.mode'] if p['rerun.mode'] != 'off' else [])
-        if ignored:
-            self.get_logger().warning(
-                f'{", ".join(ignored)}: recording and the live view are not part of this '
-                'version of the node; ignored')
+        if p['record.path']:
+            self.get_logger().info(f'recording to {p["record.path"]}')
+        if p['rerun.mode'] != 'off':
+            self.get_logger().info(f'Rerun view: {p["rerun.mode"]}')
 
 
 def main(args: Sequence[str] | None = None) -> int:
@@ -839,12 +851,19 @@ def main(args: Sequence[str] | None = None) -> int:
     code = EXIT_OK
     try:
         node = SimNode()
+        # record.path and rerun.*: before spinning, so that they receive it all from t = 0.
+        for sink in open_sinks(node.params, namespace=node.get_namespace(),
+                               description=node.description):
+            node.add_sink(sink)
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ConfigError as exc:
         print(f'sim: error: {" ".join(str(exc).split())}', file=sys.stderr)
         code = EXIT_USAGE
+    except RecorderError as exc:
+        print(f'sim: error: {" ".join(str(exc).split())}', file=sys.stderr)
+        code = EXIT_FAILED
     finally:
         if node is not None:
             node.close()

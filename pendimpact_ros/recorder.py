@@ -704,6 +704,7 @@ class Recorder:
                  robot_description: str | None = None, start_time: float = 0.0,
                  background: bool = False) -> None:
         self.path = Path(path)
+        self._params = params
         self._closed = False
         self._pending: list[tuple[Any, ...]] = []
         self._last_handover = time.monotonic()
@@ -770,6 +771,26 @@ class Recorder:
             return
         self._pending.append(('parameters', params.to_flat(), to_nanoseconds(t)))
         self._hand_over_if_due()
+
+    # -- the node's sink interface (pendimpact_ros.node.Sink) --------------------------
+
+    def on_output(self, output: Output, params: Params, episode: int) -> None:
+        """Record one core output; a new parameter set in force is noted first."""
+        if params is not self._params:
+            if params != self._params and len(output.samples):
+                self.record_parameters(params, float(output.samples.t[0]))
+            self._params = params
+        self.record_output(output)
+
+    def on_command(self, topic: str, message: Any, sim_time: float) -> None:
+        """Record a command the node received (services are not topics: left out)."""
+        if topic in TOPICS:
+            self.record_message(topic, message, sim_time)
+
+    def on_published(self, topic: str, message: Any, sim_time: float) -> None:
+        """Record a message the node published besides the core output (/diagnostics)."""
+        if topic in TOPICS:
+            self.record_message(topic, message, sim_time)
 
     def flush(self) -> None:
         """Write out (or hand to the writer process) everything recorded so far."""
