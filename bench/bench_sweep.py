@@ -142,8 +142,9 @@ def main() -> int:
     if args.json:
         print(json.dumps(report))
         return 0
-    print(f'sweep {report["sweep_file"]} (1005 runs of 300 s + 201 bare), '
-          f'{args.repeats} repeats, plots {"on" if report["plots"] else "off"}')
+    what = ('1005 runs of 300 s + 201 bare-structure runs, 7 plots' if report['plots']
+            else '1005 runs of 300 s, --no-plots')
+    print(f'sweep {report["sweep_file"]} ({what}), {args.repeats} repeats')
     print(f'  whole command, 1 job:   best {report["wall_1_job_best"]:.2f} s, '
           f'median {report["wall_1_job_median"]:.2f} s')
     print(f'  whole command, 2 jobs:  best {report["wall_2_jobs_best"]:.2f} s, '

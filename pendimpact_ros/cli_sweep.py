@@ -199,7 +199,8 @@ def describe(sweep: sw.Sweep) -> str:
         lines.append(f'  {name}: {len(values)} values: {shown}')
     bare = sw.bare_runs(sweep)
     if bare:
-        lines.append(f'  and {len(bare)} bare-structure runs for the plots')
+        lines.append(f'  and {len(bare)} bare-structure run{"s" if len(bare) > 1 else ""} '
+                     'for the plots')
     for key, pattern in sweep.outputs.items():
         lines.append(f'  {key}: {pattern} per run')
     return '\n'.join(lines)
