@@ -268,7 +268,8 @@ def test_outputs_go_to_the_writer_per_run(tmp_path: Path,
 def test_record_writes_an_mcap_per_run(tmp_path: Path) -> None:
     sweep = sw.load_sweep(small(tmp_path, 'record: true\n', duration=5.0))
     summary = sw.execute(sweep, tmp_path / 'out', sw.SerialBackend(), bare=False)
-    assert summary.failed == 0, sw.read_results(tmp_path / 'out' / 'results.csv').rows
+    assert summary.failed == 0, [row['status'] for row in sw.read_results(
+        tmp_path / 'out' / 'results.csv').rows]
     for index in range(6):
         data = (tmp_path / 'out' / 'runs' / f'{index:04d}.mcap').read_bytes()
         assert data[:8] == b'\x89MCAP0\r\n' and data[-8:] == b'\x89MCAP0\r\n'

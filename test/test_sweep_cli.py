@@ -146,10 +146,10 @@ def test_a_failing_set_is_a_status_row(tmp_path: Path) -> None:
 
 
 def test_an_interrupted_sweep_resumes_without_redoing_rows(tmp_path: Path) -> None:
-    # 120 runs of 3000 s take a few seconds: time enough to interrupt.
+    # 120 runs of 5000 s take a few seconds: time enough to interrupt.
     text = f"""\
         base: {SINGLE}
-        duration: 3000
+        duration: 5000
         steady_periods: 5
         vary:
           absorber.restitution: {{start: 0.3, stop: 0.9, num: 12}}
