@@ -62,6 +62,10 @@ def build_parser(prog: str) -> cli.ArgumentParser:
                         help='--live: wall seconds to wait for the node, and per run '
                              "beyond its duration at the node's real-time factor "
                              '(default: %(default)s)')
+    parser.add_argument('--live-real-time-factor', type=float, default=None, metavar='R',
+                        help='--live: run the node at sim.real_time_factor R during the '
+                             'sweep and put its own back after; a node at 0 (as fast as '
+                             'possible) publishes faster than the sweep reads (try 50)')
     parser.add_argument('--no-plots', action='store_true',
                         help='write the table only (no PNGs, no bare-structure runs)')
     parser.add_argument('--check', action='store_true',
@@ -81,6 +85,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.jobs is not None and (args.executor == 'dask' or args.live):
         parser.error('--jobs is for local offline runs (a Dask cluster has its own '
                      'workers; --live drives one node)')
+    if args.live_real_time_factor is not None and not args.live:
+        parser.error('--live-real-time-factor goes with --live')
     if args.live and args.executor == 'dask':
         parser.error('--live and --executor dask exclude each other')
     if args.jobs is not None and args.jobs < 1:
@@ -109,7 +115,8 @@ def _sweep(prog: str, args: argparse.Namespace) -> int:
                               'are for offline sweeps; with --live, record on the node '
                               '(record.path) instead')
         sweep_live.check_sweep(sweep)
-        backend = sweep_live.LiveBackend(args.node, sweep=sweep, timeout=args.live_timeout)
+        backend = sweep_live.LiveBackend(args.node, sweep=sweep, timeout=args.live_timeout,
+                                         real_time_factor=args.live_real_time_factor)
         # Connect and check the node now: a refusal must come before anything is written.
         try:
             backend.start()

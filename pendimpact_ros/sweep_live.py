@@ -9,14 +9,17 @@ metrics come from those samples and impacts through
 :class:`~pendimpact_ros.metrics.SeriesExtrema` and
 :func:`~pendimpact_ros.metrics.compute_metrics`, the code of the offline runs, and go
 into the same ``results.csv``. Nodes downstream (and a recorder on the node) see the
-whole sequence. The node is left running with the last set.
+whole sequence. The node is left running with the last set (and its own
+``sim.real_time_factor``, if ``--live-real-time-factor`` changed it for the sweep).
 
 Only the parameters a running node takes can vary: ``absorber.type`` and ``model.*``
 are read-only there, and must equal the node's (start the node with the sweep's base
 file). The metrics are those of the samples, at ``sim.publish_rate``: a_max and a_ss
 are extrema of samples, the damping loss is integrated from the sampled velocity.
 A node that publishes faster than this process can read (a high
-``sim.real_time_factor``) loses samples; such a run's status says so.
+``sim.real_time_factor``, or 0: as fast as possible) loses samples, since its writers keep
+only the last few; such a run's status says so, and ``--live-real-time-factor`` runs the
+node at a pace the sweep can follow for the duration of the sweep.
 """
 
 from __future__ import annotations
@@ -117,6 +120,10 @@ class LiveBackend:
     timeout
         Wall seconds to wait for the node and its services, and per run beyond
         ``duration / sim.real_time_factor`` [s].
+    real_time_factor
+        If given, the node's ``sim.real_time_factor`` during the sweep; its own is put
+        back at the end. A node running as fast as it can (0) publishes faster than a
+        Python reader takes the samples, and runs lose samples.
     domain_id
         ROS domain to join (default: ``ROS_DOMAIN_ID``).
 
@@ -125,7 +132,13 @@ class LiveBackend:
     slots = 1
 
     def __init__(self, node: str, *, sweep: sw.Sweep, timeout: float = 60.0,
+                 real_time_factor: float | None = None,
                  domain_id: int | None = None) -> None:
+        if real_time_factor is not None:
+            try:
+                SPEC_BY_NAME['sim.real_time_factor'].check(real_time_factor)
+            except ConfigError as exc:
+                raise ConfigError(f'--live-real-time-factor: {exc}') from None
         name = '/' + node.strip('/')
         if name == '/' or '//' in name:
             raise ConfigError(f'--node {node!r}: expected a node name such as '
@@ -142,6 +155,8 @@ class LiveBackend:
         self._samples: list[tuple[float, float, float]] = []
         self._impacts: list[tuple[float, float, float]] = []
         self._real_time_factor = 0.0
+        self._wanted_factor = real_time_factor
+        self._own_factor: float | None = None
         self._rate = 0.0
 
     # -- connection ---------------------------------------------------------------
@@ -180,6 +195,10 @@ class LiveBackend:
         values = self._get(('sim.real_time_factor', 'sim.publish_rate', *FIXED), deadline)
         self._real_time_factor = float(values['sim.real_time_factor'])
         self._rate = float(values['sim.publish_rate'])
+        if self._wanted_factor is not None:
+            self._set_factor(self._wanted_factor, deadline)
+            self._own_factor = self._real_time_factor
+            self._real_time_factor = self._wanted_factor
         for run in self.sweep.runs:
             for name in FIXED:
                 if values[name] != run.params[name]:
@@ -203,6 +222,14 @@ class LiveBackend:
             raise PendimpactError(f'--live: {self.target} did not answer a {key} request '
                                   'in time')
         return future.result()
+
+    def _set_factor(self, factor: float, deadline: float) -> None:
+        request = SetParametersAtomically.Request(parameters=[
+            _parameter_message('sim.real_time_factor', factor)])
+        result = self._call('set', request, deadline).result
+        if not result.successful:
+            raise ConfigError(f'--live-real-time-factor: {self.target} refused '
+                              f'sim.real_time_factor = {factor:g}: {result.reason}')
 
     def _get(self, names: Sequence[str], deadline: float) -> dict[str, Any]:
         response = self._call('get', GetParameters.Request(names=list(names)), deadline)
@@ -327,8 +354,10 @@ class LiveBackend:
         try:
             if self._clients.get('pause') is not None and self._context is not None and (
                     self._context.ok()):
-                self._call('pause', SetBool.Request(data=False),
-                           time.monotonic() + min(self.timeout, 5.0))
+                deadline = time.monotonic() + min(self.timeout, 5.0)
+                if self._own_factor is not None:
+                    self._set_factor(self._own_factor, deadline)
+                self._call('pause', SetBool.Request(data=False), deadline)
         except PendimpactError:
             pass
         finally:

@@ -41,13 +41,13 @@ def environment() -> dict[str, str]:
 
 @pytest.fixture(scope='module')
 def sim(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
-    """Start the installed ``sim`` on paper_single.yaml, 50 times faster than real time."""
+    """Start the installed ``sim`` on paper_single.yaml, as fast as it goes."""
     log = tmp_path_factory.mktemp('sim') / 'sim.log'
     config = installed('share', 'pendimpact_ros', 'config', 'paper_single.yaml')
     with open(log, 'wb') as out:
         process = subprocess.Popen(
             [str(installed('lib', 'pendimpact_ros', 'sim')), '--ros-args', '--params-file',
-             str(config), '-r', f'__ns:={NAMESPACE}', '-p', 'sim.real_time_factor:=50.0'],
+             str(config), '-r', f'__ns:={NAMESPACE}', '-p', 'sim.real_time_factor:=0.0'],
             stdout=out, stderr=subprocess.STDOUT, env=environment())
     try:
         yield log
@@ -112,7 +112,10 @@ SWEEP = f"""\
 def test_live_sweep_matches_the_offline_one(sim: Path, tmp_path: Path) -> None:
     path = tmp_path / 'sweep.yaml'
     path.write_text(textwrap.dedent(SWEEP))
-    live = sweep(path, '--out', tmp_path / 'live', '--live', '--node', NODE)
+    # As fast as possible the node publishes faster than the sweep reads: 50 times real
+    # time for the sweep.
+    live = sweep(path, '--out', tmp_path / 'live', '--live', '--node', NODE,
+                 '--live-real-time-factor', '50')
     assert live.returncode == 0, live.stderr + sim.read_text()
     assert f'live on {NODE}' in live.stderr
     offline = sweep(path, '--out', tmp_path / 'offline', '--no-plots')
@@ -141,9 +144,10 @@ def test_live_sweep_matches_the_offline_one(sim: Path, tmp_path: Path) -> None:
             assert metrics[name] == pytest.approx(exact[name], rel=2e-2, abs=1e-6), name
     for metric in METRIC_NAMES:
         assert (tmp_path / 'live' / f'{metric}.png').is_file()
-    # The node keeps the last set.
+    # The node keeps the last set, and gets its own real-time factor back.
     assert node_parameter('excitation.frequency') == 1.55
     assert node_parameter('absorber.mass_ratio') == 0.06
+    assert node_parameter('sim.real_time_factor') == 0.0
 
 
 def test_live_refuses_what_the_node_cannot_change(sim: Path, tmp_path: Path) -> None:
