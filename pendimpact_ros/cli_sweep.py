@@ -149,7 +149,7 @@ def _sweep(prog: str, args: argparse.Namespace) -> int:
     total = summary.ran + summary.bare_ran
     rate = total / summary.wall_time if summary.wall_time > 0 else 0.0
     bare = f' (+{summary.bare_ran} bare)' if summary.bare_ran else ''
-    line = (f'{prog}: {summary.ran} runs{bare} in {summary.wall_time:.2f} s ({rate:.0f} '
+    line = (f'{prog}: {summary.ran} runs{bare} in {summary.wall_time:.2f} s ({rate:.3g} '
             f'runs/s, {what}, started in {summary.startup_time:.2f} s){before}{failed}; '
             f'table {results}')
     if not args.no_plots:
