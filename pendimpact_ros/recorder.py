@@ -36,16 +36,12 @@ import json
 import math
 import os
 from pathlib import Path
-import pickle
-import select
-import signal
 import struct
-import subprocess
-import sys
 import time
 from types import SimpleNamespace
-from typing import Any, BinaryIO, Callable, IO, Mapping, Sequence
+from typing import Any, BinaryIO, Callable, Mapping, Sequence
 from xml.etree import ElementTree
+import zlib
 
 import numpy as np
 import numpy.typing as npt
@@ -57,6 +53,7 @@ from pendimpact_ros import msgdefs
 from pendimpact_ros.errors import RecorderError
 from pendimpact_ros.params import Params
 from pendimpact_ros.simulator import ImpactEvent, ImpactEvents, Output
+from pendimpact_ros.worker import HANDOVER_INTERVAL, WorkerClient
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -65,12 +62,15 @@ FloatArray = npt.NDArray[np.float64]
 CHUNK_SIZE = 256 * 1024
 #: Longest wall time [s] that recorded data stays in memory before it is written.
 FLUSH_INTERVAL = 1.0
-#: How often [s of wall time] a background recorder hands its data to the writer.
-HANDOVER_INTERVAL = 0.05
 #: Name of the metadata record with the run's parameters.
 METADATA_NAME = 'pendimpact'
 
 _NS_PER_S = 1_000_000_000
+_MAGIC = b'\x89MCAP0\r\n'
+# A message record up to its payload: opcode, record length, channel id, sequence, log
+# and publish time, packed.
+_MESSAGE_HEAD = np.dtype([('opcode', 'u1'), ('length', '<u8'), ('channel', '<u2'),
+                          ('sequence', '<u4'), ('log_time', '<u8'), ('publish_time', '<u8')])
 # RMW_DURATION_INFINITE, as rosbag2 writes it in offered_qos_profiles.
 _INFINITE = '\n    sec: 9223372036\n    nsec: 854775807'
 
@@ -142,9 +142,16 @@ def to_nanoseconds(t: float) -> int:
 
 class McapLog:
     """
-    One MCAP file in rosbag2's layout, written message by message.
+    One MCAP file in rosbag2's layout, written in batches.
 
-    Channels are registered when a topic first appears. Not thread-safe.
+    The records are those of the MCAP format (magic, header, schemas and channels,
+    zstd chunks each followed by its message indexes, metadata, data end, a summary with
+    the schemas, channels, statistics, chunk and metadata indexes and their offsets,
+    footer, magic). mcap's own records serialise all but the two there are many of:
+    message records and message index entries are built for whole batches with numpy,
+    because mcap's writer, at about 3 us a message in Python, would make the writer the
+    bottleneck of a free-running node. Channels are registered when a topic first
+    appears. Not thread-safe.
 
     Parameters
     ----------
@@ -169,68 +176,175 @@ class McapLog:
     def __init__(self, path: str | os.PathLike[str], *, overwrite: bool = False,
                  namespace: str = '', chunk_size: int = CHUNK_SIZE,
                  flush_interval: float = FLUSH_INTERVAL) -> None:
-        from mcap.writer import CompressionType, Writer  # the `record` extra
+        import zstandard  # mcap's own dependency, so the `record` extra's
 
         self.path = Path(path)
         self._namespace = namespace
+        self._chunk_size = chunk_size
         self._flush_interval = flush_interval
         self._closed = False
         # 'x' refuses an existing file atomically: no window between a check and the open.
-        mode = 'wb' if overwrite else 'xb'
         try:
-            self._file: BinaryIO = open(self.path, mode)
+            self._file: BinaryIO = open(self.path, 'wb' if overwrite else 'xb')
         except FileExistsError:
             raise RecorderError(f'{self.path} exists: refusing to overwrite it (allow it with '
                                 '--overwrite or record.overwrite)') from None
         except OSError as exc:
             raise RecorderError(f'cannot create {self.path}: {exc.strerror}') from None
         from mcap import __version__ as mcap_version
+        from mcap import records
 
-        self._writer = Writer(self._file, chunk_size=chunk_size,
-                              compression=CompressionType.ZSTD)
-        self._writer.start(profile='ros2',
-                           library=f'pendimpact_ros {__version__}; mcap {mcap_version}')
-        self._schemas: dict[str, int] = {}
-        self._channels: dict[str, int] = {}
+        self._records = records
+        self._compress = zstandard.ZstdCompressor().compress
+        self._offset = 0
+        self._schemas: dict[str, Any] = {}
+        self._channels: dict[str, Any] = {}
+        self._chunk_indexes: list[Any] = []
+        self._metadata_indexes: list[Any] = []
+        self._counts: dict[int, int] = {}
+        self._start_time: int | None = None
+        self._end_time = 0
+        self._metadata_count = 0
+        self._new_chunk()
+        self._emit(_MAGIC)
+        self._emit(self._serialise(records.Header(
+            profile='ros2', library=f'pendimpact_ros {__version__}; mcap {mcap_version}')))
         self._last_flush = time.monotonic()
         self.messages = 0
 
+    def _serialise(self, record: Any) -> bytes:
+        from mcap.data_stream import RecordBuilder
+
+        builder = RecordBuilder()
+        record.write(builder)
+        return bytes(builder.end())
+
+    def _emit(self, data: bytes) -> None:
+        self._file.write(data)
+        self._offset += len(data)
+
+    def _new_chunk(self) -> None:
+        self._parts: list[bytes] = []
+        self._chunk_bytes = 0
+        self._chunk_times: list[tuple[int, int]] = []
+        self._chunk_index: dict[int, list[tuple[npt.NDArray[np.uint64],
+                                                npt.NDArray[np.uint64]]]] = {}
+
     def channel(self, name: str) -> int:
         """Return the channel id of topic ``name`` (a key of :data:`TOPICS`), registering it."""
-        cid = self._channels.get(name)
-        if cid is not None:
-            return cid
+        known = self._channels.get(name)
+        if known is not None:
+            return int(known.id)
         topic = TOPICS[name]
         definition = msgdefs.definition(topic.typename)
-        sid = self._schemas.get(topic.typename)
-        if sid is None:
-            sid = self._writer.register_schema(name=definition.name,
-                                               encoding=definition.encoding,
-                                               data=definition.text.encode('utf-8'))
-            self._schemas[topic.typename] = sid
-        cid = self._writer.register_channel(
-            topic=resolve(name, self._namespace), message_encoding='cdr', schema_id=sid,
+        schema = self._schemas.get(topic.typename)
+        if schema is None:
+            schema = self._records.Schema(id=len(self._schemas) + 1, name=definition.name,
+                                          encoding=definition.encoding,
+                                          data=definition.text.encode('utf-8'))
+            self._schemas[topic.typename] = schema
+            self._emit(self._serialise(schema))
+        channel = self._records.Channel(
+            id=len(self._channels) + 1, schema_id=schema.id,
+            topic=resolve(name, self._namespace), message_encoding='cdr',
             metadata={'offered_qos_profiles': topic.qos_yaml(),
                       'topic_type_hash': definition.type_hash})
-        self._channels[name] = cid
-        return cid
+        self._channels[name] = channel
+        self._counts[channel.id] = 0
+        # Outside the chunks: it then precedes every chunk that holds its messages.
+        self._emit(self._serialise(channel))
+        return int(channel.id)
 
     def write(self, name: str, data: bytes, t_ns: int) -> None:
         """Write one CDR payload on topic ``name`` at simulated time ``t_ns`` [ns]."""
-        self._writer.add_message(channel_id=self.channel(name), log_time=t_ns,
-                                 publish_time=t_ns, data=data)
-        self.messages += 1
+        self.write_batch(np.array([t_ns], dtype=np.int64),
+                         np.array([self.channel(name)], dtype=np.int64), [data])
 
-    def write_many(self, messages: Sequence[tuple[int, int, bytes]]) -> None:
-        """Write ``(t_ns, channel id, payload)`` triples in the order given."""
-        add = self._writer.add_message
-        for t_ns, cid, data in messages:
-            add(cid, t_ns, data, t_ns)
-        self.messages += len(messages)
+    def write_batch(self, t_ns: npt.NDArray[np.int64], channels: npt.NDArray[np.int64],
+                    payloads: Sequence[bytes]) -> None:
+        """Write messages: log time [ns], channel id and payload of each, in time order."""
+        n = len(payloads)
+        if n == 0:
+            return
+        sizes = np.fromiter(map(len, payloads), dtype=np.int64, count=n) + _MESSAGE_HEAD.itemsize
+        ends = np.cumsum(sizes)
+        start = 0
+        while start < n:
+            room = self._chunk_size - self._chunk_bytes
+            base = int(ends[start - 1]) if start else 0
+            fit = int(np.searchsorted(ends, base + room, side='right')) - start
+            if fit == 0 and self._chunk_bytes:
+                self._finish_chunk()
+                continue
+            stop = start + max(fit, 1)
+            self._append(t_ns[start:stop], channels[start:stop], payloads[start:stop],
+                         sizes[start:stop])
+            start = stop
+            if self._chunk_bytes >= self._chunk_size:
+                self._finish_chunk()
+        self.messages += n
+
+    def _append(self, t_ns: npt.NDArray[np.int64], channels: npt.NDArray[np.int64],
+                payloads: Sequence[bytes], sizes: npt.NDArray[np.int64]) -> None:
+        n = len(payloads)
+        heads = np.zeros(n, dtype=_MESSAGE_HEAD)
+        heads['opcode'] = 0x05
+        heads['length'] = sizes - 9
+        heads['channel'] = channels
+        heads['log_time'] = t_ns
+        heads['publish_time'] = t_ns
+        raw = heads.tobytes()
+        width = _MESSAGE_HEAD.itemsize
+        parts = self._parts
+        for i, payload in enumerate(payloads):
+            parts += (raw[i * width:(i + 1) * width], payload)
+        offsets = (self._chunk_bytes + np.cumsum(sizes) - sizes).astype(np.uint64)
+        times = t_ns.astype(np.uint64)
+        for cid in np.unique(channels).tolist():
+            mine = channels == cid
+            self._chunk_index.setdefault(cid, []).append((times[mine], offsets[mine]))
+            self._counts[cid] += int(np.count_nonzero(mine))
+        low, high = int(t_ns.min()), int(t_ns.max())
+        self._chunk_times.append((low, high))
+        self._start_time = low if self._start_time is None else min(self._start_time, low)
+        self._end_time = max(self._end_time, high)
+        self._chunk_bytes += int(sizes.sum())
+
+    def _finish_chunk(self) -> None:
+        if not self._chunk_bytes:
+            return
+        records = self._records
+        data = b''.join(self._parts)
+        compressed = self._compress(data)
+        low = min(a for a, _ in self._chunk_times)
+        high = max(b for _, b in self._chunk_times)
+        chunk = self._serialise(records.Chunk(
+            message_start_time=low, message_end_time=high, uncompressed_size=len(data),
+            uncompressed_crc=zlib.crc32(data), compression='zstd', data=compressed))
+        chunk_start = self._offset
+        self._emit(chunk)
+        index_start = self._offset
+        index_offsets: dict[int, int] = {}
+        for cid, pieces in self._chunk_index.items():
+            entries = np.stack([np.concatenate([t for t, _ in pieces]),
+                                np.concatenate([o for _, o in pieces])], axis=1)
+            body = entries.astype('<u8').tobytes()
+            index_offsets[cid] = self._offset
+            self._emit(struct.pack('<BQHI', 0x07, 2 + 4 + len(body), cid, len(body)) + body)
+        self._chunk_indexes.append(records.ChunkIndex(
+            message_start_time=low, message_end_time=high, chunk_start_offset=chunk_start,
+            chunk_length=len(chunk), message_index_offsets=index_offsets,
+            message_index_length=self._offset - index_start, compression='zstd',
+            compressed_size=len(compressed), uncompressed_size=len(data)))
+        self._new_chunk()
 
     def add_metadata(self, name: str, values: Mapping[str, str]) -> None:
         """Write a metadata record (MCAP wants string values)."""
-        self._writer.add_metadata(name, dict(values))
+        record = self._serialise(self._records.Metadata(name=name, metadata=dict(values)))
+        self._metadata_indexes.append(self._records.MetadataIndex(
+            offset=self._offset, length=len(record), name=name))
+        self._emit(record)
+        self._metadata_count += 1
 
     def flush_if_due(self) -> None:
         """Write out buffered data if :attr:`flush_interval` has passed since the last time."""
@@ -240,7 +354,8 @@ class McapLog:
 
     def flush(self, now: float | None = None) -> None:
         """Close the open chunk and hand everything written so far to the OS."""
-        self._writer.flush()
+        self._finish_chunk()
+        self._file.flush()
         self._last_flush = time.monotonic() if now is None else now
 
     def seconds_to_flush(self) -> float:
@@ -258,9 +373,43 @@ class McapLog:
             return
         self._closed = True
         try:
-            self._writer.finish()
+            self._finish()
         finally:
             self._file.close()
+
+    def _finish(self) -> None:
+        records = self._records
+        self._finish_chunk()
+        self._emit(self._serialise(records.DataEnd(data_section_crc=0)))
+        summary_start = self._offset
+        groups: list[tuple[int, list[Any]]] = [
+            (0x03, list(self._schemas.values())),
+            (0x04, list(self._channels.values())),
+            (0x0B, [records.Statistics(
+                message_count=sum(self._counts.values()), schema_count=len(self._schemas),
+                channel_count=len(self._channels), attachment_count=0,
+                metadata_count=self._metadata_count, chunk_count=len(self._chunk_indexes),
+                message_start_time=self._start_time or 0, message_end_time=self._end_time,
+                channel_message_counts=dict(self._counts))]),
+            (0x08, self._chunk_indexes),
+            (0x0D, self._metadata_indexes),
+        ]
+        summary = bytearray()
+        offsets = []
+        for opcode, group in groups:
+            if group:
+                body = b''.join(self._serialise(record) for record in group)
+                offsets.append(records.SummaryOffset(
+                    group_opcode=opcode, group_start=summary_start + len(summary),
+                    group_length=len(body)))
+                summary += body
+        summary_offset_start = summary_start + len(summary)
+        for offset in offsets:
+            summary += self._serialise(offset)
+        # The summary CRC covers the summary and the footer up to its own field.
+        footer = struct.pack('<BQQQ', 0x02, 20, summary_start, summary_offset_start)
+        crc = zlib.crc32(bytes(summary) + footer)
+        self._emit(bytes(summary) + footer + struct.pack('<I', crc) + _MAGIC)
 
 
 # -- messages -------------------------------------------------------------------------
@@ -638,24 +787,38 @@ class _Writer:
         ``extra`` holds ready payloads ``(t_ns, topic, payload)``. Everything is written
         in time order (stable), so chunks never overlap in time.
         """
-        messages: list[tuple[int, int, int, bytes]] = []
+        times: list[npt.NDArray[np.int64]] = []
+        ranks: list[npt.NDArray[np.int64]] = []
+        channels: list[npt.NDArray[np.int64]] = []
+        payloads: list[bytes] = []
+
+        def add(t_ns: Sequence[int] | npt.NDArray[np.int64], rank: int, cid: int,
+                data: Sequence[bytes]) -> None:
+            times.append(np.asarray(t_ns, dtype=np.int64))
+            ranks.append(np.full(len(data), rank, dtype=np.int64))
+            channels.append(np.full(len(data), cid, dtype=np.int64))
+            payloads.extend(data)
+
         if len(samples):
             t_ns = np.rint(samples[:, K.S_T] * _NS_PER_S).astype(np.int64)
             streams = self.factory.state(samples, t_ns)
-            times = t_ns.tolist()
-            for cid, payloads in zip(self._cids, streams):
+            for rank, (cid, stream) in enumerate(zip(self._cids, streams)):
                 if cid > 0:
-                    messages.extend(zip(times, [0] * len(times), [cid] * len(times),
-                                        payloads))
+                    add(t_ns, rank, cid, stream)
         if len(impacts):
-            cid = self.log.channel('impacts')
-            for event in ImpactEvents(impacts):
-                messages.append((to_nanoseconds(event.t), 1, cid, self.factory.impact(event)))
+            events = list(ImpactEvents(impacts))
+            add([to_nanoseconds(e.t) for e in events], 4, self.log.channel('impacts'),
+                [self.factory.impact(e) for e in events])
         for t_ns_extra, name, payload in extra:
-            messages.append((t_ns_extra, 2, self.log.channel(name), payload))
-        # Sort on time only; the sample streams keep their order among equal times.
-        messages.sort(key=lambda m: (m[0], m[1]))
-        self.log.write_many([(t, cid, data) for t, _, cid, data in messages])
+            add([t_ns_extra], 5, self.log.channel(name), [payload])
+        if not payloads:
+            return
+        t_all, rank_all = np.concatenate(times), np.concatenate(ranks)
+        # In time order, so that chunks never overlap in time; at one time the state
+        # messages of a sample come first, in the order joint_states, accel, tf, clock.
+        order = np.lexsort((rank_all, t_all))
+        self.log.write_batch(t_all[order], np.concatenate(channels)[order],
+                             [payloads[i] for i in order.tolist()])
         self.log.flush_if_due()
 
     def parameters(self, params: Params, t_ns: int) -> None:
@@ -711,10 +874,12 @@ class Recorder:
         self._namespace = namespace
         options = {'overwrite': overwrite, 'namespace': namespace, 'sample_rate': sample_rate,
                    'robot_description': robot_description, 'start_time': start_time}
-        self._worker: _WorkerClient | None = None
+        self._worker: WorkerClient | None = None
         self._writer: _Writer | None = None
         if background:
-            self._worker = _WorkerClient(self.path, params, options)
+            self._worker = WorkerClient('pendimpact_ros.recorder:open_writer',
+                                        [str(self.path), params.to_flat(), options],
+                                        name='the recorder process')
         else:
             log = McapLog(self.path, overwrite=overwrite, namespace=namespace)
             try:
@@ -863,128 +1028,34 @@ def _apply(writer: _Writer, items: Sequence[tuple[Any, ...]]) -> None:
 
 # -- the writer process ---------------------------------------------------------------
 
-_FRAME = struct.Struct('<Q')
 
+class _ChildWriter:
+    """The recorder's end in its writer process (pendimpact_ros.worker)."""
 
-def _send_frame(stream: IO[bytes], obj: object) -> None:
-    data = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
-    stream.write(_FRAME.pack(len(data)) + data)
-    stream.flush()
-
-
-def _read_exact(fd: int, n: int) -> bytes | None:
-    parts, left = [], n
-    while left:
-        chunk = os.read(fd, min(left, 1 << 20))
-        if not chunk:
-            return None
-        parts.append(chunk)
-        left -= len(chunk)
-    return b''.join(parts)
-
-
-class _WorkerClient:
-    """The node's end of the writer process: frames of pickled items down a pipe."""
-
-    def __init__(self, path: Path, params: Params, options: Mapping[str, Any]) -> None:
-        package_root = str(Path(__file__).resolve().parent.parent)
-        env = dict(os.environ)
-        # The child must import this same copy of the package.
-        env['PYTHONPATH'] = os.pathsep.join(
-            [package_root] + [p for p in env.get('PYTHONPATH', '').split(os.pathsep) if p])
-        # A session of its own: Ctrl-C in a terminal reaches the node, which then closes
-        # the recorder; the writer must not die first.
-        self._process = subprocess.Popen(
-            [sys.executable, '-c', 'from pendimpact_ros.recorder import worker_main; '
-             'worker_main()'],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env, start_new_session=True)
-        self.pid = self._process.pid
-        assert self._process.stdin is not None and self._process.stdout is not None
-        self._stdin = self._process.stdin
-        self._stdout = self._process.stdout
-        self._failed: str | None = None
+    def __init__(self, path: str, flat: Mapping[str, Any], options: Mapping[str, Any]) -> None:
+        options = dict(options)
+        self.log = McapLog(path, overwrite=options.pop('overwrite'),
+                           namespace=options['namespace'])
         try:
-            _send_frame(self._stdin, (str(path), params.to_flat(), dict(options)))
-        except OSError:
-            pass
-        reply = self._reply()
-        if reply != 'ready':
-            self._process.wait()
-            raise RecorderError(reply)
+            self.writer = _Writer(self.log, Params(flat), **options)
+        except BaseException:
+            self.log.close()
+            raise
 
-    def _reply(self) -> str:
-        header = _read_exact(self._stdout.fileno(), _FRAME.size)
-        if header is None:
-            return f'the recorder process ended (exit code {self._process.poll()})'
-        body = _read_exact(self._stdout.fileno(), _FRAME.unpack(header)[0])
-        return 'the recorder process ended' if body is None else str(pickle.loads(body))
+    def handle(self, items: Sequence[tuple[Any, ...]]) -> None:
+        _apply(self.writer, items)
 
-    def send(self, items: list[tuple[Any, ...]]) -> None:
-        if self._failed is not None:
-            return
-        try:
-            _send_frame(self._stdin, items)
-        except OSError:
-            self._failed = (f'the recorder process ended (exit code '
-                            f'{self._process.poll()}): {self._reply()}')
-            raise RecorderError(self._failed) from None
+    def timeout(self) -> float:
+        # Wake up to flush when the node is quiet (paused), not only when data comes.
+        return self.log.seconds_to_flush()
+
+    def tick(self) -> None:
+        self.log.flush()
 
     def close(self) -> None:
-        try:
-            self._stdin.close()
-        except OSError:
-            pass
-        reply = self._reply()
-        code = self._process.wait()
-        self._stdout.close()
-        if self._failed is None and (reply != 'closed' or code != 0):
-            raise RecorderError(f'the recorder process failed: {reply}')
+        self.log.close()
 
 
-def worker_main() -> None:
-    """Run the writer process: read frames on stdin until it closes, then finish the file."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    stdin = sys.stdin.buffer.fileno()
-    # Replies go on the original stdout; anything else printed goes to stderr, so that a
-    # stray warning cannot break the framing.
-    out = os.fdopen(os.dup(1), 'wb')
-    os.dup2(2, 1)
-    header = _read_exact(stdin, _FRAME.size)
-    if header is None:
-        return
-    body = _read_exact(stdin, _FRAME.unpack(header)[0])
-    if body is None:
-        return
-    path, flat, options = pickle.loads(body)
-    options = dict(options)
-    try:
-        log = McapLog(path, overwrite=options.pop('overwrite'),
-                      namespace=options['namespace'])
-    except RecorderError as exc:
-        _send_frame(out, str(exc))
-        return
-    try:
-        writer = _Writer(log, Params(flat), **options)
-    except Exception as exc:
-        log.close()
-        _send_frame(out, f'{type(exc).__name__}: {exc}')
-        return
-    _send_frame(out, 'ready')
-    try:
-        while True:
-            # Wake up to flush when the node is quiet (paused), not only when data comes.
-            ready, _, _ = select.select([stdin], [], [], log.seconds_to_flush())
-            if not ready:
-                log.flush()
-                continue
-            header = _read_exact(stdin, _FRAME.size)
-            body = None if header is None else _read_exact(stdin, _FRAME.unpack(header)[0])
-            if body is None:
-                break
-            _apply(writer, pickle.loads(body))
-    except Exception as exc:
-        log.close()
-        _send_frame(out, f'{type(exc).__name__}: {exc}')
-        sys.exit(1)
-    log.close()
-    _send_frame(out, 'closed')
+def open_writer(path: str, flat: Mapping[str, Any], options: Mapping[str, Any]) -> _ChildWriter:
+    """Build the writer of a background recorder (called in its process)."""
+    return _ChildWriter(path, flat, options)

@@ -2,11 +2,13 @@
 What a run writes besides its topics: the MCAP log and the live Rerun view.
 
 ``record.path`` (with ``record.overwrite``) opens a :class:`~pendimpact_ros.recorder.Recorder`
-in a writer process of its own, ``rerun.mode`` (with ``rerun.url``, ``rerun.path``) a
-:class:`~pendimpact_ros.visualiser.Visualiser`. Both take the node's sink interface
-(``on_output``, ``on_command``, ``close``; the recorder also ``on_published`` for
-what the node publishes besides the core output). Each is imported only when asked
-for: rerun-sdk is large, and neither is needed to run the node without them.
+and ``rerun.mode`` (with ``rerun.url``, ``rerun.path``) a
+:class:`~pendimpact_ros.visualiser.Visualiser`, each in a process of its own
+(:mod:`pendimpact_ros.worker`), so that neither the encoding and compression of the log
+nor the Rerun SDK's work delays the node's timer. Both take the node's sink interface
+(``on_output``, ``on_command``, ``close``; the recorder also ``on_published`` for what the
+node publishes besides the core output). rerun-sdk is imported only in the view's
+process.
 """
 
 from __future__ import annotations
@@ -14,6 +16,51 @@ from __future__ import annotations
 from typing import Any
 
 from pendimpact_ros.params import Params
+from pendimpact_ros.simulator import Output
+from pendimpact_ros.worker import Handover, WorkerClient
+
+
+class RemoteVisualiser:
+    """
+    The live Rerun view, run in a process of its own: the node's sink.
+
+    Raises
+    ------
+    RecorderError
+        If the view cannot be opened (an .rrd that exists, a bad address); the message
+        is the view's own.
+
+    """
+
+    def __init__(self, params: Params, *, overwrite: bool = False) -> None:
+        self._params = params
+        self._closed = False
+        self._handover = Handover(WorkerClient(
+            'pendimpact_ros.visualiser:open_child', [params.to_flat(), overwrite],
+            name='the Rerun view process'))
+
+    @property
+    def pid(self) -> int:
+        """Return the process id of the view's process."""
+        return self._handover.client.pid
+
+    def on_output(self, output: Output, params: Params, episode: int) -> None:
+        """Hand one core output to the view (the parameters only when they change)."""
+        flat = None
+        if params is not self._params:
+            self._params = params
+            flat = params.to_flat()
+        self._handover.put(('output', output.samples.data, output.impacts.data, flat, episode))
+
+    def on_command(self, topic: str, message: Any, sim_time: float) -> None:
+        """Hand a command the node received to the view's event log."""
+        self._handover.put(('command', topic, message, sim_time))
+
+    def close(self) -> None:
+        """Send what is left and wait for the view to finish; again does nothing."""
+        if not self._closed:
+            self._closed = True
+            self._handover.close()
 
 
 def open_sinks(params: Params, *, namespace: str = '', description: str | None = None,
@@ -50,9 +97,7 @@ def open_sinks(params: Params, *, namespace: str = '', description: str | None =
                 namespace=namespace, sample_rate=float(params['sim.publish_rate']),
                 robot_description=description, start_time=start_time, background=True))
         if params['rerun.mode'] != 'off':
-            from pendimpact_ros.visualiser import from_params
-
-            sinks.append(from_params(params, overwrite=bool(params['record.overwrite'])))
+            sinks.append(RemoteVisualiser(params, overwrite=bool(params['record.overwrite'])))
     except BaseException:
         for sink in sinks:
             sink.close()

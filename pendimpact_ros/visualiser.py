@@ -33,8 +33,9 @@ from __future__ import annotations
 import dataclasses
 import math
 from pathlib import Path
+import sys
 import time
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 import uuid
 
 import numpy as np
@@ -43,7 +44,7 @@ from pendimpact_ros import kernel as K
 from pendimpact_ros.errors import ConfigError, RecorderError
 from pendimpact_ros.metrics import bare_amplitude
 from pendimpact_ros.params import Params
-from pendimpact_ros.simulator import ImpactEvents, Output
+from pendimpact_ros.simulator import ImpactEvents, Output, Samples
 import rerun as rr
 import rerun.blueprint as rrb
 
@@ -427,6 +428,11 @@ class Visualiser:
         self._send()
         self._rec.flush()
 
+    @property
+    def pending(self) -> bool:
+        """Tell whether samples or impacts wait in the buffers."""
+        return bool(self._buffer or self._impacts)
+
     # -- what is sent -----------------------------------------------------------------
 
     def _log_statics(self) -> None:
@@ -609,3 +615,43 @@ def from_params(params: Params, *, overwrite: bool = False) -> Visualiser | None
         return None
     return Visualiser(params, mode=mode, url=str(params['rerun.url']),
                       path=str(params['rerun.path']), overwrite=overwrite)
+
+
+class _ChildView:
+    """The live view's end in a process of its own (pendimpact_ros.worker)."""
+
+    def __init__(self, flat: Mapping[str, Any], overwrite: bool) -> None:
+        self._params = Params(flat)
+        view = from_params(self._params, overwrite=overwrite)
+        if view is None:
+            raise ConfigError('rerun.mode is off: there is no view to run')
+        self.view = view
+        if view.uri is not None:
+            print(f'pendimpact_ros: Rerun view ({view.mode}) at {view.uri}', file=sys.stderr)
+
+    def handle(self, items: Sequence[tuple[Any, ...]]) -> None:
+        for item in items:
+            if item[0] == 'output':
+                _, samples, impacts, flat, episode = item
+                if flat is not None:
+                    self._params = Params(flat)
+                self.view.on_output(Output(Samples(samples), ImpactEvents(impacts)),
+                                    self._params, episode)
+            else:
+                _, topic, message, t = item
+                self.view.on_command(topic, message, t)
+
+    def timeout(self) -> float | None:
+        # Samples still buffered go out when the node is quiet (paused) too.
+        return SEND_INTERVAL if self.view.pending else None
+
+    def tick(self) -> None:
+        self.view.flush()
+
+    def close(self) -> None:
+        self.view.close()
+
+
+def open_child(flat: Mapping[str, Any], overwrite: bool) -> _ChildView:
+    """Build the view of ``rerun.*`` in its own process (pendimpact_ros.sinks)."""
+    return _ChildView(flat, overwrite)

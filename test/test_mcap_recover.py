@@ -53,7 +53,7 @@ def test_sigkilled_writer_is_recovered(tmp_path: Path) -> None:
     saved = int(re.search(r'saved (\d+) messages', done.stdout).group(1))  # type: ignore
     content = mcap_readers.read_rosbags(fixed)
     counts = content.counts()
-    assert sum(counts.values()) == saved
+    assert sum(counts.values()) == saved, (done.stdout, counts)
     # The writer flushes every second: at most about a second of the 3 s is lost.
     assert len(content.times['/joint_states']) >= 1000, counts
     assert counts['/joint_states'] == counts['/main_mass/accel'] == counts['/tf']
