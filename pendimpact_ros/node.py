@@ -864,6 +864,12 @@ def main(args: Sequence[str] | None = None) -> int:
     except RecorderError as exc:
         print(f'sim: error: {" ".join(str(exc).split())}', file=sys.stderr)
         code = EXIT_FAILED
+    except Exception:
+        # rclpy's signal handler shuts the context down at once, possibly in the middle of
+        # a tick, whose next publish then fails ("publisher's context is invalid") before
+        # Python gets round to raising KeyboardInterrupt. That is the shutdown asked for.
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.close()

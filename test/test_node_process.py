@@ -18,6 +18,7 @@ from pathlib import Path
 import random
 import signal
 import subprocess
+import sys
 import time
 from typing import Any, Callable, Iterator
 from xml.etree import ElementTree
@@ -417,6 +418,49 @@ def test_sigint_stops_it_with_exit_code_0(rig: Rig) -> None:
     rig.process.send_signal(signal.SIGINT)
     assert rig.process.wait(timeout=20) == 0, rig.output()
     assert 'Traceback' not in rig.output()
+
+
+# The node's own main(), with a sink that signals its process from inside a tick: rclpy's
+# handler shuts the context down there and then, so what the tick publishes next fails.
+SIGNAL_IN_A_TICK = """
+import os, signal, sys
+from pendimpact_ros import node
+
+class SignalInTick:
+    outputs = 0
+
+    def on_output(self, output, params, episode):
+        self.outputs += 1
+        if self.outputs == 20:
+            os.kill(os.getpid(), signal.{name})
+
+    def on_command(self, topic, message, sim_time):
+        pass
+
+    def close(self):
+        pass
+
+start = node.SimNode.__init__
+
+def init(self, **kwargs):
+    start(self, **kwargs)
+    self.add_sink(SignalInTick())
+
+node.SimNode.__init__ = init
+sys.exit(node.main())
+"""
+
+
+@pytest.mark.parametrize('name', ['SIGINT', 'SIGTERM'])
+def test_a_signal_in_the_middle_of_a_tick_still_exits_with_0(tmp_path: Path, name: str) -> None:
+    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    result = subprocess.run(
+        [sys.executable, '-P', '-c', SIGNAL_IN_A_TICK.format(name=name), '--ros-args',
+         '-r', f'__ns:={NAMESPACE}_{name}', '-p', 'sim.real_time_factor:=0.0',
+         '-p', 'sim.publish_clock:=false'],
+        capture_output=True, text=True, env=env, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert 'Traceback' not in result.stderr
 
 
 def test_an_invalid_parameter_ends_it_with_exit_code_2(tmp_path: Path) -> None:
