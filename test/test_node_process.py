@@ -32,6 +32,7 @@ from rcl_interfaces.srv import DescribeParameters, GetParameters, SetParameters
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -64,6 +65,9 @@ SERVICES = {
     f'{NAMESPACE}/{NODE}/pause': 'std_srvs/srv/SetBool',
     f'{NAMESPACE}/{NODE}/step': 'std_srvs/srv/Trigger',
 }
+# Raised while the graph does not know the node yet.
+NodeNameNonExistentError = rclpy_implementation.NodeNameNonExistentError
+
 IMPACT_FIELDS = [
     {'name': 't', 'unit': 's'}, {'name': 'stop', 'unit': '-'},
     {'name': 'v_before', 'unit': 'm/s'}, {'name': 'v_after', 'unit': 'm/s'},
@@ -220,8 +224,13 @@ def test_names_types_and_qos_of_every_topic_and_service(rig: Rig) -> None:
 
     def discovered() -> bool:
         # Discovery delivers the graph piece by piece: wait for all of it.
-        subscribed = dict(node.get_subscriber_names_and_types_by_node(NODE, NAMESPACE))
-        services = dict(node.get_service_names_and_types_by_node(NODE, NAMESPACE))
+        if (NODE, NAMESPACE) not in node.get_node_names_and_namespaces():
+            return False
+        try:
+            subscribed = dict(node.get_subscriber_names_and_types_by_node(NODE, NAMESPACE))
+            services = dict(node.get_service_names_and_types_by_node(NODE, NAMESPACE))
+        except NodeNameNonExistentError:
+            return False
         return (set(PUBLISHED) <= set(published()) and set(SUBSCRIBED) <= set(subscribed)
                 and set(SERVICES) <= set(services)
                 and all(node.get_publishers_info_by_topic(t) for t in PUBLISHED)
