@@ -74,9 +74,10 @@ The sinks
 from __future__ import annotations
 
 import math
+from pathlib import Path
 import sys
 import time
-from typing import Any, Callable, Protocol, Sequence
+from typing import Any, Callable, Mapping, Protocol, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
@@ -84,7 +85,8 @@ from pendimpact_ros import qos
 from pendimpact_ros import ros_messages as rm
 from pendimpact_ros.cli import EXIT_FAILED, EXIT_OK, EXIT_USAGE
 from pendimpact_ros.errors import ConfigError, IntegrationError, RecorderError
-from pendimpact_ros.params import NODE_NAME, Params, ParamSpec, SPEC_BY_NAME, SPECS
+from pendimpact_ros.params import (
+    NODE_NAME, Params, ParamSpec, SPEC_BY_NAME, SPECS, unknown_name_message)
 from pendimpact_ros.simulator import Output, Simulator, Status
 from pendimpact_ros.sinks import open_sinks
 from pendimpact_ros.urdf import robot_description
@@ -99,6 +101,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
+import yaml
 
 TWO_PI = 2.0 * math.pi
 NS_PER_S = 1_000_000_000
@@ -119,6 +122,9 @@ DIAGNOSTICS_PERIOD = 1.0
 WARNING_PERIOD = 1.0
 #: Largest external force accepted [N]: the bound of excitation.amplitude.
 MAX_FORCE = float(SPEC_BY_NAME['excitation.amplitude'].high or math.inf)
+
+#: Parameters rclpy declares on every node, which a parameter file may set as well.
+ROS_NODE_PARAMETERS = ('use_sim_time', 'start_type_description_service')
 
 #: Message and service types of the interface (DESIGN.md section 4).
 PUBLISHED: dict[str, Any] = {
@@ -220,6 +226,54 @@ def as_declared_type(parameter: Parameter) -> Parameter:
     return parameter
 
 
+def parameter_files(args: Sequence[str]) -> list[str]:
+    """Return the ``--params-file`` paths among the ROS arguments of a command line."""
+    files: list[str] = []
+    inside = expect = False
+    for arg in args:
+        if expect:
+            files.append(arg)
+            expect = False
+        elif arg == '--ros-args':
+            inside = True
+        elif arg == '--':
+            inside = False
+        elif inside and arg == '--params-file':
+            expect = True
+    return files
+
+
+def own_section(path: str) -> tuple[dict[str, Any], list[str]]:
+    """
+    Read the ``pendimpact_sim:`` sections of a ROS 2 parameter file.
+
+    Returns the values of the parameters of SPECS, by dotted name, and the other names
+    found there (except the ones rclpy declares on every node). Other sections, the
+    ``/**`` wildcard included, are for ROS to apply.
+    """
+    try:
+        document = yaml.safe_load(Path(path).read_text(encoding='utf-8'))
+    except (OSError, yaml.YAMLError) as exc:
+        raise ConfigError(f'{path}: cannot read the parameter file: {exc}') from None
+    values: dict[str, Any] = {}
+    unknown: list[str] = []
+
+    def walk(prefix: str, node: Any) -> None:
+        for key, value in node.items():
+            name = f'{prefix}{key}'
+            if isinstance(value, Mapping):
+                walk(name + '.', value)
+            elif name in SPEC_BY_NAME:
+                values[name] = value
+            elif name not in ROS_NODE_PARAMETERS:
+                unknown.append(name)
+
+    for key, section in (document or {}).items():
+        if str(key).lstrip('/') == NODE_NAME and isinstance(section, Mapping):
+            walk('', section.get('ros__parameters') or {})
+    return values, unknown
+
+
 def excitation_error(values: Sequence[float]) -> str | None:
     """Say what is wrong with an ``excitation`` command's data, or None."""
     if len(values) not in (2, 3):
@@ -258,9 +312,10 @@ class SimNode(Node):
     are invalid.
     """
 
-    def __init__(self, **kwargs: Any) -> None:
+    def __init__(self, *, param_files: Sequence[str] = (), **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        self._params = self._declare_parameters()
+        self._params = self._declare_parameters(
+            [*param_files, *parameter_files(kwargs.get('cli_args') or ())])
         params = self._params
         self._rate = float(params['sim.publish_rate'])
         # Compile (or load from numba's cache) the engine before the first tick, so that
@@ -343,7 +398,7 @@ class SimNode(Node):
 
     # -- parameters ---------------------------------------------------------------
 
-    def _declare_parameters(self) -> Params:
+    def _declare_parameters(self, param_files: Sequence[str]) -> Params:
         """
         Declare every parameter of SPECS with its descriptor; return them validated.
 
@@ -351,10 +406,27 @@ class SimNode(Node):
         check happens at declaration, before any callback). So each parameter is first
         declared without a type, only to read what the file and ``-p`` gave, then
         declared for good with the validated value in its declared type.
+
+        ROS applies a file's ``pendimpact_sim:`` section only to the node
+        /pendimpact_sim, so in a namespace (``-r __ns:=/rig1``) the shipped files would
+        silently not apply. The node reads that section of the ``param_files`` itself,
+        as the programs without ROS do, and takes it as the defaults: whatever ROS
+        applies (a section for the full name or a wildcard, ``-p``) still wins.
         """
+        defaults: dict[str, Any] = {}
+        for path in param_files:
+            values, unknown = own_section(path)
+            defaults.update(values)
+            for name in unknown:
+                self.get_logger().warning(unknown_name_message(name, f'{path}: ') + '; ignored')
+            if values and self.get_namespace() != '/':
+                self.get_logger().debug(
+                    f'{path}: its {NODE_NAME} section applies in namespace '
+                    f'{self.get_namespace()} too')
         given: dict[str, Any] = {}
         for spec in SPECS:
-            declared = self.declare_parameter(spec.name, ros_value(spec, spec.default),
+            default = defaults.get(spec.name, spec.default)
+            declared = self.declare_parameter(spec.name, ros_value(spec, default),
                                               ParameterDescriptor(dynamic_typing=True))
             given[spec.name] = python_value(declared.value)
             self.undeclare_parameter(spec.name)
@@ -850,7 +922,7 @@ def main(args: Sequence[str] | None = None) -> int:
     node: SimNode | None = None
     code = EXIT_OK
     try:
-        node = SimNode()
+        node = SimNode(param_files=parameter_files(sys.argv if args is None else args))
         # record.path and rerun.*: before spinning, so that they receive it all from t = 0.
         for sink in open_sinks(node.params, namespace=node.get_namespace(),
                                description=node.description):

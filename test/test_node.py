@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import os
+from pathlib import Path
 import random
 import time
 from typing import Any, Callable, Iterator
@@ -217,6 +218,30 @@ def test_invalid_parameters_at_start_are_refused_with_the_name(
         rclpy.try_shutdown(context=context)
 
 
+def test_the_file_section_applies_in_a_namespace_and_typos_are_named(
+        tmp_path: Path, capfd: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / 'rig.yaml'
+    path.write_text('pendimpact_sim:\n  ros__parameters:\n'
+                    '    sim: {publish_rate: 50.0}\n'
+                    '    excitation: {frequency: 1.2, amplitude: 0.6}\n'
+                    '    absorber: {mas_ratio: 0.05}\n'
+                    '    use_sim_time: false\n')
+    context = Context()
+    rclpy.init(context=context, domain_id=DOMAIN)
+    try:
+        node = SimNode(context=context, namespace='rig1', param_files=[str(path)],
+                       parameter_overrides=[Parameter('excitation.amplitude', value=0.7)])
+        assert node.get_parameter('sim.publish_rate').value == 50.0
+        assert node.get_parameter('excitation.frequency').value == 1.2
+        assert node.get_parameter('excitation.amplitude').value == 0.7, 'overrides win'
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+    err = capfd.readouterr().err
+    assert "unknown parameter 'absorber.mas_ratio'; did you mean 'absorber.mass_ratio'" in err
+    assert 'use_sim_time' not in err
+
+
 def test_runtime_sets_are_checked_and_applied_at_the_next_tick(make_rig) -> None:
     rig = make_rig(**{'sim.real_time_factor': 1.0})
     rig.spin_until(lambda: rig.node.counters['ticks'] > 0)
@@ -282,8 +307,9 @@ def test_samples_are_on_the_grid_without_gaps_and_in_real_time(make_rig) -> None
     k = np.round(t * 200.0)
     assert np.array_equal(k, np.arange(len(k))), 'samples k / rate from k = 0, none missing'
     assert np.all(t == k / 200.0)
-    # Real time: the simulated time lags the wall time by the startup only.
-    assert wall - 0.3 < t[-1] <= wall
+    # Real time: the simulated time lags the wall time by the startup only (it counts
+    # from the timer slot of the first tick, which may be up to a period before it ran).
+    assert wall - 0.3 < t[-1] <= wall + 1.0 / 200.0
 
 
 def test_an_overrun_is_counted_and_caught_up_and_a_stall_is_dropped(make_rig) -> None:

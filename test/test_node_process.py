@@ -482,3 +482,36 @@ def test_an_invalid_parameter_ends_it_with_exit_code_2(tmp_path: Path) -> None:
             process.kill()
     lines = log.read_text().strip().splitlines()
     assert len(lines) == 1 and 'structure.mass' in lines[0], lines
+
+
+def test_a_parameter_file_applies_in_a_namespace_under_the_rules_of_ros(
+        tmp_path: Path) -> None:
+    # ROS itself applies a `pendimpact_sim:` section only to /pendimpact_sim; the node
+    # takes it in any namespace, below what ROS applies: a `/**` section and -p win.
+    path = tmp_path / 'rig.yaml'
+    path.write_text('pendimpact_sim:\n  ros__parameters:\n'
+                    '    sim: {publish_rate: 50.0}\n'
+                    '    excitation: {frequency: 1.2, amplitude: 0.6}\n'
+                    '    structure: {damping: 0.15}\n'
+                    '/**:\n  ros__parameters:\n    structure: {damping: 0.2}\n')
+    namespace = f'{NAMESPACE}_file'
+    process = start_sim(tmp_path / 'sim.log', namespace, '--params-file', str(path),
+                        '-p', 'excitation.amplitude:=0.7')
+    observer = Observer(namespace)
+    try:
+        joints = observer.record(JointState, 'joint_states')
+        observer.spin_until(lambda: len(joints) > 5, timeout=120.0)
+        values = {name: observer.get_parameter(name).double_value for name in (
+            'sim.publish_rate', 'excitation.frequency', 'excitation.amplitude',
+            'structure.damping')}
+        assert values == {'sim.publish_rate': 50.0, 'excitation.frequency': 1.2,
+                          'excitation.amplitude': 0.7, 'structure.damping': 0.2}
+        stamps = [stamp_ns(m.header.stamp) for _, m in joints]
+        assert all(b - a == 20_000_000 for a, b in zip(stamps, stamps[1:]))
+        process.send_signal(signal.SIGINT)
+        assert process.wait(timeout=20) == 0
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+        observer.close()
