@@ -239,19 +239,17 @@ def blueprint(params: Params) -> rrb.Blueprint:
               '/structure/xdd': 'acceleration d2x/dt2 [m/s^2]',
               '/structure/force': 'force on the main mass [N]', '/absorber/s': s_name,
               '/absorber/sd': sd_name}
-    hidden = rrb.PlotLegend(visible=False)
-    series = {path: rrb.TimeSeriesView(origin=path, name=titles[path], plot_legend=hidden)
-              for path, _, _, _ in SERIES}
     window = PHASE_PERIODS * params.excitation_period
-    amplitude = 1.3 * min(bare_amplitude(params), 1e6)
-    rate = amplitude * float(params['excitation.frequency'])
-    phase = rrb.Spatial2DView(
-        origin='/phase', name='phase map dx/dt(x)', background=[255, 255, 255],
-        visual_bounds=rrb.VisualBounds2D(x_range=[-amplitude, amplitude],
-                                         y_range=[-rate, rate]),
-        time_ranges=rrb.VisibleTimeRange(
-            TIMELINE, start=rrb.TimeRangeBoundary.cursor_relative(seconds=-window),
-            end=rrb.TimeRangeBoundary.cursor_relative()))
+    # The series and the phase map show the same stretch of time, up to the cursor.
+    recent = rrb.VisibleTimeRange(
+        TIMELINE, start=rrb.TimeRangeBoundary.cursor_relative(seconds=-window),
+        end=rrb.TimeRangeBoundary.cursor_relative())
+    hidden = rrb.PlotLegend(visible=False)
+    series = {path: rrb.TimeSeriesView(origin=path, name=titles[path], plot_legend=hidden,
+                                       time_ranges=recent)
+              for path, _, _, _ in SERIES}
+    phase = rrb.Spatial2DView(origin='/phase', name='phase map dx/dt(x)',
+                              background=[255, 255, 255], time_ranges=recent)
     # The drawing is flipped (y up): its y range is given negated.
     mechanism = rrb.Spatial2DView(
         origin='/mechanism', name='mechanism', background=[255, 255, 255],
@@ -450,11 +448,12 @@ class Visualiser:
         rec.log('/phase/map', flip, static=True)
         for name, archetype in self._scene.static().items():
             rec.log(f'/mechanism/scene/{name}', archetype, static=True)
-        amplitude = 1.2 * min(bare_amplitude(self.params), 1e6)
-        rate = amplitude * float(self.params['excitation.frequency'])
-        rec.log('/phase/map/axes', rr.LineStrips2D(
-            [[[-amplitude, 0.0], [amplitude, 0.0]], [[0.0, -rate], [0.0, rate]]],
-            colors=[_LIGHT], radii=[0.004 * amplitude]), static=True)
+        # A cross at the origin, small so that the view fits the data, not the cross.
+        arm = 0.05 * min(bare_amplitude(self.params), 1e6)
+        rate = arm * float(self.params['excitation.frequency'])
+        rec.log('/phase/map/origin', rr.LineStrips2D(
+            [[[-arm, 0.0], [arm, 0.0]], [[0.0, -rate], [0.0, rate]]],
+            colors=[_GREY], radii=[0.1 * arm]), static=True)
 
     def _log_start(self, t: float) -> None:
         # Temporal, not static: static data on an entity hides all its temporal data.
@@ -575,7 +574,7 @@ class Visualiser:
                                columns=rr.Points2D.columns(
                                    positions=np.stack([values[K.S_X], values[K.S_XD]], axis=1),
                                    colors=np.tile(_RED, (len(t), 1)),
-                                   radii=np.full(len(t), 0.02 * amplitude)))
+                                   radii=np.full(len(t), 0.012 * amplitude)))
         lines = [impact_line(e.t, e.stop, e.v_before, e.v_after, e.energy_lost)
                  for e in events]
         self._rec.send_columns('/events', indexes=[times], columns=rr.TextLog.columns(

@@ -27,7 +27,7 @@ SERIES = {'/structure/x', '/structure/xd', '/structure/xdd', '/structure/force',
           '/absorber/s', '/absorber/sd'}
 EXPECTED = (SERIES | {f'{s}/impacts' for s in SERIES}
             | {'/events', '/phase/map', '/phase/map/trajectory', '/phase/map/impacts',
-               '/phase/map/axes', '/mechanism/scene', '/mechanism/scene/mass',
+               '/phase/map/origin', '/mechanism/scene', '/mechanism/scene/mass',
                '/mechanism/scene/spring', '/mechanism/scene/damper', '/mechanism/scene/wall',
                '/mechanism/scene/rail', '/mechanism/scene/bob', '/mechanism/scene/stops'})
 
