@@ -11,7 +11,9 @@ namespace of its own and observes it from this process over DDS:
      source timestamp minus the wall time its sample was due (the earliest message
      sets the zero), and the share published within one sample period;
    * publish-to-receive latency to this process: the subscriber callback's wall time
-     minus the DDS source timestamp (written when the node publishes), p50 and p99.
+     minus the DDS source timestamp (written when the node publishes), p50 and p99;
+     and the DDS part of it alone (reception timestamp minus source timestamp), which
+     leaves out the wait for this process's executor.
 2. Real-time factor 0 (free-run), 100 Hz publication, no subscriber to the state:
    the real-time factor reached, from /clock over ``--free-run`` s (10).
 
@@ -78,7 +80,8 @@ class Observer:
         self.node = Node('bench', namespace=NAMESPACE, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
-        self.samples: list[tuple[int, int, int]] = []   # stamp, source, callback [ns]
+        # stamp, DDS source and reception timestamps, callback wall time [ns]
+        self.samples: list[tuple[int, int, int, int]] = []
         self.clock: list[tuple[int, int]] = []           # wall, sim [ns]
         self.counters: list[tuple[int, dict[str, str]]] = []
         profile = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
@@ -90,7 +93,8 @@ class Observer:
     def _on_state(self, msg: JointState, info: dict[str, Any]) -> None:
         now = time.time_ns()
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        self.samples.append((stamp, info['source_timestamp'], now))
+        self.samples.append((stamp, info['source_timestamp'], info['received_timestamp'],
+                             now))
 
     def _on_clock(self, msg: Clock) -> None:
         self.clock.append((time.monotonic_ns(),
@@ -145,7 +149,7 @@ def real_time(duration: float, rate: float, log: Any) -> dict[str, float]:
         stop(process)
         observer.close()
     samples = np.array(observer.samples[begin:end], dtype=np.int64)
-    stamp, source, callback = samples[:, 0], samples[:, 1], samples[:, 2]
+    stamp, source, received, callback = (samples[:, i] for i in range(4))
     period = 1e9 / rate
 
     def delta(key: str) -> int:
@@ -154,6 +158,7 @@ def real_time(duration: float, rate: float, log: Any) -> dict[str, float]:
     ticks, overruns, backlog = delta('ticks'), delta('overruns'), delta('backlog_ticks')
     lateness = (source - stamp) - np.min(source - stamp)
     latency = callback - source
+    dds = received - source
     gaps = int(np.sum(np.diff(stamp) != round(period)))
     return {
         'messages': float(len(samples)),
@@ -170,6 +175,8 @@ def real_time(duration: float, rate: float, log: Any) -> dict[str, float]:
         'latency p50 [ms]': float(np.percentile(latency, 50)) / 1e6,
         'latency p99 [ms]': float(np.percentile(latency, 99)) / 1e6,
         'latency max [ms]': float(np.max(latency)) / 1e6,
+        'DDS latency p50 [ms]': float(np.percentile(dds, 50)) / 1e6,
+        'DDS latency p99 [ms]': float(np.percentile(dds, 99)) / 1e6,
         'measured real-time factor': float(last_diag['real_time_factor_measured']),
     }
 
