@@ -774,10 +774,11 @@ class _Writer:
         static = self.factory.tf.static_message(t_ns)
         if static is not None:
             log.write('/tf_static', static, t_ns)
-        self._cids = [log.channel(name) for name in
-                      ('joint_states', 'main_mass/accel', '/tf', '/clock')]
-        if self.factory.tf.layout is None:
-            self._cids[2] = -1
+        # /clock only if the node publishes it; /tf only if the URDF has moving joints.
+        wanted = {'joint_states': True, 'main_mass/accel': True,
+                  '/tf': self.factory.tf.layout is not None,
+                  '/clock': bool(params['sim.publish_clock'])}
+        self._cids = [log.channel(name) if on else -1 for name, on in wanted.items()]
 
     def output(self, samples: FloatArray, impacts: FloatArray,
                extra: Sequence[tuple[int, str, bytes]] = ()) -> None:

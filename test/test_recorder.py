@@ -256,6 +256,15 @@ def test_topics_have_the_nodes_qos() -> None:
         assert (profile.durability == DurabilityPolicy.TRANSIENT_LOCAL) == topic.latched, name
 
 
+def test_no_clock_when_the_node_publishes_none(tmp_path: Path) -> None:
+    params = Params({'sim.publish_clock': False})
+    path = tmp_path / 'run.mcap'
+    with Recorder(path, params) as recorder:
+        recorder.record_output(simulate(params, 1.0))
+    counts = mcap_readers.read_rosbags(path).counts()
+    assert '/clock' not in counts and counts['/joint_states'] == counts['/tf'] == RATE + 1
+
+
 def test_parameter_changes_are_noted(tmp_path: Path) -> None:
     params = Params()
     path = tmp_path / 'run.mcap'
