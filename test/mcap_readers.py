@@ -117,6 +117,12 @@ def check_with_rerun(path: Path, tmp: Path) -> None:
     assert done.returncode == 0, done.stdout + done.stderr
     done = rerun('rrd', 'verify', str(rrd))
     assert done.returncode == 0, done.stdout + done.stderr
+    # What the viewer shows when it opens the log: joint_states and impacts as plots.
+    entities, _, _ = rrd_entities(rrd)
+    plots = {path for path, fields in entities.items() if 'Scalars:scalars' in fields}
+    assert any(p.endswith('/joint_states/position') for p in plots), sorted(plots)
+    assert any(p.endswith('/impacts') for p in plots) or not any(
+        p.endswith('/impacts') for p in entities), sorted(plots)
 
 
 def rrd_entities(path: Path) -> tuple[dict[str, set[str]], set[str], dict[str, int]]:
