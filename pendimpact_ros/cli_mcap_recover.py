@@ -152,7 +152,7 @@ def recover(broken: str | os.PathLike[str], fixed: str | os.PathLike[str], *,
                 fout.close()
                 dst.unlink()
                 raise RecorderError(f'{src}: no MCAP header at the start: nothing to recover')
-            writer.finish()
+            writer.finish()  # type: ignore[no-untyped-call]
     return result
 
 

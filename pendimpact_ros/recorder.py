@@ -217,7 +217,7 @@ class McapLog:
 
         builder = RecordBuilder()
         record.write(builder)
-        return bytes(builder.end())
+        return bytes(builder.end())  # type: ignore[no-untyped-call]
 
     def _emit(self, data: bytes) -> None:
         self._file.write(data)

@@ -153,7 +153,7 @@ def outputs(run: Run) -> Iterator[tuple[Output, Params, int]]:
     piece its time falls in.
     """
     t = run.samples[:, K.S_T]
-    cuts = set(np.flatnonzero(np.diff(run.episodes)) + 1)
+    cuts: set[int] = {int(c) + 1 for c in np.flatnonzero(np.diff(run.episodes))}
     for when, _ in run.changes:
         cuts.add(int(np.searchsorted(t, when, side='left')))
     bounds = [0, *sorted(c for c in cuts if 0 < c < len(t)), len(t)]
