@@ -35,7 +35,8 @@ The parameters
     refused with the reason and nothing changes. An accepted set is queued and applied at
     the next tick. Integers are accepted for float parameters (converted before rclpy's
     type check). The ``excitation`` topic sets the ``excitation.*`` parameters, so
-    ``ros2 param get`` always tells what is in force.
+    ``ros2 param get`` always tells what is in force. A parameter file's
+    ``pendimpact_sim:`` section applies in any namespace (see ``_declare_parameters``).
 
 The excitation phase
     ``excitation`` takes [amplitude N, frequency rad/s] or [amplitude, frequency,
