@@ -18,6 +18,7 @@ namespace of its own and observes it from this process over DDS:
    the real-time factor reached, from /clock over ``--free-run`` s (10).
 
     source install/setup.bash && .venv/bin/python bench/bench_node.py [--duration S]
+        [--fifo PRIORITY]
 
 Targets (issue 3): ticks on time >= 99.9 %, latency p99 <= 1 ms, free-run >= 200.
 The machine's load average is printed with the figures: on a shared machine the
@@ -61,10 +62,14 @@ def program() -> Path:
     return path
 
 
-def start(log: Any, *parameters: str) -> subprocess.Popen[bytes]:
+def start(log: Any, *parameters: str, priority: int = 0) -> subprocess.Popen[bytes]:
     config = REPO / 'config' / 'paper_single.yaml'
     args = [str(program()), '--ros-args', '--params-file', str(config),
             '-r', f'__ns:={NAMESPACE}']
+    if priority:
+        # SCHED_FIFO for the node alone (needs CAP_SYS_NICE): what it does when the
+        # scheduler lets it run on time, whatever else the machine is doing.
+        args = ['chrt', '--fifo', str(priority), *args]
     for parameter in parameters:
         args += ['-p', parameter]
     env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
@@ -133,9 +138,14 @@ def stop(process: subprocess.Popen[bytes]) -> None:
         process.wait()
 
 
-def real_time(duration: float, rate: float, log: Any) -> dict[str, float]:
+def real_time(duration: float, rate: float, log: Any, priority: int) -> dict[str, float]:
+    if priority:
+        # The subscriber too, so that the latency is the pipeline's, not this process's
+        # wait for a core.
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
     observer = Observer(state=True)
-    process = start(log, f'sim.publish_rate:={rate}', 'sim.real_time_factor:=1.0')
+    process = start(log, f'sim.publish_rate:={rate}', 'sim.real_time_factor:=1.0',
+                    priority=priority)
     try:
         observer.spin_until(lambda: len(observer.counters) >= 2, timeout=120.0)
         observer.spin_for(2.0)                       # warm-up, discovery
@@ -148,6 +158,8 @@ def real_time(duration: float, rate: float, log: Any) -> dict[str, float]:
     finally:
         stop(process)
         observer.close()
+        if priority:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     samples = np.array(observer.samples[begin:end], dtype=np.int64)
     stamp, source, received, callback = (samples[:, i] for i in range(4))
     period = 1e9 / rate
@@ -205,11 +217,16 @@ def main() -> int:
                         help='publish rate of the real-time run [Hz] (default: %(default)s)')
     parser.add_argument('--free-run', type=float, default=10.0,
                         help='free-run measurement [s] (default: %(default)s)')
+    parser.add_argument('--fifo', type=int, default=0, metavar='PRIORITY',
+                        help='run the real-time run (the node and this subscriber) under '
+                             'SCHED_FIFO at this priority (needs CAP_SYS_NICE); default: '
+                             'normal scheduling')
     args = parser.parse_args()
     with tempfile.TemporaryFile() as log:
         print(f'load average before: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores')
-        figures = real_time(args.duration, args.rate, log)
-        print(f'real-time factor 1, {args.rate:g} Hz, {args.duration:g} s '
+        figures = real_time(args.duration, args.rate, log, args.fifo)
+        scheduling = f', SCHED_FIFO {args.fifo}' if args.fifo else ''
+        print(f'real-time factor 1, {args.rate:g} Hz, {args.duration:g} s{scheduling} '
               f'(load average now {os.getloadavg()[0]:.2f}):')
         for name, value in figures.items():
             print(f'  {name:32s} {value:12.4g}')
