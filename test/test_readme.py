@@ -37,7 +37,8 @@ def test_every_parameter_is_in_the_readme_table(name: str) -> None:
 
 
 def test_the_readme_table_has_no_other_parameters() -> None:
-    listed = re.findall(r'^\| `([a-z_]+\.[a-z_]+)` \|', README, flags=re.M)
+    section = README.split('\n### Parameters\n', 1)[1].split('\n### ', 1)[0]
+    listed = re.findall(r'^\| `([a-z_]+\.[a-z_]+)` \|', section, flags=re.M)
     assert sorted(listed) == sorted(s.name for s in SPECS)
 
 
