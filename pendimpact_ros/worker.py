@@ -29,10 +29,14 @@ import sys
 import time
 from typing import Any, IO, Protocol, Sequence
 
+import numpy as np
+
 from pendimpact_ros.errors import RecorderError
 
 #: How often [s of wall time] a node hands its data to a child.
 HANDOVER_INTERVAL = 0.05
+#: How much lower than the node the children run (added to their nice value).
+CHILD_NICENESS = 10
 
 _FRAME = struct.Struct('<Q')
 
@@ -51,6 +55,45 @@ class ChildSink(Protocol):
 
     def close(self) -> None:
         """Finish."""
+
+
+def coalesce_outputs(items: list[tuple[Any, ...]]) -> list[tuple[Any, ...]]:
+    """
+    Merge adjacent ``('output', samples, impacts, *rest)`` items into one.
+
+    At 1 kHz a handover holds about fifty one-row outputs; pickling them one by one costs
+    some 170 us of the node's time, one concatenated array 5 us. Two outputs merge when
+    nothing else about them differs: every further field of the later one is None (no
+    change, such as no new parameter set) or equal to the earlier one's (the episode).
+    """
+    merged: list[tuple[Any, ...]] = []
+    run: list[tuple[Any, ...]] = []
+
+    def flush() -> None:
+        if len(run) == 1:
+            merged.append(run[0])
+        elif run:
+            head = run[0]
+            merged.append((head[0], np.concatenate([item[1] for item in run]),
+                           np.concatenate([item[2] for item in run]), *head[3:]))
+        run.clear()
+
+    for item in items:
+        if item[0] == 'output' and run and len(item) == len(run[0]) and all(
+                item[k] is None or _same(item[k], run[0][k]) for k in range(3, len(item))):
+            run.append(item)
+            continue
+        flush()
+        if item[0] == 'output':
+            run.append(item)
+        else:
+            merged.append(item)
+    flush()
+    return merged
+
+
+def _same(a: Any, b: Any) -> bool:
+    return bool(a is b or (type(a) is type(b) and a == b))
 
 
 def _send_frame(stream: IO[bytes], obj: object) -> None:
@@ -133,7 +176,7 @@ class WorkerClient:
         if self._failed is not None:
             raise RecorderError(self._failed)
         try:
-            _send_frame(self._stdin, items)
+            _send_frame(self._stdin, coalesce_outputs(items))
         except OSError:
             self._failed = f'{self.name} ended: {self._reply()}'
             raise RecorderError(self._failed) from None
@@ -185,6 +228,9 @@ class Handover:
 def main() -> None:
     """Run the child: build the sink, feed it until the pipe closes, then close it."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # Writing the log or the view can wait a few milliseconds; the node's 1 kHz timer
+    # cannot. Yield the CPU to it when the two compete.
+    os.nice(CHILD_NICENESS)
     stdin = sys.stdin.buffer.fileno()
     # Replies go on the original stdout; anything else printed goes to stderr, so that a
     # stray warning cannot break the framing.
