@@ -36,7 +36,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from typing import Any
+from typing import Any, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
@@ -54,11 +54,12 @@ NAMESPACE = f'/bench_node_{os.getpid()}'
 NODE = 'pendimpact_sim'
 
 
-def program() -> Path:
+def program(name: str = 'sim') -> Path:
+    """Return the installed program ``name``."""
     install = Path(os.environ.get('PENDIMPACT_INSTALL', REPO / 'install'))
-    path = install / 'lib' / 'pendimpact_ros' / 'sim'
+    path = install / 'lib' / 'pendimpact_ros' / name
     if not path.is_file():
-        sys.exit(f'bench_node: {path} is missing: run tools/bootstrap setup first')
+        sys.exit(f'bench: {path} is missing: run tools/bootstrap setup first')
     return path
 
 
@@ -72,7 +73,9 @@ def start(log: Any, *parameters: str, priority: int = 0) -> subprocess.Popen[byt
         args = ['chrt', '--fifo', str(priority), *args]
     for parameter in parameters:
         args += ['-p', parameter]
-    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    # CI keeps Rerun's analytics off when the view is on.
+    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               CI='1')
     return subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT, env=env)
 
 
@@ -129,22 +132,31 @@ class Observer:
         rclpy.try_shutdown(context=self.context)
 
 
-def stop(process: subprocess.Popen[bytes]) -> None:
+def stop(process: subprocess.Popen[bytes], timeout: float = 20.0) -> None:
+    """Stop the node with SIGINT (kill it after ``timeout`` s)."""
     process.send_signal(signal.SIGINT)
     try:
-        process.wait(timeout=20)
+        process.wait(timeout=timeout)
     except subprocess.TimeoutExpired:
         process.kill()
         process.wait()
 
 
-def real_time(duration: float, rate: float, log: Any, priority: int) -> dict[str, float]:
+def real_time(duration: float, rate: float, log: Any, priority: int = 0, *,
+              extra: Sequence[str] = (), state: bool = True,
+              stop_timeout: float = 20.0) -> dict[str, float]:
+    """
+    Run the node in real time and return its timing figures.
+
+    ``extra`` are more ``-p`` parameters; with ``state`` False this process does not
+    subscribe to the state, and only the node's own counters are reported.
+    """
     if priority:
         # The subscriber too, so that the latency is the pipeline's, not this process's
         # wait for a core.
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-    observer = Observer(state=True)
-    process = start(log, f'sim.publish_rate:={rate}', 'sim.real_time_factor:=1.0',
+    observer = Observer(state=state)
+    process = start(log, f'sim.publish_rate:={rate}', 'sim.real_time_factor:=1.0', *extra,
                     priority=priority)
     try:
         observer.spin_until(lambda: len(observer.counters) >= 2, timeout=120.0)
@@ -156,18 +168,28 @@ def real_time(duration: float, rate: float, log: Any, priority: int) -> dict[str
         observer.spin_for(1.2)                       # one more diagnostics message
         last_diag = observer.counters[-1][1]
     finally:
-        stop(process)
+        stop(process, stop_timeout)
         observer.close()
         if priority:
             os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-    samples = np.array(observer.samples[begin:end], dtype=np.int64)
-    stamp, source, received, callback = (samples[:, i] for i in range(4))
-    period = 1e9 / rate
 
     def delta(key: str) -> int:
         return int(last_diag[key]) - int(first_diag[key])
 
     ticks, overruns, backlog = delta('ticks'), delta('overruns'), delta('backlog_ticks')
+    counters = {
+        'node ticks': float(ticks),
+        'node overruns': float(overruns),
+        'node backlog ticks': float(backlog),
+        'ticks on time [%]': 100.0 * (1.0 - (overruns + backlog) / max(ticks + overruns, 1)),
+        'measured real-time factor': float(last_diag['real_time_factor_measured']),
+        'sim time at the end [s]': float(last_diag['sim_time']),
+    }
+    if not state:
+        return counters
+    samples = np.array(observer.samples[begin:end], dtype=np.int64)
+    stamp, source, received, callback = (samples[:, i] for i in range(4))
+    period = 1e9 / rate
     lateness = (source - stamp) - np.min(source - stamp)
     latency = callback - source
     dds = received - source
@@ -176,10 +198,7 @@ def real_time(duration: float, rate: float, log: Any, priority: int) -> dict[str
         'messages': float(len(samples)),
         'expected': duration * rate,
         'missing in sequence': float(gaps),
-        'node ticks': float(ticks),
-        'node overruns': float(overruns),
-        'node backlog ticks': float(backlog),
-        'ticks on time [%]': 100.0 * (1.0 - (overruns + backlog) / max(ticks + overruns, 1)),
+        **counters,
         'published within 1 period [%]': 100.0 * float(np.mean(lateness <= period)),
         'lateness p50 [ms]': float(np.percentile(lateness, 50)) / 1e6,
         'lateness p99 [ms]': float(np.percentile(lateness, 99)) / 1e6,
@@ -189,13 +208,14 @@ def real_time(duration: float, rate: float, log: Any, priority: int) -> dict[str
         'latency max [ms]': float(np.max(latency)) / 1e6,
         'DDS latency p50 [ms]': float(np.percentile(dds, 50)) / 1e6,
         'DDS latency p99 [ms]': float(np.percentile(dds, 99)) / 1e6,
-        'measured real-time factor': float(last_diag['real_time_factor_measured']),
     }
 
 
-def free_run(duration: float, rate: float, log: Any) -> dict[str, float]:
+def free_run(duration: float, rate: float, log: Any, *, extra: Sequence[str] = (),
+             stop_timeout: float = 20.0) -> dict[str, float]:
+    """Run the node as fast as it goes and return its real-time factor."""
     observer = Observer(state=False)
-    process = start(log, f'sim.publish_rate:={rate}', 'sim.real_time_factor:=0.0')
+    process = start(log, f'sim.publish_rate:={rate}', 'sim.real_time_factor:=0.0', *extra)
     try:
         observer.spin_until(lambda: len(observer.clock) > 10, timeout=120.0)
         observer.spin_for(1.0)
@@ -203,7 +223,7 @@ def free_run(duration: float, rate: float, log: Any) -> dict[str, float]:
         observer.spin_for(duration)
         end = observer.clock[-1]
     finally:
-        stop(process)
+        stop(process, stop_timeout)
         observer.close()
     factor = (end[1] - begin[1]) / (end[0] - begin[0])
     return {'real-time factor': factor, 'samples published per s': factor * rate}

@@ -24,145 +24,23 @@ from __future__ import annotations
 import argparse
 import os
 from pathlib import Path
-import random
-import signal
 import subprocess
 import sys
 import tempfile
 import time
-from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray
-import rclpy
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rosgraph_msgs.msg import Clock
+# The node is started, observed and stopped as bench_node.py does it.
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_node import free_run, program, real_time, REPO  # noqa: E402
 
-REPO = Path(__file__).resolve().parent.parent
-DOMAIN = random.SystemRandom().randrange(1, 102)
-NAMESPACE = f'/bench_recording_{os.getpid()}'
-NODE = 'pendimpact_sim'
 HOUR = 3600.0
-
-
-def program(name: str) -> Path:
-    install = Path(os.environ.get('PENDIMPACT_INSTALL', REPO / 'install'))
-    path = install / 'lib' / 'pendimpact_ros' / name
-    if not path.is_file():
-        sys.exit(f'bench_recording: {path} is missing: run tools/bootstrap setup first')
-    return path
-
-
-def start(log: Any, *parameters: str) -> subprocess.Popen[bytes]:
-    config = REPO / 'config' / 'paper_single.yaml'
-    args = [str(program('sim')), '--ros-args', '--params-file', str(config),
-            '-r', f'__ns:={NAMESPACE}']
-    for parameter in parameters:
-        args += ['-p', parameter]
-    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               CI='1')
-    return subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT, env=env)
-
-
-def stop(process: subprocess.Popen[bytes]) -> None:
-    process.send_signal(signal.SIGINT)
-    try:
-        process.wait(timeout=60)
-    except subprocess.TimeoutExpired:
-        process.kill()
-        process.wait()
-
-
-class Observer:
-    """This process's node: /clock and the node's diagnostics counters."""
-
-    def __init__(self) -> None:
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=DOMAIN)
-        self.node = Node('bench_recording', namespace=NAMESPACE, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self.clock: list[tuple[int, int]] = []           # wall, sim [ns]
-        self.counters: list[dict[str, str]] = []
-        profile = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-        self.node.create_subscription(Clock, '/clock', self._on_clock, profile)
-        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 10)
-
-    def _on_clock(self, msg: Clock) -> None:
-        self.clock.append((time.monotonic_ns(),
-                           msg.clock.sec * 1_000_000_000 + msg.clock.nanosec))
-
-    def _on_diag(self, msg: DiagnosticArray) -> None:
-        for status in msg.status:
-            if status.hardware_id == f'{NAMESPACE}/{NODE}':
-                self.counters.append({v.key: v.value for v in status.values})
-
-    def spin_for(self, seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.05)
-
-    def spin_until(self, done: Any, timeout: float) -> None:
-        end = time.monotonic() + timeout
-        while not done():
-            if time.monotonic() > end:
-                sys.exit('bench_recording: the node did not start (see its log)')
-            self.executor.spin_once(timeout_sec=0.05)
-
-    def close(self) -> None:
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
+# Writers flush and close their files after SIGINT: give them the time.
+STOP_TIMEOUT = 60.0
 
 
 def outputs(folder: Path, tag: str) -> tuple[Path, Path, list[str]]:
     log, views = folder / f'{tag}.mcap', folder / f'{tag}.rrd'
     return log, views, [f'record.path:={log}', 'rerun.mode:=save', f'rerun.path:={views}']
-
-
-def real_time(duration: float, rate: float, log: Any, extra: list[str]) -> dict[str, float]:
-    observer = Observer()
-    process = start(log, f'sim.publish_rate:={rate}', 'sim.real_time_factor:=1.0', *extra)
-    try:
-        observer.spin_until(lambda: len(observer.counters) >= 2, timeout=120.0)
-        observer.spin_for(2.0)                       # warm-up
-        first = observer.counters[-1]
-        observer.spin_for(duration)
-        observer.spin_for(1.2)                       # one more diagnostics message
-        last = observer.counters[-1]
-    finally:
-        stop(process)
-        observer.close()
-
-    def delta(key: str) -> int:
-        return int(last[key]) - int(first[key])
-
-    ticks, overruns, backlog = delta('ticks'), delta('overruns'), delta('backlog_ticks')
-    return {
-        'node ticks': float(ticks),
-        'node overruns': float(overruns),
-        'node backlog ticks': float(backlog),
-        'ticks on time [%]': 100.0 * (1.0 - (overruns + backlog) / max(ticks + overruns, 1)),
-        'measured real-time factor': float(last['real_time_factor_measured']),
-        'sim time at the end [s]': float(last['sim_time']),
-    }
-
-
-def free_run(duration: float, rate: float, log: Any, extra: list[str]) -> float:
-    observer = Observer()
-    process = start(log, f'sim.publish_rate:={rate}', 'sim.real_time_factor:=0.0', *extra)
-    try:
-        observer.spin_until(lambda: len(observer.clock) > 10, timeout=120.0)
-        observer.spin_for(1.0)
-        begin = observer.clock[-1]
-        observer.spin_for(duration)
-        end = observer.clock[-1]
-    finally:
-        stop(process)
-        observer.close()
-    return (end[1] - begin[1]) / (end[0] - begin[0])
 
 
 def log_figures(path: Path) -> tuple[int, float, int]:
@@ -202,7 +80,8 @@ def main() -> int:
     with tempfile.TemporaryFile() as log, tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         mcap, rrd, extra = outputs(folder, 'realtime')
-        figures = real_time(args.duration, args.rate, log, extra)
+        figures = real_time(args.duration, args.rate, log, extra=extra, state=False,
+                            stop_timeout=STOP_TIMEOUT)
         messages, span, size = log_figures(mcap)
         figures.update({
             'joint_states in the log': float(messages),
@@ -214,10 +93,13 @@ def main() -> int:
         show(f'real-time factor 1, {args.rate:g} Hz, {args.duration:g} s, recording and '
              'Rerun save on', figures)
         show(f'real-time factor 1, {args.rate:g} Hz, {args.duration:g} s, neither',
-             real_time(args.duration, args.rate, log, []))
+             real_time(args.duration, args.rate, log, state=False,
+                       stop_timeout=STOP_TIMEOUT))
         mcap, _, _ = outputs(folder, 'freerun')
-        with_recording = free_run(args.free_run, args.free_rate, log, [f'record.path:={mcap}'])
-        without = free_run(args.free_run, args.free_rate, log, [])
+        with_recording = free_run(args.free_run, args.free_rate, log,
+                                  extra=[f'record.path:={mcap}'],
+                                  stop_timeout=STOP_TIMEOUT)['real-time factor']
+        without = free_run(args.free_run, args.free_rate, log)['real-time factor']
         show(f'free-run, {args.free_rate:g} Hz, {args.free_run:g} s', {
             'real-time factor, recording': with_recording,
             'real-time factor, not recording': without,
