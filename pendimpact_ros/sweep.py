@@ -27,7 +27,7 @@ Per-run outputs go through the writers of ``simulate --record/--rerun``, written
 from the sweep: ``record`` gives each run's output (sampled at ``sim.publish_rate``) to a
 ``pendimpact_ros.recorder.Recorder``, ``rerun`` to a ``pendimpact_ros.visualiser
 .Visualiser`` saving an .rrd file. :data:`OUTPUT_WRITERS` names them; a sweep file that
-asks for one that this installation lacks is refused with "not available yet".
+asks for one that this installation cannot import is refused, naming the extra to install.
 """
 
 from __future__ import annotations
@@ -86,8 +86,9 @@ OK = 'ok'
 
 #: Per-run output kinds: sweep-file key -> (module, writer class, file suffix).
 OUTPUT_WRITERS = {
-    'record': ('pendimpact_ros.recorder', 'Recorder', '.mcap'),
-    'rerun': ('pendimpact_ros.visualiser', 'Visualiser', '.rrd'),
+    # key: (module, class, file suffix, the package extra its imports need)
+    'record': ('pendimpact_ros.recorder', 'Recorder', '.mcap', 'record'),
+    'rerun': ('pendimpact_ros.visualiser', 'Visualiser', '.rrd', 'viz'),
 }
 
 #: Version of the output folder's layout, part of the fingerprint.
@@ -483,18 +484,19 @@ def output_writer(key: str) -> Any:
         extra is missing), or lacks the class.
 
     """
-    module_name, class_name, suffix = OUTPUT_WRITERS[key]
+    module_name, class_name, suffix, extra = OUTPUT_WRITERS[key]
     if importlib.util.find_spec(module_name) is None:
-        raise ConfigError(f'per-run {suffix} files are not available yet: this '
+        raise ConfigError(f'per-run {suffix} files are not available: this '
                           f'installation has no {module_name}')
     try:
         module = importlib.import_module(module_name)
     except ImportError as exc:
         raise ConfigError(f'per-run {suffix} files need {module_name}, which cannot be '
-                          f'imported here ({exc}); install the extra it needs') from None
+                          f"imported here ({exc}): install the package's {extra!r} extra, "
+                          f"e.g. pip install 'pendimpact_ros[{extra}]'") from None
     writer = getattr(module, class_name, None)
     if writer is None:
-        raise ConfigError(f'per-run {suffix} files are not available yet: '
+        raise ConfigError(f'per-run {suffix} files are not available: '
                           f'{module_name} has no {class_name}')
     return writer
 

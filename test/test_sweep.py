@@ -215,16 +215,23 @@ def test_missing_sweep_file(tmp_path: Path) -> None:
 
 def test_outputs_need_their_writer(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setitem(sw.OUTPUT_WRITERS, 'record',
-                        ('pendimpact_ros.no_such_recorder', 'Recorder', '.mcap'))
+                        ('pendimpact_ros.no_such_recorder', 'Recorder', '.mcap', 'record'))
     path = small(tmp_path, 'record: true\n')
     with pytest.raises(ConfigError) as caught:
         sw.load_sweep(path)
     assert str(caught.value).startswith(f'{path}: record: ')
-    assert 'not available yet' in str(caught.value)
+    assert 'not available' in str(caught.value)
     assert 'pendimpact_ros.no_such_recorder' in str(caught.value)
-    monkeypatch.setitem(sw.OUTPUT_WRITERS, 'rerun', ('json', 'Visualiser', '.rrd'))
-    with pytest.raises(ConfigError, match='rerun: per-run .rrd files are not available yet: '
+    monkeypatch.setitem(sw.OUTPUT_WRITERS, 'rerun', ('json', 'Visualiser', '.rrd', 'viz'))
+    with pytest.raises(ConfigError, match='rerun: per-run .rrd files are not available: '
                                           'json has no Visualiser'):
+        sw.load_sweep(small(tmp_path, 'rerun: true\n'))
+    # A writer whose imports are missing names the extra that brings them.
+    monkeypatch.setitem(sw.OUTPUT_WRITERS, 'rerun',
+                        ('pendimpact_ros.visualiser', 'Visualiser', '.rrd', 'viz'))
+    monkeypatch.setitem(sys.modules, 'rerun', None)      # as if rerun-sdk were absent
+    monkeypatch.delitem(sys.modules, 'pendimpact_ros.visualiser', raising=False)
+    with pytest.raises(ConfigError, match=r"install the package's 'viz' extra"):
         sw.load_sweep(small(tmp_path, 'rerun: true\n'))
 
 
