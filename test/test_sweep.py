@@ -258,7 +258,8 @@ def test_outputs_go_to_the_writer_per_run(tmp_path: Path,
     module.Recorder = FakeRecorder  # type: ignore[attr-defined]
     monkeypatch.setitem(sys.modules, 'fake_recorder', module)
     monkeypatch.setattr(sw.importlib.util, 'find_spec', lambda name: object())
-    monkeypatch.setitem(sw.OUTPUT_WRITERS, 'record', ('fake_recorder', 'Recorder', '.mcap', 'record'))
+    monkeypatch.setitem(sw.OUTPUT_WRITERS, 'record',
+                        ('fake_recorder', 'Recorder', '.mcap', 'record'))
     FakeRecorder.made.clear()
     sweep = sw.load_sweep(small(tmp_path, 'record: runs/r{index:02d}.mcap\n'))
     summary = sw.execute(sweep, tmp_path / 'out', sw.SerialBackend(), bare=False)
