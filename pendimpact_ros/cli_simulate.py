@@ -90,6 +90,7 @@ def _simulate(args: argparse.Namespace) -> int:
                   impacts=result.impacts, steps=result.steps,
                   rejected_steps=result.rejected_steps,
                   rhs_evaluations=result.rhs_evaluations,
+                  contact_phases=result.contact_phases,
                   wall_time=result.wall_time,
                   absorber=params.absorber_type)
     if args.json:

@@ -99,8 +99,7 @@ W_WIN_ACTIVE = 18
 W_WIN_XMIN = 19
 W_WIN_XMAX = 20
 W_WIN_IMPACTS = 21
-W_WIN_WORK = 22     # input work, damping loss and impact loss at the window start
-W_WIN_DAMP = 23
+W_WIN_DAMP = 23     # damping loss and impact loss at the window start
 W_WIN_IMP = 24
 W_VIMP_MAX = 25     # largest contact-point speed before an impact [m/s]
 W_CONTACTS = 26     # contact phases entered
@@ -173,7 +172,7 @@ def reset_accumulators(W: np.ndarray, y: np.ndarray, window_start: float) -> Non
     W[W_IMPACTS] = 0.0
     W[W_XABS_MAX] = abs(y[Y_X])
     W[W_VIMP_MAX] = 0.0
-    W[W_CONTACTS] = 0.0
+    W[W_CONTACTS] = 1.0 if W[W_MODE] >= 0.0 else 0.0
     W[W_WIN_START] = window_start
     W[W_WIN_ACTIVE] = 0.0
     W[W_WIN_IMPACTS] = 0.0
@@ -186,7 +185,6 @@ def _open_window(W: np.ndarray, y: np.ndarray) -> None:
     W[W_WIN_ACTIVE] = 1.0
     W[W_WIN_XMIN] = y[Y_X]
     W[W_WIN_XMAX] = y[Y_X]
-    W[W_WIN_WORK] = y[Y_WORK]
     W[W_WIN_DAMP] = y[Y_DAMP]
     W[W_WIN_IMP] = W[W_LOSS_IMPACT]
 
@@ -279,6 +277,31 @@ def _poly(c: np.ndarray, n: int, x: float) -> float:
 
 
 @njit
+def _falsi_point(a: float, b: float, fa: float, fb: float) -> float:
+    """Next point of regula falsi in [a, b]; the midpoint if round-off puts it outside."""
+    x = (a * fb - b * fa) / (fb - fa)
+    return x if a < x < b else 0.5 * (a + b)
+
+
+@njit
+def _illinois(a: float, fa: float, b: float, fb: float, x: float, fx: float,
+              x_on_a_side: bool, side: int) -> tuple[float, float, float, float, int]:
+    """
+    Replace one end of the bracket by x; return (a, fa, b, fb, side).
+
+    The Illinois modification halves the value kept at the end that stays twice in a
+    row, so that the bracket shrinks from both sides instead of creeping from one.
+    """
+    if x_on_a_side:
+        if side == -1:
+            fb *= 0.5
+        return x, fx, b, fb, -1
+    if side == 1:
+        fa *= 0.5
+    return a, fa, x, fx, 1
+
+
+@njit
 def _monotone_root(c: np.ndarray, n: int, a: float, b: float, fa: float,
                    fb: float) -> float:
     """
@@ -292,20 +315,9 @@ def _monotone_root(c: np.ndarray, n: int, a: float, b: float, fa: float,
     for _ in range(200):
         if b - a <= 2e-16 * max(1.0, abs(b)):
             break
-        x = (a * fb - b * fa) / (fb - fa)
-        if not (a < x < b):
-            x = 0.5 * (a + b)
+        x = _falsi_point(a, b, fa, fb)
         fx = _poly(c, n, x)
-        if fx > 0.0:
-            a, fa = x, fx
-            if side == -1:
-                fb *= 0.5
-            side = -1
-        else:
-            b, fb = x, fx
-            if side == 1:
-                fa *= 0.5
-            side = 1
+        a, fa, b, fb, side = _illinois(a, fa, b, fb, x, fx, fx > 0.0, side)
     return b
 
 
@@ -570,21 +582,10 @@ def _liftoff(P: np.ndarray, y: np.ndarray, C: np.ndarray, h: float, theta0: floa
             for _ in range(200):
                 if b - a <= 2e-16:
                     break
-                x = (a * fb - b * fa) / (fb - fa)
-                if not (a < x < b):
-                    x = 0.5 * (a + b)
+                x = _falsi_point(a, b, fa, fb)
                 _dense(y, C, x, ys)
                 fx = contact_force(P, ys[Y_X], ys[Y_XD], j, theta0 + om * x * h)
-                if fx >= 0.0:
-                    a, fa = x, fx
-                    if side == -1:
-                        fb *= 0.5
-                    side = -1
-                else:
-                    b, fb = x, fx
-                    if side == 1:
-                        fa *= 0.5
-                    side = 1
+                a, fa, b, fb, side = _illinois(a, fa, b, fb, x, fx, fx >= 0.0, side)
             return b
         a, fa = b, fb
     return -1.0

@@ -101,6 +101,8 @@ class ImpactEvent:
     gap_residual : the gap on the continuous extension at t, before projection onto the
         stop [rad or m]
     contact_begins : True when this impact ends an accumulation and contact begins
+    stop_index : which stop (gap function) of the model: with ``stop``, the single stop's
+        two faces (phi = 0 and 2 pi) share label 0 and differ here
     xd_before, xd_after : main-mass velocity [m/s]
     sd_before, sd_after : absorber rate [rad/s or m/s]
 
@@ -116,6 +118,7 @@ class ImpactEvent:
     s: float
     gap_residual: float
     contact_begins: bool
+    stop_index: int
     xd_before: float
     xd_after: float
     sd_before: float
@@ -149,7 +152,8 @@ class ImpactEvents:
                 v_after=float(row[K.E_VA]), impulse=float(row[K.E_IMPULSE]),
                 energy_lost=float(row[K.E_ELOST]), x=float(row[K.E_X]),
                 s=float(row[K.E_S]), gap_residual=float(row[K.E_RESIDUAL]),
-                contact_begins=bool(row[K.E_CONTACT]), xd_before=float(row[K.E_XD_B]),
+                contact_begins=bool(row[K.E_CONTACT]), stop_index=int(row[K.E_INDEX]),
+                xd_before=float(row[K.E_XD_B]),
                 xd_after=float(row[K.E_XD_A]), sd_before=float(row[K.E_SD_B]),
                 sd_after=float(row[K.E_SD_A]))
 
@@ -206,6 +210,7 @@ class RunResult:
     steps: int
     rejected_steps: int
     rhs_evaluations: int
+    contact_phases: int
     wall_time: float
 
 
@@ -532,7 +537,8 @@ class Simulator:
                  'excitation.frequency': self.excitation[1]})),
             extrema=extrema, output=output, impacts=int(W[K.W_IMPACTS]),
             steps=int(W[K.W_STEPS] - steps0), rejected_steps=int(W[K.W_REJECTED] - rejected0),
-            rhs_evaluations=int(W[K.W_RHS] - rhs0), wall_time=wall)
+            rhs_evaluations=int(W[K.W_RHS] - rhs0), contact_phases=int(W[K.W_CONTACTS]),
+            wall_time=wall)
 
 
 def _output(samples: list[FloatArray], events: list[FloatArray]) -> Output:

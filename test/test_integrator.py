@@ -136,11 +136,13 @@ def test_bounces_and_their_accumulation_end_in_contact(r: float) -> None:
 
 def test_restitution_zero_ends_in_persistent_contact_at_once() -> None:
     sim = _ball(0.0)
-    out = sim.advance_to(10.0)
-    assert len(out.impacts) == 1
-    only = next(iter(out.impacts))
-    assert only.contact_begins and only.v_after == 0.0
-    assert sim.in_contact == 1
+    result = sim.run(10.0)
+    assert len(result.output.impacts) == 1
+    only = next(iter(result.output.impacts))
+    assert only.contact_begins and only.v_after == 0.0 and only.stop_index == 1
+    assert sim.in_contact == 1 and result.contact_phases == 1
+    # A run that starts resting on the stop counts that contact phase too.
+    assert sim.run(1.0).contact_phases == 1
 
 
 def test_restitution_one_keeps_energy_and_bounces_forever() -> None:
@@ -291,9 +293,9 @@ def test_every_impact_keeps_momentum_and_reverses_by_r(case: str) -> None:
         expected = 0.0 if e.contact_begins else pytest.approx(-r * e.v_before, rel=1e-12)
         assert e.v_after == expected
         assert abs(e.gap_residual) < 1e-12
-        # The stop is where the event says.
-        assert e.s == P[model.P_STOP_POS + 2 * int(
-            [j for j in range(2) if P[model.P_STOP_LABEL + j] == e.stop][0])]
+        # The stop is where the event says, and carries the label it gives.
+        assert e.s == P[model.P_STOP_POS + 2 * e.stop_index]
+        assert e.stop == P[model.P_STOP_LABEL + e.stop_index]
 
 
 # -- order of convergence, the Euler scheme, bounded work ------------------------------
@@ -450,7 +452,7 @@ def test_over_the_top_the_pendulum_strikes_the_back_face_of_the_single_stop() ->
     first = next(iter(out.impacts))
     t_hit = integrate.quad(lambda f: 1 / math.sqrt(rate ** 2 - 2 * w ** 2 * (1 - math.cos(f))),
                            0.0, 2 * math.pi, epsabs=1e-14, epsrel=1e-13)[0]
-    assert first.stop == 0 and first.s == 2 * math.pi
+    assert first.stop == 0 and first.stop_index == 1 and first.s == 2 * math.pi
     assert abs(first.t - t_hit) < 1e-9
     assert first.v_before == pytest.approx(-rate * 9.81 / w ** 2, rel=1e-9)
 
