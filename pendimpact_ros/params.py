@@ -352,32 +352,24 @@ class Params:
 def _check_consistency(v: Mapping[str, Any]) -> None:
     """Check what no single parameter can check alone."""
     kind = v['absorber.type']
-    x0, xd0, s0, sd0 = v['initial.state']
+    _, _, s0, sd0 = v['initial.state']       # finite: the array's own check saw to it
+    state = f'initial.state = {list(v["initial.state"])!r} is invalid: '
     if kind == 'single' and not 0.0 <= s0 <= 2.0 * math.pi:
         raise ConfigError(
-            f'initial.state = {list(v["initial.state"])!r} is invalid: the single stop '
-            f'needs the pendulum angle 0 <= s <= 2 pi (the stop is at the vertical), got '
-            f'{s0:g}')
-    if kind == 'double':
-        alpha = v['absorber.clearance_angle']
-        if abs(s0) > alpha:
-            raise ConfigError(
-                f'initial.state = {list(v["initial.state"])!r} is invalid: the double stop '
-                f'needs |s| <= absorber.clearance_angle = {alpha:g} rad, got {s0:g}')
-    if kind == 'classical':
-        gap = v['absorber.gap']
-        if abs(s0) > gap:
-            raise ConfigError(
-                f'initial.state = {list(v["initial.state"])!r} is invalid: the classical '
-                f'absorber needs |y| <= absorber.gap = {gap:g} m, got {s0:g}')
-    if kind == 'double' and abs(s0) >= _HALF_PI:
+            f'{state}the single stop needs the pendulum angle 0 <= s <= 2 pi (the stop is '
+            f'at the vertical), got {s0:g}')
+    # |s| <= alpha < pi/2 keeps the double stop's pendulum below the horizontal too.
+    if kind == 'double' and abs(s0) > v['absorber.clearance_angle']:
         raise ConfigError(
-            f'initial.state = {list(v["initial.state"])!r} is invalid: the pendulum angle '
-            f'must stay below pi/2, got {s0:g}')
+            f'{state}the double stop needs |s| <= absorber.clearance_angle = '
+            f'{v["absorber.clearance_angle"]:g} rad, got {s0:g}')
+    if kind == 'classical' and abs(s0) > v['absorber.gap']:
+        raise ConfigError(
+            f'{state}the classical absorber needs |y| <= absorber.gap = '
+            f'{v["absorber.gap"]:g} m, got {s0:g}')
     if kind == 'none' and (s0 != 0.0 or sd0 != 0.0):
         raise ConfigError(
-            f'initial.state = {list(v["initial.state"])!r} is invalid: absorber.type none '
-            'has no absorber coordinate, so s and ds/dt must be 0')
+            f'{state}absorber.type none has no absorber coordinate, so s and ds/dt must be 0')
     if (v['model.formulation'] == 'paper' and kind in ('single', 'double')
             and v['absorber.mass_ratio'] >= 1.0):
         # The paper's mass matrix [[1, mu l cos], [mu l cos, mu l^2]] is singular at
@@ -386,8 +378,6 @@ def _check_consistency(v: Mapping[str, Any]) -> None:
             f'absorber.mass_ratio = {v["absorber.mass_ratio"]!r} is invalid with '
             "model.formulation 'paper': allowed is a number in (0, 1) (the paper's mass "
             'matrix is singular at mu >= 1)')
-    if not all(math.isfinite(x) for x in (x0, xd0, s0, sd0)):
-        raise ConfigError('initial.state must be finite')
 
 
 # -- files and overrides ------------------------------------------------------------
