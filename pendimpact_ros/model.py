@@ -33,7 +33,6 @@ compiled kernel can call them without Python objects.
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -309,9 +308,3 @@ def contact_lever(P: FloatArray) -> float:
     if int(P[P_KIND]) == KIND_PENDULUM:
         return float(P[P_L])
     return 1.0
-
-
-def describe(P: FloatArray) -> dict[str, Any]:
-    """Return the packed constants by name, for debugging and error messages."""
-    names = {v: k for k, v in globals().items() if k.startswith('P_') and isinstance(v, int)}
-    return {names.get(i, str(i)): float(P[i]) for i in range(P_SIZE)}
