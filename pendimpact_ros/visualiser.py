@@ -575,8 +575,12 @@ class Visualiser:
                                    positions=np.stack([values[K.S_X], values[K.S_XD]], axis=1),
                                    colors=np.tile(_RED, (len(t), 1)),
                                    radii=np.full(len(t), 0.012 * amplitude)))
-        lines = [impact_line(e.t, e.stop, e.v_before, e.v_after, e.energy_lost)
-                 for e in events]
+        # From the columns, not ImpactEvent objects: a log read back by ``review`` has
+        # NaN in the engine's own columns (the stop index among them).
+        rows = zip(t.tolist(), events.stop.tolist(), events.v_before.tolist(),
+                   events.v_after.tolist(), events.energy_lost.tolist())
+        lines = [impact_line(when, int(stop), before, after, lost)
+                 for when, stop, before, after, lost in rows]
         self._rec.send_columns('/events', indexes=[times], columns=rr.TextLog.columns(
             text=lines, level=['INFO'] * len(lines)))
 

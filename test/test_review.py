@@ -42,7 +42,8 @@ def test_review_gives_the_live_views(tmp_path: Path) -> None:
                               ('/structure/xdd', 'Scalars:scalars'),
                               ('/absorber/sd', 'Scalars:scalars'),
                               ('/absorber/s/impacts', 'Scalars:scalars'),
-                              ('/mechanism/scene/bob', 'Points2D:positions')):
+                              ('/mechanism/scene/bob', 'Points2D:positions'),
+                              ('/events', 'TextLog:text')):
         assert (mcap_readers.rrd_column(replay, entity, component)
                 == mcap_readers.rrd_column(live, entity, component)), entity
 
