@@ -87,7 +87,7 @@ from pendimpact_ros import ros_messages as rm
 from pendimpact_ros.cli import EXIT_FAILED, EXIT_OK, EXIT_USAGE
 from pendimpact_ros.errors import ConfigError, IntegrationError, RecorderError
 from pendimpact_ros.params import (
-    NODE_NAME, Params, ParamSpec, SPEC_BY_NAME, SPECS, unknown_name_message)
+    NODE_NAME, Params, ParamSpec, SPEC_BY_NAME, SPECS, unknown_name_message, yaml_load)
 from pendimpact_ros.simulator import Output, Simulator, Status
 from pendimpact_ros.sinks import open_sinks
 from pendimpact_ros.urdf import robot_description
@@ -248,12 +248,14 @@ def own_section(path: str) -> tuple[dict[str, Any], list[str]]:
     """
     Read the ``pendimpact_sim:`` sections of a ROS 2 parameter file.
 
-    Returns the values of the parameters of SPECS, by dotted name, and the other names
-    found there (except the ones rclpy declares on every node). Other sections, the
-    ``/**`` wildcard included, are for ROS to apply.
+    Returns the values of the parameters of SPECS, by dotted name, each checked and
+    converted by its spec (ConfigError if one is invalid), and the other names found
+    there (except the ones rclpy declares on every node). The YAML is read as ROS reads
+    it (``1e-4`` is a number). Other sections, the ``/**`` wildcard included, are for
+    ROS to apply.
     """
     try:
-        document = yaml.safe_load(Path(path).read_text(encoding='utf-8'))
+        document = yaml_load(Path(path).read_text(encoding='utf-8'))
     except (OSError, yaml.YAMLError) as exc:
         raise ConfigError(f'{path}: cannot read the parameter file: {exc}') from None
     values: dict[str, Any] = {}
@@ -265,7 +267,10 @@ def own_section(path: str) -> tuple[dict[str, Any], list[str]]:
             if isinstance(value, Mapping):
                 walk(name + '.', value)
             elif name in SPEC_BY_NAME:
-                values[name] = value
+                try:
+                    values[name] = SPEC_BY_NAME[name].check(value)
+                except ConfigError as exc:
+                    raise ConfigError(f'{path}: {exc}') from None
             elif name not in ROS_NODE_PARAMETERS:
                 unknown.append(name)
 

@@ -242,6 +242,38 @@ def test_the_file_section_applies_in_a_namespace_and_typos_are_named(
     assert 'use_sim_time' not in err
 
 
+@pytest.mark.parametrize('line, named', [
+    ('structure: {mass: abc}', 'structure.mass'),
+    ('structure: {mass: true}', 'structure.mass'),
+    ('initial: {state: 5}', 'initial.state'),
+])
+def test_a_bad_value_in_the_file_section_is_refused_with_the_name(
+        tmp_path: Path, line: str, named: str) -> None:
+    path = tmp_path / 'rig.yaml'
+    path.write_text(f'pendimpact_sim:\n  ros__parameters:\n    {line}\n')
+    context = Context()
+    rclpy.init(context=context, domain_id=DOMAIN)
+    try:
+        with pytest.raises(ConfigError, match=f'rig.yaml: {named}'.replace('.', r'\.')):
+            SimNode(context=context, namespace='rig1', param_files=[str(path)])
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+def test_the_file_section_reads_numbers_as_ros_does(tmp_path: Path) -> None:
+    # 1e-8 (no decimal point) is a string to YAML 1.1, a double to ROS.
+    path = tmp_path / 'rig.yaml'
+    path.write_text('pendimpact_sim:\n  ros__parameters:\n    model: {rtol: 1e-8}\n')
+    context = Context()
+    rclpy.init(context=context, domain_id=DOMAIN)
+    try:
+        node = SimNode(context=context, namespace='rig1', param_files=[str(path)])
+        assert node.get_parameter('model.rtol').value == 1e-8
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
 def test_runtime_sets_are_checked_and_applied_at_the_next_tick(make_rig) -> None:
     rig = make_rig(**{'sim.real_time_factor': 1.0})
     rig.spin_until(lambda: rig.node.counters['ticks'] > 0)
