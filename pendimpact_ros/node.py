@@ -127,26 +127,6 @@ MAX_FORCE = float(SPEC_BY_NAME['excitation.amplitude'].high or math.inf)
 #: Parameters rclpy declares on every node, which a parameter file may set as well.
 ROS_NODE_PARAMETERS = ('use_sim_time', 'start_type_description_service')
 
-#: Message and service types of the interface (DESIGN.md section 4).
-PUBLISHED: dict[str, Any] = {
-    'joint_states': JointState,
-    'main_mass/accel': Imu,
-    'impacts': Float64MultiArray,
-    'impacts/fields': String,
-    'robot_description': String,
-    '/clock': ClockMsg,
-    '/diagnostics': DiagnosticArray,
-}
-SUBSCRIBED: dict[str, Any] = {
-    'excitation': Float64MultiArray,
-    'external_force': WrenchStamped,
-}
-SERVICES: dict[str, Any] = {
-    '~/reset': Trigger,
-    '~/pause': SetBool,
-    '~/step': Trigger,
-}
-
 
 class Sink(Protocol):
     """
