@@ -56,6 +56,8 @@ import numpy as np
 from pendimpact_ros import __version__
 from pendimpact_ros.errors import ConfigError, PendimpactError
 from pendimpact_ros.metrics import METRIC_NAMES
+# The loader of params.yaml_load, to read numbers exactly as parameter files do.
+from pendimpact_ros.params import _Loader as _ParamLoader
 from pendimpact_ros.params import flatten, Params, read_param_file, spec
 from pendimpact_ros.params import SPEC_BY_NAME, unknown_name_message
 import yaml
@@ -191,8 +193,12 @@ class Sweep:
         return hashlib.sha256(text.encode('utf-8')).hexdigest()
 
 
-class _StrictLoader(yaml.SafeLoader):  # type: ignore[misc]
-    """A YAML loader that refuses a key given twice, which PyYAML silently overwrites."""
+class _StrictLoader(_ParamLoader):
+    """
+    The parameter files' YAML (1e-4 is a number, as for ROS 2), refusing a key given twice.
+
+    PyYAML would silently keep the last of two equal keys.
+    """
 
 
 def _construct_mapping(loader: _StrictLoader, node: yaml.MappingNode) -> dict[Any, Any]:

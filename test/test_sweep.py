@@ -124,6 +124,19 @@ def test_sets_alone(tmp_path: Path) -> None:
     assert [run.values for run in sweep.runs] == [(1.0, 'single'), (2.0, 'classical')]
 
 
+def test_numbers_read_as_in_parameter_files(tmp_path: Path) -> None:
+    # YAML 1.1 makes 1e-10 a string; a ROS 2 parameter file, and so a sweep file, a number.
+    sweep = sw.load_sweep(write(tmp_path, """\
+        set: {model.rtol: 1e-10}
+        vary:
+          model.atol: [1e-12, 1E-13]
+          absorber.mass_ratio: {start: 1e-2, stop: 4e-2, num: 2}
+        """))
+    assert sweep.common['model.rtol'] == 1e-10
+    assert [run.values for run in sweep.runs] == [
+        (1e-12, 0.01), (1e-12, 0.04), (1e-13, 0.01), (1e-13, 0.04)]
+
+
 BAD_FILES = [
     # (the file's text, words its error must contain: the key and the reason)
     ('vary: {excitation.frequency: [1.0]}\nsteady_period: 3\n',
