@@ -84,8 +84,8 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from pendimpact_ros import qos
 from pendimpact_ros import ros_messages as rm
-from pendimpact_ros.cli import EXIT_FAILED, EXIT_OK, EXIT_USAGE
-from pendimpact_ros.errors import ConfigError, IntegrationError, RecorderError
+from pendimpact_ros.cli import EXIT_OK, program_name, run_main
+from pendimpact_ros.errors import ConfigError, IntegrationError, PendimpactError
 from pendimpact_ros.params import (
     NODE_NAME, Params, ParamSpec, SPEC_BY_NAME, SPECS, unknown_name_message, yaml_load)
 from pendimpact_ros.simulator import Output, Simulator, Status
@@ -903,10 +903,18 @@ class SimNode(Node):
 
 
 def main(args: Sequence[str] | None = None) -> int:
-    """Run the node until SIGINT or SIGTERM; return the exit code (0 when stopped)."""
+    """
+    Run the node until SIGINT or SIGTERM; return the exit code (0 when stopped).
+
+    A ConfigError (invalid parameters) or RecorderError ends it with one line on stderr
+    and the exit code of every program of the package (:func:`pendimpact_ros.cli.run_main`).
+    """
+    return run_main(program_name('sim'), lambda: _run(args))
+
+
+def _run(args: Sequence[str] | None) -> int:
     rclpy.init(args=None if args is None else list(args))
     node: SimNode | None = None
-    code = EXIT_OK
     try:
         node = SimNode(param_files=parameter_files(sys.argv if args is None else args))
         # record.path and rerun.*: before spinning, so that they receive it all from t = 0.
@@ -916,12 +924,8 @@ def main(args: Sequence[str] | None = None) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ConfigError as exc:
-        print(f'sim: error: {" ".join(str(exc).split())}', file=sys.stderr)
-        code = EXIT_USAGE
-    except RecorderError as exc:
-        print(f'sim: error: {" ".join(str(exc).split())}', file=sys.stderr)
-        code = EXIT_FAILED
+    except PendimpactError:
+        raise                       # for run_main, even if the context is shut down
     except Exception:
         # rclpy's signal handler shuts the context down at once, possibly in the middle of
         # a tick, whose next publish then fails ("publisher's context is invalid") before
@@ -933,7 +937,7 @@ def main(args: Sequence[str] | None = None) -> int:
             node.close()
             node.destroy_node()
         rclpy.try_shutdown()
-    return code
+    return EXIT_OK
 
 
 if __name__ == '__main__':
