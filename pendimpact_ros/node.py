@@ -270,6 +270,12 @@ def excitation_error(values: Sequence[float]) -> str | None:
     return None
 
 
+def _excitation_parameters(amplitude: float, frequency: float) -> list[Parameter]:
+    """Return the parameter set of an excitation: amplitude [N], frequency [rad/s]."""
+    return [Parameter('excitation.amplitude', Parameter.Type.DOUBLE, amplitude),
+            Parameter('excitation.frequency', Parameter.Type.DOUBLE, frequency)]
+
+
 class _Throttle:
     """At most one message per key and period, saying how many were held back."""
 
@@ -454,17 +460,13 @@ class SimNode(Node):
         values = list(msg.data)
         error = excitation_error(values)
         if error is None and len(values) == 2:
-            result = self.set_parameters_atomically([
-                Parameter('excitation.amplitude', Parameter.Type.DOUBLE, values[0]),
-                Parameter('excitation.frequency', Parameter.Type.DOUBLE, values[1])])
+            result = self.set_parameters_atomically(_excitation_parameters(values[0], values[1]))
             error = None if result.successful else result.reason
             if error is None:
                 self._queue.append(('switch', None))
         elif error is None:
             try:
-                self._candidate([
-                    Parameter('excitation.amplitude', Parameter.Type.DOUBLE, values[0]),
-                    Parameter('excitation.frequency', Parameter.Type.DOUBLE, values[1])])
+                self._candidate(_excitation_parameters(values[0], values[1]))
             except ConfigError as exc:
                 error = str(exc)
             else:
@@ -708,9 +710,7 @@ class SimNode(Node):
         assert self._switch is not None
         amplitude, frequency, _ = self._switch
         self._switch = None
-        result = self.set_parameters_atomically([
-            Parameter('excitation.amplitude', Parameter.Type.DOUBLE, amplitude),
-            Parameter('excitation.frequency', Parameter.Type.DOUBLE, frequency)])
+        result = self.set_parameters_atomically(_excitation_parameters(amplitude, frequency))
         if result.successful:
             # The post-set callback queued it; apply it here, at the phase asked for.
             self._apply_queue()
