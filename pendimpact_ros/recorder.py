@@ -53,7 +53,7 @@ from pendimpact_ros import msgdefs
 from pendimpact_ros.errors import RecorderError
 from pendimpact_ros.params import Params
 from pendimpact_ros.simulator import ImpactEvent, ImpactEvents, Output
-from pendimpact_ros.worker import HANDOVER_INTERVAL, WorkerClient
+from pendimpact_ros.worker import Client, Handover, HANDOVER_INTERVAL, LocalClient, WorkerClient
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -870,26 +870,20 @@ class Recorder:
         self.path = Path(path)
         self._params = params
         self._closed = False
-        self._pending: list[tuple[Any, ...]] = []
-        self._last_handover = time.monotonic()
-        self._namespace = namespace
         options = {'overwrite': overwrite, 'namespace': namespace, 'sample_rate': sample_rate,
                    'robot_description': robot_description, 'start_time': start_time}
+        # The same sink either way: in a writer process, or here (written at every call).
         self._worker: WorkerClient | None = None
-        self._writer: _Writer | None = None
+        self._local: _WriterSink | None = None
+        client: Client
         if background:
-            self._worker = WorkerClient('pendimpact_ros.recorder:open_writer',
-                                        [str(self.path), params.to_flat(), options],
-                                        name='the recorder process')
+            client = self._worker = WorkerClient('pendimpact_ros.recorder:open_writer',
+                                                 [str(self.path), params.to_flat(), options],
+                                                 name='the recorder process')
         else:
-            log = McapLog(self.path, overwrite=overwrite, namespace=namespace)
-            try:
-                self._writer = _Writer(log, params, sample_rate=sample_rate,
-                                       robot_description=robot_description,
-                                       start_time=start_time, namespace=namespace)
-            except BaseException:
-                log.close()
-                raise
+            self._local = _WriterSink(str(self.path), params, options)
+            client = LocalClient(self._local)
+        self._handover = Handover(client, HANDOVER_INTERVAL if background else 0.0)
 
     @property
     def closed(self) -> bool:
@@ -905,8 +899,7 @@ class Recorder:
         """Record what one :meth:`Simulator.advance_to` produced (samples and impacts)."""
         if self._closed:
             return
-        self._pending.append(('output', output.samples.data, output.impacts.data))
-        self._hand_over_if_due()
+        self._handover.put(('output', output.samples.data, output.impacts.data))
 
     def record_message(self, topic: str, msg: Any, t: float) -> None:
         """
@@ -928,15 +921,13 @@ class Recorder:
             raise RecorderError(f'cannot record topic {topic!r}: not one of '
                                 + ', '.join(TOPICS))
         payload = cdr.encode(TOPICS[topic].typename, msg)
-        self._pending.append(('message', to_nanoseconds(t), topic, payload))
-        self._hand_over_if_due()
+        self._handover.put(('message', to_nanoseconds(t), topic, payload))
 
     def record_parameters(self, params: Params, t: float) -> None:
         """Record that a new parameter set is in force from simulated time ``t`` [s] on."""
         if self._closed:
             return
-        self._pending.append(('parameters', params.to_flat(), to_nanoseconds(t)))
-        self._hand_over_if_due()
+        self._handover.put(('parameters', params.to_flat(), to_nanoseconds(t)))
 
     # -- the node's sink interface (pendimpact_ros.node.Sink) --------------------------
 
@@ -960,43 +951,22 @@ class Recorder:
 
     def flush(self) -> None:
         """Write out (or hand to the writer process) everything recorded so far."""
-        self._hand_over()
-        if self._writer is not None:
-            self._writer.log.flush()
+        self._handover.hand_over()
+        if self._local is not None:
+            self._local.log.flush()
 
     def close(self) -> None:
         """Write what is left and finish the file; calling it again does nothing."""
         if self._closed:
             return
         self._closed = True
-        try:
-            self._hand_over()
-        finally:
-            if self._worker is not None:
-                self._worker.close()
-            if self._writer is not None:
-                self._writer.log.close()
+        self._handover.close()
 
     def __enter__(self) -> Recorder:
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-    def _hand_over_if_due(self) -> None:
-        now = time.monotonic()
-        if self._worker is None or now - self._last_handover >= HANDOVER_INTERVAL:
-            self._last_handover = now
-            self._hand_over()
-
-    def _hand_over(self) -> None:
-        if not self._pending:
-            return
-        items, self._pending = self._pending, []
-        if self._worker is not None:
-            self._worker.send(items)
-        elif self._writer is not None:
-            _apply(self._writer, items)
 
 
 def _apply(writer: _Writer, items: Sequence[tuple[Any, ...]]) -> None:
@@ -1027,18 +997,18 @@ def _apply(writer: _Writer, items: Sequence[tuple[Any, ...]]) -> None:
     write()
 
 
-# -- the writer process ---------------------------------------------------------------
+# -- the writer's sink, in its process or in the caller's -----------------------------
 
 
-class _ChildWriter:
-    """The recorder's end in its writer process (pendimpact_ros.worker)."""
+class _WriterSink:
+    """The end of the recorder that writes: a :class:`pendimpact_ros.worker.ChildSink`."""
 
-    def __init__(self, path: str, flat: Mapping[str, Any], options: Mapping[str, Any]) -> None:
+    def __init__(self, path: str, params: Params, options: Mapping[str, Any]) -> None:
         options = dict(options)
         self.log = McapLog(path, overwrite=options.pop('overwrite'),
                            namespace=options['namespace'])
         try:
-            self.writer = _Writer(self.log, Params(flat), **options)
+            self.writer = _Writer(self.log, params, **options)
         except BaseException:
             self.log.close()
             raise
@@ -1057,6 +1027,6 @@ class _ChildWriter:
         self.log.close()
 
 
-def open_writer(path: str, flat: Mapping[str, Any], options: Mapping[str, Any]) -> _ChildWriter:
+def open_writer(path: str, flat: Mapping[str, Any], options: Mapping[str, Any]) -> _WriterSink:
     """Build the writer of a background recorder (called in its process)."""
-    return _ChildWriter(path, flat, options)
+    return _WriterSink(path, Params(flat), options)

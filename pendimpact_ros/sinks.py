@@ -35,14 +35,14 @@ class RemoteVisualiser:
     def __init__(self, params: Params, *, overwrite: bool = False) -> None:
         self._params = params
         self._closed = False
-        self._handover = Handover(WorkerClient(
-            'pendimpact_ros.visualiser:open_child', [params.to_flat(), overwrite],
-            name='the Rerun view process'))
+        self._client = WorkerClient('pendimpact_ros.visualiser:open_child',
+                                    [params.to_flat(), overwrite], name='the Rerun view process')
+        self._handover = Handover(self._client)
 
     @property
     def pid(self) -> int:
         """Return the process id of the view's process."""
-        return self._handover.client.pid
+        return self._client.pid
 
     def on_output(self, output: Output, params: Params, episode: int) -> None:
         """Hand one core output to the view (the parameters only when they change)."""

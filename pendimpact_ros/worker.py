@@ -194,10 +194,40 @@ class WorkerClient:
             raise RecorderError(f'{self.name} failed: {reply}')
 
 
-class Handover:
-    """Items queued on the node's side, handed to a child at most every interval."""
+class Client(Protocol):
+    """Where a :class:`Handover` sends its items: :class:`WorkerClient`, :class:`LocalClient`."""
 
-    def __init__(self, client: WorkerClient, interval: float = HANDOVER_INTERVAL) -> None:
+    def send(self, items: list[tuple[Any, ...]]) -> None:
+        """Hand a batch of items to the sink."""
+
+    def close(self) -> None:
+        """Finish the sink."""
+
+
+class LocalClient:
+    """A child's sink run in the caller's own thread, behind the :class:`Client` interface."""
+
+    def __init__(self, sink: ChildSink) -> None:
+        self.sink = sink
+
+    def send(self, items: list[tuple[Any, ...]]) -> None:
+        """Hand a batch of items to the sink now."""
+        self.sink.handle(items)
+
+    def close(self) -> None:
+        """Close the sink."""
+        self.sink.close()
+
+
+class Handover:
+    """
+    Items queued on the node's side, handed to a client at most every interval.
+
+    An interval of 0 hands every item over at once (a :class:`LocalClient` in a program
+    that has no timer to protect).
+    """
+
+    def __init__(self, client: Client, interval: float = HANDOVER_INTERVAL) -> None:
         self.client = client
         self._interval = interval
         self._pending: list[tuple[Any, ...]] = []
@@ -212,13 +242,13 @@ class Handover:
             self.hand_over()
 
     def hand_over(self) -> None:
-        """Hand everything queued to the child now."""
+        """Hand everything queued to the client now."""
         if self._pending:
             items, self._pending = self._pending, []
             self.client.send(items)
 
     def close(self) -> None:
-        """Hand over what is left, then close the child."""
+        """Hand over what is left, then close the client."""
         try:
             self.hand_over()
         finally:

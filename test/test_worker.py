@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+from typing import Any, Sequence
+
 import numpy as np
 from pendimpact_ros import kernel as K
-from pendimpact_ros.worker import coalesce_outputs
+from pendimpact_ros.worker import coalesce_outputs, Handover, LocalClient
 
 
 def _output(rows: float, *rest: object) -> tuple[object, ...]:
@@ -37,3 +39,45 @@ def test_a_command_a_new_parameter_set_or_episode_splits_the_batch() -> None:
     # Nothing lost or reordered.
     rows = [float(v) for m in merged if m[0] == 'output' for v in m[1][:, 0]]
     assert rows == [1.0, 2.0, 3.0, 4.0, 5.0]
+
+
+class _Sink:
+    """A child's sink that notes what it is given."""
+
+    def __init__(self) -> None:
+        self.batches: list[list[tuple[Any, ...]]] = []
+        self.closed = False
+
+    def handle(self, items: Sequence[tuple[Any, ...]]) -> None:
+        self.batches.append(list(items))
+
+    def timeout(self) -> float | None:
+        return None
+
+    def tick(self) -> None:
+        pass
+
+    def close(self) -> None:
+        self.closed = True
+
+
+def test_handover_holds_items_until_the_interval_has_passed() -> None:
+    sink = _Sink()
+    handover = Handover(LocalClient(sink), interval=3600.0)
+    handover.put(('a',))
+    handover.put(('b',))
+    assert sink.batches == []
+    handover.hand_over()
+    handover.hand_over()                    # nothing queued: nothing sent
+    assert sink.batches == [[('a',), ('b',)]]
+    handover.put(('c',))
+    handover.close()
+    assert sink.batches[-1] == [('c',)] and sink.closed
+
+
+def test_handover_with_no_interval_sends_every_item_at_once() -> None:
+    sink = _Sink()
+    handover = Handover(LocalClient(sink), interval=0.0)
+    handover.put(('a',))
+    handover.put(('b',))
+    assert sink.batches == [[('a',)], [('b',)]]
