@@ -307,14 +307,13 @@ def parse_sweep(document: Any, *, path: Path) -> Sweep:
             except ConfigError as exc:
                 label = ', '.join(f'{c} = {_fmt(values.get(c))}' for c in columns)
                 raise ConfigError(f'{where}run {index} ({label}): {exc}') from None
-            row = tuple(params[c] for c in columns)
-            key = tuple(format_value(v) for v in row)
-            if key in seen:
-                label = ', '.join(f'{c} = {k}' for c, k in zip(columns, key))
-                raise ConfigError(f'{where}runs {seen[key]} and {index} are the same '
+            run = Run(index, tuple(params[c] for c in columns), params)
+            if run.key in seen:
+                label = ', '.join(f'{c} = {k}' for c, k in zip(columns, run.key))
+                raise ConfigError(f'{where}runs {seen[run.key]} and {index} are the same '
                                   f'parameter set ({label})')
-            seen[key] = index
-            runs.append(Run(index, row, params))
+            seen[run.key] = index
+            runs.append(run)
     return Sweep(path=path, base=base_path, common=common, columns=columns,
                  runs=tuple(runs), duration=duration, steady_periods=steady,
                  log_columns=frozenset(log_columns), title=title, outputs=outputs)
@@ -672,17 +671,17 @@ class Outcome:
 def run_task(task: Task) -> Outcome:
     """Simulate one task; any error becomes the outcome's status, never an exception."""
     # Imported here so that the sweep file can be checked without loading the engine.
-    from pendimpact_ros.simulator import Simulator
+    from pendimpact_ros.simulator import run as simulate
 
     start = time.perf_counter()
     try:
         params = Params(task.params)
         rate = float(params['sim.publish_rate']) if task.outputs else 0.0
-        result = Simulator(params, sample_rate=rate).run(
-            task.duration, steady_periods=task.steady_periods)
+        result = simulate(params, task.duration, steady_periods=task.steady_periods,
+                          sample_rate=rate)
         for key, file_name in task.outputs.items():
             write_output(key, Path(file_name), params, result)
-        metrics = tuple(float(getattr(result.metrics, name)) for name in METRIC_NAMES)
+        metrics = tuple(result.metrics.to_dict().values())
         return Outcome(task.table, task.index, metrics, OK, time.perf_counter() - start)
     except PendimpactError as exc:
         status = ' '.join(str(exc).split())
