@@ -933,8 +933,10 @@ class Recorder:
 
     def on_output(self, output: Output, params: Params, episode: int) -> None:
         """Record one core output; a new parameter set in force is noted first."""
-        if params is not self._params:
-            if params != self._params and len(output.samples):
+        # Noted at the first sample it is in force for: an output without samples leaves
+        # it for the next one.
+        if params is not self._params and len(output.samples):
+            if params != self._params:
                 self.record_parameters(params, float(output.samples.t[0]))
             self._params = params
         self.record_output(output)

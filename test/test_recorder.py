@@ -278,6 +278,27 @@ def test_parameter_changes_are_noted(tmp_path: Path) -> None:
     assert json.loads(note['parameters'])['excitation.frequency'] == 1.2
 
 
+def test_a_parameter_change_seen_without_samples_is_noted_with_the_next(tmp_path: Path) -> None:
+    # A node tick can give an output with no samples (advanced to the time it is at)
+    # right after a parameter set: the change must wait for the next samples.
+    params = Params()
+    changed = params.with_overrides({'excitation.frequency': 1.2})
+    sim = Simulator(params, sample_rate=RATE)
+    path = tmp_path / 'run.mcap'
+    with Recorder(path, params) as recorder:
+        recorder.on_output(sim.advance_to(1.0), params, 0)
+        sim.set_params(changed)
+        empty = sim.advance_to(1.0)
+        assert len(empty.samples) == 0
+        recorder.on_output(empty, changed, 0)
+        later = sim.advance_to(2.0)
+        recorder.on_output(later, changed, 0)
+    _, metadata, _ = mcap_readers.read_mcap(path)
+    note = metadata['pendimpact.parameters']
+    assert float(note['t']) == later.samples.t[0]
+    assert json.loads(note['parameters'])['excitation.frequency'] == 1.2
+
+
 WRITER = textwrap.dedent("""
     import os, signal, sys, time
     from pendimpact_ros.params import Params
