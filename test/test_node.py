@@ -34,6 +34,7 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from spinning import spin_for, spin_until
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 
@@ -100,16 +101,10 @@ class Rig:
                                            ('step', Trigger))}
 
     def spin_until(self, done: Callable[[], bool], timeout: float = 10.0) -> None:
-        """Spin until ``done()``; fail after ``timeout`` s of wall time."""
-        end = time.monotonic() + timeout
-        while not done():
-            assert time.monotonic() < end, f'timed out after {timeout} s'
-            self.executor.spin_once(timeout_sec=0.01)
+        spin_until(self.executor, done, timeout)
 
     def spin_for(self, seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.01)
+        spin_for(self.executor, seconds)
 
     def call(self, name: str, data: bool | None = None) -> Any:
         """Call ~/reset, ~/pause or ~/step over DDS and return the response."""

@@ -37,6 +37,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
+from spinning import spin_for, spin_until
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
 
@@ -126,15 +127,10 @@ class Observer:
         return received
 
     def spin_until(self, done: Callable[[], bool], timeout: float = 10.0) -> None:
-        end = time.monotonic() + timeout
-        while not done():
-            assert time.monotonic() < end, f'timed out after {timeout} s'
-            self.executor.spin_once(timeout_sec=0.01)
+        spin_until(self.executor, done, timeout)
 
     def spin_for(self, seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.01)
+        spin_for(self.executor, seconds)
 
     def call(self, srv_type: Any, name: str, request: Any, timeout: float = 10.0) -> Any:
         client = self.node.create_client(srv_type, name)
