@@ -32,16 +32,15 @@ from typing import Any, Callable, Iterator, Sequence
 import numpy as np
 from pendimpact_ros import sweep as sw
 from pendimpact_ros.errors import ConfigError, PendimpactError
-from pendimpact_ros.metrics import compute_metrics, METRIC_NAMES, SeriesExtrema
+from pendimpact_ros.metrics import compute_metrics, SeriesExtrema
 from pendimpact_ros.params import Params, SPEC_BY_NAME, SPECS
 from rcl_interfaces.msg import Parameter as ParameterMsg
-from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import GetParameters, SetParametersAtomically
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
+from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
@@ -88,22 +87,6 @@ def _parameter_message(name: str, value: Any) -> ParameterMsg:
     else:
         parameter = Parameter(name, Parameter.Type.STRING, str(value))
     return parameter.to_parameter_msg()
-
-
-def _plain(value: Any) -> Any:
-    """Return an rcl_interfaces ParameterValue as Python."""
-    kind = value.type
-    if kind == ParameterType.PARAMETER_DOUBLE:
-        return value.double_value
-    if kind == ParameterType.PARAMETER_INTEGER:
-        return value.integer_value
-    if kind == ParameterType.PARAMETER_BOOL:
-        return value.bool_value
-    if kind == ParameterType.PARAMETER_STRING:
-        return value.string_value
-    if kind == ParameterType.PARAMETER_DOUBLE_ARRAY:
-        return tuple(value.double_array_value)
-    return None
 
 
 class LiveBackend:
@@ -233,7 +216,8 @@ class LiveBackend:
 
     def _get(self, names: Sequence[str], deadline: float) -> dict[str, Any]:
         response = self._call('get', GetParameters.Request(names=list(names)), deadline)
-        return {name: _plain(value) for name, value in zip(names, response.values)}
+        return {name: parameter_value_to_python(value)
+                for name, value in zip(names, response.values)}
 
     def _on_joints(self, msg: JointState) -> None:
         stamp = msg.header.stamp
@@ -336,8 +320,7 @@ class LiveBackend:
         series = SeriesExtrema(max(t0, t_end - steady_periods * period), t_end, period)
         series.add_samples(t, x, damping, impact)
         series.add_impacts([i[0] for i in impacts], [i[1] for i in impacts])
-        metrics = compute_metrics(series.result(), params)
-        values = tuple(float(getattr(metrics, name)) for name in METRIC_NAMES)
+        values = tuple(compute_metrics(series.result(), params).to_dict().values())
         if lost > 0:
             return values, (f'incomplete: {lost} of {expected} samples were lost (the node '
                             'publishes faster than the sweep reads: lower '
