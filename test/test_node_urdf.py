@@ -136,6 +136,7 @@ def test_the_cavity_walls_stand_where_the_ball_meets_them() -> None:
     ball_radius = float(robot.find("link[@name='ball']/visual/geometry/sphere").get('radius'))
     walls = [v for v in robot.find("link[@name='main_mass']").iter('visual')
              if v.get('name', '').startswith('stop')]
+    assert len(walls) == 2
     for visual, side in zip(walls, (-1.0, 1.0)):
         centre = numbers(visual.find('origin').get('xyz'))
         thickness = numbers(visual.find('geometry/box').get('size'))[0]
