@@ -96,6 +96,12 @@ def absorber_names(absorber_type: str) -> tuple[str, str]:
     return 'pendulum angle phi [rad]', 'dphi/dt [rad/s]'
 
 
+def _travel(params: Params) -> float:
+    """Return the scale of the main mass's motion [m]: the bare structure's steady amplitude."""
+    # Capped: near an undamped resonance it grows without bound.
+    return min(bare_amplitude(params), 1e6)
+
+
 # -- the drawing ----------------------------------------------------------------------
 
 
@@ -125,8 +131,7 @@ class Scene:
     def of(params: Params) -> Scene:
         """Return the scene of ``params``."""
         kind = params.absorber_type
-        # The bare structure's steady amplitude: the scale of the main mass's travel.
-        travel = min(bare_amplitude(params), 1e6)
+        motion = _travel(params)
         if kind in ('single', 'double'):
             length = params.pendulum_length
             width, height = 0.3 * length, 0.15 * length
@@ -148,9 +153,9 @@ class Scene:
             width = height = 1.0
             bottom, top = -1.0 * height, 1.0 * height
             swing = 0.0
-        spring = max(1.2 * width, 1.2 * travel)
+        spring = max(1.2 * width, 1.2 * motion)
         wall_x = -0.5 * width - spring
-        right = 0.5 * width + travel + swing
+        right = 0.5 * width + motion + swing
         reach = max(right - wall_x, top - bottom)
         margin = 0.05 * reach
         return Scene(kind=kind, width=width, height=height, wall_x=wall_x, length=length,
@@ -449,7 +454,7 @@ class Visualiser:
         for name, archetype in self._scene.static().items():
             rec.log(f'/mechanism/scene/{name}', archetype, static=True)
         # A cross at the origin, small so that the view fits the data, not the cross.
-        arm = 0.05 * min(bare_amplitude(self.params), 1e6)
+        arm = 0.05 * _travel(self.params)
         rate = arm * float(self.params['excitation.frequency'])
         rec.log('/phase/map/origin', rr.LineStrips2D(
             [[[-arm, 0.0], [arm, 0.0]], [[0.0, -rate], [0.0, rate]]],
@@ -543,7 +548,7 @@ class Visualiser:
         keep = [i for i, strip in enumerate(strips) if len(strip) >= 2]
         if keep:
             times = rr.TimeColumn(TIMELINE, duration=_ns(points[picks[keep], 0]))
-            amplitude = min(bare_amplitude(self.params), 1e6)
+            amplitude = _travel(self.params)
             self._rec.send_columns('/phase/map/trajectory', indexes=[times],
                                    columns=rr.LineStrips2D.columns(
                                        strips=[strips[i] for i in keep],
@@ -569,7 +574,7 @@ class Visualiser:
         for path, column, _, _ in SERIES:
             self._rec.send_columns(f'{path}/impacts', indexes=[times],
                                    columns=rr.Scalars.columns(scalars=values[column]))
-        amplitude = min(bare_amplitude(self.params), 1e6)
+        amplitude = _travel(self.params)
         self._rec.send_columns('/phase/map/impacts', indexes=[times],
                                columns=rr.Points2D.columns(
                                    positions=np.stack([values[K.S_X], values[K.S_XD]], axis=1),
