@@ -248,6 +248,8 @@ def test_topics_have_the_nodes_qos() -> None:
     qos = pytest.importorskip('pendimpact_ros.qos')
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
 
+    # Every topic of the node, and besides them only what tf2's broadcasters would publish.
+    assert set(qos.PROFILES) == set(TOPICS) - {'/tf', '/tf_static'}
     for name, profile in qos.PROFILES.items():
         topic = TOPICS[name]
         assert profile.history == HistoryPolicy.KEEP_LAST, name
