@@ -75,10 +75,9 @@ The sinks
 from __future__ import annotations
 
 import math
-from pathlib import Path
 import sys
 import time
-from typing import Any, Callable, Mapping, Protocol, Sequence
+from typing import Any, Callable, Protocol, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
@@ -87,7 +86,7 @@ from pendimpact_ros import ros_messages as rm
 from pendimpact_ros.cli import EXIT_OK, program_name, run_main
 from pendimpact_ros.errors import ConfigError, IntegrationError, PendimpactError
 from pendimpact_ros.params import (
-    NODE_NAME, Params, ParamSpec, SPEC_BY_NAME, SPECS, unknown_name_message, yaml_load)
+    NODE_NAME, Params, ParamSpec, read_param_file, SPEC_BY_NAME, SPECS, unknown_name_message)
 from pendimpact_ros.simulator import Output, Simulator, Status
 from pendimpact_ros.sinks import open_sinks
 from pendimpact_ros.urdf import robot_description
@@ -102,7 +101,6 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
-import yaml
 
 TWO_PI = 2.0 * math.pi
 NS_PER_S = 1_000_000_000
@@ -230,34 +228,18 @@ def own_section(path: str) -> tuple[dict[str, Any], list[str]]:
 
     Returns the values of the parameters of SPECS, by dotted name, each checked and
     converted by its spec (ConfigError if one is invalid), and the other names found
-    there (except the ones rclpy declares on every node). The YAML is read as ROS reads
-    it (``1e-4`` is a number). Other sections, the ``/**`` wildcard included, are for
-    ROS to apply.
+    there (except the ones rclpy declares on every node). Other sections, the ``/**``
+    wildcard included, are for ROS to apply.
     """
-    try:
-        document = yaml_load(Path(path).read_text(encoding='utf-8'))
-    except (OSError, yaml.YAMLError) as exc:
-        raise ConfigError(f'{path}: cannot read the parameter file: {exc}') from None
-    values: dict[str, Any] = {}
     unknown: list[str] = []
-
-    def walk(prefix: str, node: Any) -> None:
-        for key, value in node.items():
-            name = f'{prefix}{key}'
-            if isinstance(value, Mapping):
-                walk(name + '.', value)
-            elif name in SPEC_BY_NAME:
-                try:
-                    values[name] = SPEC_BY_NAME[name].check(value)
-                except ConfigError as exc:
-                    raise ConfigError(f'{path}: {exc}') from None
-            elif name not in ROS_NODE_PARAMETERS:
-                unknown.append(name)
-
-    for key, section in (document or {}).items():
-        if str(key).lstrip('/') == NODE_NAME and isinstance(section, Mapping):
-            walk('', section.get('ros__parameters') or {})
-    return values, unknown
+    raw = read_param_file(path, wildcard=False, unknown=unknown)
+    values: dict[str, Any] = {}
+    for name, value in raw.items():
+        try:
+            values[name] = SPEC_BY_NAME[name].check(value)
+        except ConfigError as exc:
+            raise ConfigError(f'{path}: {exc}') from None
+    return values, [name for name in unknown if name not in ROS_NODE_PARAMETERS]
 
 
 def excitation_error(values: Sequence[float]) -> str | None:

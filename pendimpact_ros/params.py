@@ -405,8 +405,14 @@ def yaml_load(text: str) -> Any:
     return yaml.load(text, Loader=_Loader)  # noqa: S506 - a SafeLoader subclass
 
 
-def flatten(mapping: Mapping[str, Any], *, where: str = '') -> dict[str, Any]:
-    """Turn nested and dotted keys into ``{dotted name: value}``; unknown names raise."""
+def flatten(mapping: Mapping[str, Any], *, where: str = '',
+            unknown: list[str] | None = None) -> dict[str, Any]:
+    """
+    Turn nested and dotted keys into ``{dotted name: value}``.
+
+    An unknown name raises ConfigError (with the nearest valid one), or, when an
+    ``unknown`` list is given, is appended to it and left out.
+    """
     if not isinstance(mapping, Mapping):
         raise ConfigError(f'{where}expected a mapping of parameters, got {mapping!r}')
     flat: dict[str, Any] = {}
@@ -419,6 +425,8 @@ def flatten(mapping: Mapping[str, Any], *, where: str = '') -> dict[str, Any]:
             elif isinstance(value, Mapping) and any(
                     n.startswith(name + '.') for n in SPEC_BY_NAME):
                 walk(name + '.', value)
+            elif unknown is not None:
+                unknown.append(name)
             else:
                 raise ConfigError(unknown_name_message(name, where))
 
@@ -426,8 +434,25 @@ def flatten(mapping: Mapping[str, Any], *, where: str = '') -> dict[str, Any]:
     return flat
 
 
-def read_param_file(path: str | Path, *, node_name: str = NODE_NAME) -> dict[str, Any]:
-    """Read a ROS 2 parameter file and return its parameters flat, unvalidated types."""
+def read_param_file(path: str | Path, *, node_name: str = NODE_NAME, wildcard: bool = True,
+                    unknown: list[str] | None = None) -> dict[str, Any]:
+    """
+    Read a ROS 2 parameter file and return its parameters flat, unvalidated types.
+
+    Parameters
+    ----------
+    path
+        The file.
+    node_name
+        The section to read (``NODE:`` or ``/NODE:``).
+    wildcard
+        Read the ``/**:`` sections too.
+    unknown
+        If given, the file is read as ROS would read it for a node that has more
+        parameters than ours: unknown names are appended here instead of refused, and a
+        file without a matching section gives no parameters instead of an error.
+
+    """
     path = Path(path)
     where = f'{path}: '
     try:
@@ -447,13 +472,13 @@ def read_param_file(path: str | Path, *, node_name: str = NODE_NAME) -> dict[str
     found = False
     flat: dict[str, Any] = {}
     for key, section in document.items():
-        if str(key).lstrip('/') not in (node_name, '**'):
+        if str(key).lstrip('/') not in ((node_name, '**') if wildcard else (node_name,)):
             continue
         if not isinstance(section, Mapping) or 'ros__parameters' not in section:
             raise ConfigError(f'{where}{key!r} has no ros__parameters mapping')
-        flat.update(flatten(section['ros__parameters'] or {}, where=where))
+        flat.update(flatten(section['ros__parameters'] or {}, where=where, unknown=unknown))
         found = True
-    if not found:
+    if not found and unknown is None:
         raise ConfigError(
             f'{where}no `{node_name}:` (or `/**:`) section with ros__parameters; found '
             + ', '.join(repr(str(k)) for k in document))

@@ -183,3 +183,21 @@ def test_exponent_floats_are_numbers_as_in_ros(tmp_path: Path) -> None:
                  "euler_step: 5e-4}\n    record: {path: '1e-4'}\n")
     p = Params.from_yaml(f)
     assert (p['model.rtol'], p['model.euler_step'], p['record.path']) == (1e-10, 5e-4, '1e-4')
+
+
+def test_lenient_reading_collects_unknown_names_and_allows_no_section(tmp_path: Path) -> None:
+    # How the node reads its own section: a ROS node has parameters of its own, and a
+    # file may hold only sections for other nodes.
+    f = tmp_path / 'p.yaml'
+    f.write_text(f'{NODE_NAME}:\n  ros__parameters:\n    use_sim_time: true\n'
+                 '    absorber: {mas_ratio: 0.1, restitution: 0.3}\n'
+                 '/**:\n  ros__parameters: {absorber: {gap: 0.5}}\n')
+    unknown: list[str] = []
+    flat = read_param_file(f, wildcard=False, unknown=unknown)
+    assert flat == {'absorber.restitution': 0.3}
+    assert unknown == ['use_sim_time', 'absorber.mas_ratio']
+    other = tmp_path / 'other.yaml'
+    other.write_text('other_node:\n  ros__parameters: {x: 1}\n')
+    assert read_param_file(other, unknown=[]) == {}
+    with pytest.raises(ConfigError, match='unknown parameter'):
+        read_param_file(f)
