@@ -657,15 +657,13 @@ class Outcome:
     The result of one task.
 
     ``metrics`` holds the values of :data:`~pendimpact_ros.metrics.METRIC_NAMES` in
-    order, or None when the run failed; ``status`` is 'ok' or the error, one line;
-    ``wall_time`` [s] is that of the whole task.
+    order, or None when the run failed; ``status`` is 'ok' or the error, one line.
     """
 
     table: str
     index: int
     metrics: tuple[float, ...] | None
     status: str
-    wall_time: float
 
 
 def run_task(task: Task) -> Outcome:
@@ -673,7 +671,6 @@ def run_task(task: Task) -> Outcome:
     # Imported here so that the sweep file can be checked without loading the engine.
     from pendimpact_ros.simulator import run as simulate
 
-    start = time.perf_counter()
     try:
         params = Params(task.params)
         rate = float(params['sim.publish_rate']) if task.outputs else 0.0
@@ -682,13 +679,12 @@ def run_task(task: Task) -> Outcome:
         for key, file_name in task.outputs.items():
             write_output(key, Path(file_name), params, result)
         metrics = tuple(result.metrics.to_dict().values())
-        return Outcome(task.table, task.index, metrics, OK, time.perf_counter() - start)
+        return Outcome(task.table, task.index, metrics, OK)
     except PendimpactError as exc:
         status = ' '.join(str(exc).split())
     except Exception as exc:  # noqa: B902 - one bad run must not end the sweep
         status = f'{type(exc).__name__}: {" ".join(str(exc).split())}'
-    return Outcome(task.table, task.index, None, status or 'failed',
-                   time.perf_counter() - start)
+    return Outcome(task.table, task.index, None, status or 'failed')
 
 
 def run_tasks(tasks: Sequence[Task]) -> list[Outcome]:
@@ -858,7 +854,7 @@ class ForkBackend:
             return []
         how = f'signal {-code}' if code is not None and code < 0 else f'exit code {code}'
         return [Outcome(task.table, task.index, None,
-                        f'the worker process died during this run ({how})', 0.0)
+                        f'the worker process died during this run ({how})')
                 for task in chunk]
 
     def close(self) -> None:
@@ -1082,10 +1078,6 @@ class Table:
         """Return the rows by their varied values as written (:attr:`Run.key`)."""
         return dict(zip(self.keys, self.rows))
 
-    def column(self, name: str) -> list[Any]:
-        """Return one column's values, row by row."""
-        return [row[name] for row in self.rows]
-
 
 def read_results(path: str | Path) -> Table:
     """Read a ``results.csv`` (or ``bare.csv``) written by a sweep."""
@@ -1178,12 +1170,11 @@ class Progress:
     pipe) only the final line is written.
     """
 
-    def __init__(self, total: int, *, done_before: int = 0, stream: IO[str] | None = None,
+    def __init__(self, total: int, *, stream: IO[str] | None = None,
                  live: bool | None = None, label: str = 'sweep') -> None:
         self.stream = stream if stream is not None else sys.stderr
         self.live = self.stream.isatty() if live is None else live
         self.total = total
-        self.done_before = done_before
         self.label = label
         self.done = 0
         self.failed = 0
@@ -1322,7 +1313,7 @@ def execute(sweep: Sweep, out: Path, backend: Backend, *, bare: bool = True,
     for name, table in tables.items():
         work.extend(tasks_for(sweep, out, table.pending, name))
     resumed = len(results.done)
-    progress = Progress(len(work), done_before=resumed, stream=stream, live=bar)
+    progress = Progress(len(work), stream=stream, live=bar)
     ran = bare_ran = 0
     start = started = time.monotonic()
     complete = False

@@ -243,14 +243,11 @@ class LiveBackend:
                 yield [self._run(task) if task.table == 'results' else sw.run_task(task)]
 
     def _run(self, task: sw.Task) -> sw.Outcome:
-        start = time.perf_counter()
         try:
             metrics, status = self._measure(task)
         except PendimpactError as exc:
-            return sw.Outcome(task.table, task.index, None, ' '.join(str(exc).split()),
-                              time.perf_counter() - start)
-        return sw.Outcome(task.table, task.index, metrics, status,
-                          time.perf_counter() - start)
+            return sw.Outcome(task.table, task.index, None, ' '.join(str(exc).split()))
+        return sw.Outcome(task.table, task.index, metrics, status)
 
     def _measure(self, task: sw.Task) -> tuple[tuple[float, ...], str]:
         params = Params(task.params)

@@ -313,7 +313,7 @@ def test_results_table_appends_and_sorts_when_complete(tmp_path: Path) -> None:
     sweep = sw.load_sweep(small(tmp_path))
     table = sw.ResultsTable(tmp_path / 'r.csv', sweep.columns, sweep.runs)
     for index in (4, 1, 0, 5, 2):
-        table.append(sw.Outcome('results', index, tuple(range(7)), 'ok', 0.0))
+        table.append(sw.Outcome('results', index, tuple(range(7)), 'ok'))
     table.flush()
     table.close()
     lines = (tmp_path / 'r.csv').read_text().splitlines()
@@ -322,7 +322,7 @@ def test_results_table_appends_and_sorts_when_complete(tmp_path: Path) -> None:
         ['1.8', '0.4'], ['1.2', '0.8'], ['1.2', '0.4'], ['1.8', '0.8'], ['1.5', '0.4']]
     again = sw.ResultsTable(tmp_path / 'r.csv', sweep.columns, sweep.runs)
     assert [run.index for run in again.pending] == [3]
-    again.append(sw.Outcome('results', 3, None, 'it blew up, badly', 0.0))
+    again.append(sw.Outcome('results', 3, None, 'it blew up, badly'))
     again.close()
     table_read = sw.read_results(tmp_path / 'r.csv')
     assert table_read.columns == sweep.columns
@@ -337,7 +337,7 @@ def test_a_row_cut_short_is_dropped(tmp_path: Path) -> None:
     sweep = sw.load_sweep(small(tmp_path))
     path = tmp_path / 'r.csv'
     table = sw.ResultsTable(path, sweep.columns, sweep.runs)
-    table.append(sw.Outcome('results', 0, tuple(range(7)), 'ok', 0.0))
+    table.append(sw.Outcome('results', 0, tuple(range(7)), 'ok'))
     table.close()
     with open(path, 'a') as f:
         f.write('1.2,0.8,0.123')  # a kill in the middle of a row
@@ -466,16 +466,16 @@ def test_chunks_are_few_and_not_too_big() -> None:
 def test_progress_bar_on_a_terminal_only(tmp_path: Path) -> None:
     stream = io.StringIO()
     progress = sw.Progress(10, stream=stream, live=True)
-    progress.update([sw.Outcome('results', i, None, 'ok', 0.0) for i in range(4)])
-    progress.update([sw.Outcome('results', 4, None, 'bad', 0.0)])
+    progress.update([sw.Outcome('results', i, None, 'ok') for i in range(4)])
+    progress.update([sw.Outcome('results', 4, None, 'bad')])
     text = stream.getvalue()
     assert '4/10 runs' in text and 'runs/s' in text and 'left' in text
     progress._drawn = 0.0
-    progress.update([sw.Outcome('results', 5, None, 'bad', 0.0)])
+    progress.update([sw.Outcome('results', 5, None, 'bad')])
     assert '6/10 runs, 2 failed' in stream.getvalue()
     quiet = io.StringIO()
     sw.Progress(10, stream=quiet, live=False).update(
-        [sw.Outcome('results', 0, None, 'ok', 0.0)])
+        [sw.Outcome('results', 0, None, 'ok')])
     assert quiet.getvalue() == ''
 
 
