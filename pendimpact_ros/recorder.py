@@ -52,7 +52,8 @@ from pendimpact_ros import kernel as K
 from pendimpact_ros import msgdefs
 from pendimpact_ros.errors import RecorderError
 from pendimpact_ros.params import Params
-from pendimpact_ros.simulator import ImpactEvent, ImpactEvents, Output
+from pendimpact_ros.simulator import (
+    impact_fields_json, ImpactEvent, ImpactEvents, NS_PER_S, Output, to_nanoseconds)
 from pendimpact_ros.worker import Client, Handover, HANDOVER_INTERVAL, LocalClient, WorkerClient
 
 FloatArray = npt.NDArray[np.float64]
@@ -65,7 +66,6 @@ FLUSH_INTERVAL = 1.0
 #: Name of the metadata record with the run's parameters.
 METADATA_NAME = 'pendimpact'
 
-_NS_PER_S = 1_000_000_000
 _MAGIC = b'\x89MCAP0\r\n'
 # A message record up to its payload: opcode, record length, channel id, sequence, log
 # and publish time, packed.
@@ -130,11 +130,6 @@ def resolve(name: str, namespace: str = '') -> str:
         return name
     ns = namespace.strip('/')
     return f'/{ns}/{name}' if ns else f'/{name}'
-
-
-def to_nanoseconds(t: float) -> int:
-    """Return simulated time ``t`` [s] as integer nanoseconds, rounded to the nearest."""
-    return round(t * _NS_PER_S)
 
 
 # -- the file -------------------------------------------------------------------------
@@ -505,7 +500,7 @@ class FixedLayout:
         for name, _ in self.fields:
             rows[name] = columns[name]
         if self.stamps:
-            sec, nsec = np.divmod(t_ns, _NS_PER_S)
+            sec, nsec = np.divmod(t_ns, NS_PER_S)
             for i in range(len(self.stamps)):
                 rows[f'__sec{i}'] = sec
                 rows[f'__nsec{i}'] = nsec
@@ -514,13 +509,13 @@ class FixedLayout:
 
 
 def _stamp_bytes(t_ns: int) -> bytes:
-    sec, nsec = divmod(t_ns, _NS_PER_S)
+    sec, nsec = divmod(t_ns, NS_PER_S)
     return struct.pack('<iI', sec, nsec)
 
 
 def _sample_row(values: Mapping[str, float], t_ns: int) -> list[float]:
     row = [0.0] * K.NS
-    row[K.S_T] = t_ns / _NS_PER_S
+    row[K.S_T] = t_ns / NS_PER_S
     for name, value in values.items():
         row[int(name)] = value
     return row
@@ -593,7 +588,7 @@ def _multiply(a: tuple[float, float, float, float], b: FloatArray) -> FloatArray
 
 
 def _stamped(frame: str, t_ns: int) -> SimpleNamespace:
-    sec, nsec = divmod(t_ns, _NS_PER_S)
+    sec, nsec = divmod(t_ns, NS_PER_S)
     return SimpleNamespace(stamp=SimpleNamespace(sec=sec, nanosec=nsec), frame_id=frame)
 
 
@@ -709,7 +704,7 @@ class MessageFactory:
         self.joint_states = self._layout(make('joint_states'), columns)
         self.accel = self._layout(make('accel'), columns)
         self.clock = FixedLayout(lambda values, t_ns: cdr.clock(
-            ros_messages.clock_message(t_ns / _NS_PER_S)), [])
+            ros_messages.clock_message(t_ns / NS_PER_S)), [])
         names = ros_messages.joint_names(params.absorber_type)
         positions = {names[0]: K.S_X}
         if len(names) > 1:
@@ -753,7 +748,7 @@ def metadata(params: Params, *, sample_rate: float, namespace: str = '') -> dict
     return {
         'version': __version__,
         'parameters': json.dumps(params.to_flat(), sort_keys=True),
-        'impact_fields': json.dumps([{'name': n, 'unit': u} for n, u in ImpactEvent.FIELDS]),
+        'impact_fields': impact_fields_json(),
         'sample_rate': repr(float(sample_rate)),
         'namespace': namespace,
     }
@@ -801,7 +796,7 @@ class _Writer:
             payloads.extend(data)
 
         if len(samples):
-            t_ns = np.rint(samples[:, K.S_T] * _NS_PER_S).astype(np.int64)
+            t_ns = np.rint(samples[:, K.S_T] * NS_PER_S).astype(np.int64)
             streams = self.factory.state(samples, t_ns)
             for rank, (cid, stream) in enumerate(zip(self._cids, streams)):
                 if cid > 0:
@@ -825,7 +820,7 @@ class _Writer:
     def parameters(self, params: Params, t_ns: int) -> None:
         """Note a new parameter set in force from ``t_ns`` on."""
         self.log.add_metadata(f'{METADATA_NAME}.parameters', {
-            't': repr(t_ns / _NS_PER_S),
+            't': repr(t_ns / NS_PER_S),
             'parameters': json.dumps(params.to_flat(), sort_keys=True)})
 
 

@@ -12,12 +12,11 @@ serializes a message when it publishes, so refilling it afterwards is safe.
 
 from __future__ import annotations
 
-import json
 from typing import Sequence
 
 from builtin_interfaces.msg import Time
 from pendimpact_ros import kernel as K
-from pendimpact_ros.simulator import ImpactEvent
+from pendimpact_ros.simulator import impact_fields_json, ImpactEvent, NS_PER_S, to_nanoseconds
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray, String
@@ -27,8 +26,6 @@ PENDULUM_JOINT = 'pendulum_joint'
 BALL_JOINT = 'ball_joint'
 #: Frame of the virtual accelerometer: the main mass link of the URDF.
 ACCEL_FRAME = 'main_mass'
-
-_NS_PER_S = 1_000_000_000
 
 
 def joint_names(absorber_type: str) -> list[str]:
@@ -40,19 +37,9 @@ def joint_names(absorber_type: str) -> list[str]:
     return [MAIN_MASS_JOINT]
 
 
-def to_nanoseconds(t: float) -> int:
-    """
-    Return simulated time ``t`` [s] in integer nanoseconds, rounded to the nearest.
-
-    Sample times k / rate are not exact binary fractions; rounding (not truncating)
-    puts them on the nanosecond grid k * 1e9 / rate wherever that is a whole number.
-    """
-    return round(t * _NS_PER_S)
-
-
 def set_stamp(stamp: Time, t: float) -> None:
     """Write simulated time ``t`` [s] into ``stamp`` (a builtin_interfaces/Time)."""
-    sec, nanosec = divmod(to_nanoseconds(t), _NS_PER_S)
+    sec, nanosec = divmod(to_nanoseconds(t), NS_PER_S)
     stamp.sec = sec
     stamp.nanosec = nanosec
 
@@ -100,7 +87,7 @@ class StateMessages:
 
     def fill(self, row: Sequence[float]) -> None:
         """Fill both messages from one sample row (columns ``kernel.S_*``)."""
-        sec, nanosec = divmod(round(row[K.S_T] * _NS_PER_S), _NS_PER_S)
+        sec, nanosec = divmod(round(row[K.S_T] * NS_PER_S), NS_PER_S)
         stamp = self._js_stamp
         stamp.sec = sec
         stamp.nanosec = nanosec
@@ -124,8 +111,7 @@ def impact_message(event: ImpactEvent) -> Float64MultiArray:
 
 def impact_fields_message() -> String:
     """Return the ``impacts/fields`` message: a JSON list of {"name", "unit"} objects."""
-    fields = [{'name': name, 'unit': unit} for name, unit in ImpactEvent.FIELDS]
-    return String(data=json.dumps(fields))
+    return String(data=impact_fields_json())
 
 
 def clock_message(t: float) -> Clock:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import json
 import math
 import time
 from typing import Iterator, Sequence
@@ -212,6 +213,26 @@ class RunResult:
     rhs_evaluations: int
     contact_phases: int
     wall_time: float
+
+
+#: Nanoseconds per second, for stamps and log times.
+NS_PER_S = 1_000_000_000
+
+
+def to_nanoseconds(t: float) -> int:
+    """
+    Return simulated time ``t`` [s] in integer nanoseconds, rounded to the nearest.
+
+    Sample times k / rate are not exact binary fractions; rounding (not truncating)
+    puts them on the nanosecond grid k * 1e9 / rate wherever that is a whole number.
+    Topic stamps and log times both come from here, so they always agree.
+    """
+    return round(t * NS_PER_S)
+
+
+def impact_fields_json() -> str:
+    """Return the impact fields as JSON, ``[{"name": ..., "unit": ...}, ...]``."""
+    return json.dumps([{'name': name, 'unit': unit} for name, unit in ImpactEvent.FIELDS])
 
 
 #: Parameters a running simulator cannot change: they decide what is being simulated.
