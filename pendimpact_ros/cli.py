@@ -13,7 +13,7 @@ import sys
 from typing import Callable, NoReturn
 
 from pendimpact_ros import __version__
-from pendimpact_ros.errors import ConfigError, IntegrationError, PendimpactError
+from pendimpact_ros.errors import ConfigError, PendimpactError
 
 #: Exit codes.
 EXIT_OK = 0
@@ -59,10 +59,8 @@ def run_main(prog: str, body: Callable[[], int]) -> int:
     except ConfigError as exc:
         _fail(prog, str(exc))
         return EXIT_USAGE
-    except IntegrationError as exc:
-        _fail(prog, str(exc))
-        return EXIT_FAILED
     except PendimpactError as exc:
+        # An integration failure or a log that cannot be written: the job ran and failed.
         _fail(prog, str(exc))
         return EXIT_FAILED
     except KeyboardInterrupt:
