@@ -9,11 +9,12 @@ from pathlib import Path
 import pty
 import signal
 import subprocess
-import textwrap
 import time
 
 from pendimpact_ros.metrics import METRIC_NAMES
 import pytest
+
+from test_sweep import write
 
 REPO = Path(__file__).resolve().parent.parent
 SINGLE = REPO / 'config' / 'paper_single.yaml'
@@ -33,13 +34,6 @@ def sweep(*args: str | Path, timeout: float = 300) -> subprocess.CompletedProces
     """Run the installed ``sweep`` with ``args``."""
     return subprocess.run([str(program('sweep')), *map(str, args)], capture_output=True,
                           text=True, timeout=timeout, check=False)
-
-
-def write(folder: Path, text: str, name: str = 'sweep.yaml') -> Path:
-    """Write a sweep file into ``folder`` and return its path."""
-    path = folder / name
-    path.write_text(textwrap.dedent(text), encoding='utf-8')
-    return path
 
 
 def rows(path: Path) -> list[list[str]]:

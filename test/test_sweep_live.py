@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 import os
 from pathlib import Path
 import random
@@ -19,6 +18,8 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+
+from test_sweep_cli import rows
 
 DOMAIN = random.SystemRandom().randrange(1, 102)
 NAMESPACE = f'/test_sweep_live_{os.getpid()}'
@@ -65,11 +66,6 @@ def sweep(*args: str | Path, timeout: float = 300) -> subprocess.CompletedProces
     return subprocess.run([str(installed('lib', 'pendimpact_ros', 'sweep')),
                            *map(str, args)], capture_output=True, text=True,
                           timeout=timeout, env=environment(), check=False)
-
-
-def rows(path: Path) -> list[list[str]]:
-    with open(path, newline='') as f:
-        return list(csv.reader(f))
 
 
 def node_parameter(name: str) -> float:
