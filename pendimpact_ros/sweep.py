@@ -86,9 +86,9 @@ MANIFEST_FILE = 'sweep.json'
 STATUS = 'status'
 OK = 'ok'
 
-#: Per-run output kinds: sweep-file key -> (module, writer class, file suffix).
+#: Per-run output kinds: sweep-file key -> (module, writer class, file suffix, the
+#: package extra its imports need).
 OUTPUT_WRITERS = {
-    # key: (module, class, file suffix, the package extra its imports need)
     'record': ('pendimpact_ros.recorder', 'Recorder', '.mcap', 'record'),
     'rerun': ('pendimpact_ros.visualiser', 'Visualiser', '.rrd', 'viz'),
 }
