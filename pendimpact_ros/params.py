@@ -384,7 +384,7 @@ def _check_consistency(v: Mapping[str, Any]) -> None:
 
 
 class _Loader(yaml.SafeLoader):  # type: ignore[misc]  # yaml has no type information
-    """YAML that reads 1e-4 as a number, as ROS 2's parameter parser does."""
+    """YAML that reads 1e-4 as a number, as ROS 2 does, and refuses a key given twice."""
 
 
 # YAML 1.1 (PyYAML) wants a decimal point in a float, so 1e-4 would be the string
@@ -400,8 +400,27 @@ _Loader.add_implicit_resolver(
     list('-+0123456789.'))
 
 
+def _construct_mapping(loader: _Loader, node: yaml.MappingNode) -> dict[Any, Any]:
+    # PyYAML would silently keep the last of two equal keys: a typo'd file would lose a
+    # value without a word.
+    mapping: dict[Any, Any] = {}
+    for key_node, value_node in node.value:
+        key = loader.construct_object(key_node)
+        if key in mapping:
+            raise ConfigError(f'{key!r} is given twice (line {key_node.start_mark.line + 1})')
+        mapping[key] = loader.construct_object(value_node, deep=True)
+    return mapping
+
+
+_Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+
+
 def yaml_load(text: str) -> Any:
-    """Parse YAML as the ROS 2 parameter parser would (see _Loader)."""
+    """
+    Parse YAML as the programs read parameter and sweep files (see _Loader).
+
+    Raises ConfigError for a key given twice, yaml.YAMLError for invalid YAML.
+    """
     return yaml.load(text, Loader=_Loader)  # noqa: S506 - a SafeLoader subclass
 
 
@@ -461,6 +480,8 @@ def read_param_file(path: str | Path, *, node_name: str = NODE_NAME, wildcard: b
         raise ConfigError(f'{where}cannot read parameter file: {exc.strerror}') from None
     try:
         document = yaml_load(text)
+    except ConfigError as exc:
+        raise ConfigError(f'{where}{exc}') from None
     except yaml.YAMLError as exc:
         raise ConfigError(f'{where}not valid YAML: {_one_line(exc)}') from None
     if document is None:

@@ -56,10 +56,8 @@ import numpy as np
 from pendimpact_ros import __version__
 from pendimpact_ros.errors import ConfigError, PendimpactError
 from pendimpact_ros.metrics import METRIC_NAMES
-# The loader of params.yaml_load, to read numbers exactly as parameter files do.
-from pendimpact_ros.params import _Loader as _ParamLoader
 from pendimpact_ros.params import flatten, Params, read_param_file, spec
-from pendimpact_ros.params import SPEC_BY_NAME, unknown_name_message
+from pendimpact_ros.params import SPEC_BY_NAME, unknown_name_message, yaml_load
 import yaml
 
 #: Keys a sweep file may have.
@@ -193,28 +191,6 @@ class Sweep:
         return hashlib.sha256(text.encode('utf-8')).hexdigest()
 
 
-class _StrictLoader(_ParamLoader):
-    """
-    The parameter files' YAML (1e-4 is a number, as for ROS 2), refusing a key given twice.
-
-    PyYAML would silently keep the last of two equal keys.
-    """
-
-
-def _construct_mapping(loader: _StrictLoader, node: yaml.MappingNode) -> dict[Any, Any]:
-    mapping: dict[Any, Any] = {}
-    for key_node, value_node in node.value:
-        key = loader.construct_object(key_node)
-        if key in mapping:
-            raise ConfigError(f'{key!r} is given twice (line {key_node.start_mark.line + 1})')
-        mapping[key] = loader.construct_object(value_node, deep=True)
-    return mapping
-
-
-_StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG,
-                              _construct_mapping)
-
-
 def load_sweep(path: str | Path) -> Sweep:
     """
     Read and validate a sweep file.
@@ -232,7 +208,7 @@ def load_sweep(path: str | Path) -> Sweep:
     except OSError as exc:
         raise ConfigError(f'{path}: cannot read the sweep file: {exc.strerror}') from None
     try:
-        document = yaml.load(text, Loader=_StrictLoader)
+        document = yaml_load(text)
     except ConfigError as exc:
         raise ConfigError(f'{path}: {exc}') from None
     except yaml.YAMLError as exc:

@@ -201,3 +201,12 @@ def test_lenient_reading_collects_unknown_names_and_allows_no_section(tmp_path: 
     assert read_param_file(other, unknown=[]) == {}
     with pytest.raises(ConfigError, match='unknown parameter'):
         read_param_file(f)
+
+
+def test_a_key_given_twice_is_refused(tmp_path: Path) -> None:
+    # PyYAML alone keeps the last of two equal keys, so a value would vanish unsaid.
+    f = tmp_path / 'p.yaml'
+    f.write_text(f'{NODE_NAME}:\n  ros__parameters:\n    absorber:\n      restitution: 0.3\n'
+                 '      restitution: 0.9\n')
+    with pytest.raises(ConfigError, match=r"p.yaml: 'restitution' is given twice \(line 5\)"):
+        Params.from_yaml(f)
