@@ -15,16 +15,9 @@ from pathlib import Path
 import subprocess
 from typing import Any
 
+from installed import program
+
 PROGRAMS = ('simulate', 'review', 'mcap-recover', 'sim')
-
-
-def program(name: str) -> Path:
-    """Return the installed program ``name`` (lib/pendimpact_ros/NAME of the colcon install)."""
-    install = os.environ.get('PENDIMPACT_INSTALL')
-    assert install, 'PENDIMPACT_INSTALL is not set: run the tests with tools/bootstrap test'
-    path = Path(install) / 'lib' / 'pendimpact_ros' / name
-    assert path.is_file(), f'{path} is missing: colcon build did not install it'
-    return path
 
 
 def run_program(name: str, *args: str, timeout: float = 300.0) -> subprocess.CompletedProcess[str]:

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from pathlib import Path
 import subprocess
 
+from installed import program
 from pendimpact_ros.metrics import bare_amplitude, METRIC_NAMES
 from pendimpact_ros.params import Params
 from pendimpact_ros.simulator import run
@@ -16,18 +16,9 @@ import pytest
 REPO = Path(__file__).resolve().parent.parent
 
 
-def simulate_program() -> Path:
-    """Return the ``simulate`` executable that colcon installed."""
-    install = os.environ.get('PENDIMPACT_INSTALL')
-    assert install, 'PENDIMPACT_INSTALL is not set: run the tests with tools/bootstrap test'
-    program = Path(install) / 'lib' / 'pendimpact_ros' / 'simulate'
-    assert program.is_file(), f'{program} is missing: colcon build did not install it'
-    return program
-
-
 def simulate(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
     """Run the installed ``simulate`` with ``args``."""
-    return subprocess.run([str(simulate_program()), *args], capture_output=True, text=True,
+    return subprocess.run([str(program('simulate')), *args], capture_output=True, text=True,
                           timeout=timeout, check=False)
 
 

@@ -11,16 +11,8 @@ from __future__ import annotations
 
 import ast
 import os
-from pathlib import Path
 
-import pytest
-
-
-def installed(*parts: str) -> Path:
-    install = os.environ.get('PENDIMPACT_INSTALL')
-    if not install:
-        pytest.fail('PENDIMPACT_INSTALL is not set: run the tests with tools/bootstrap test')
-    return Path(install, *parts)
+from installed import installed
 
 
 def test_the_launch_file_starts_the_installed_sim_on_the_installed_config() -> None:

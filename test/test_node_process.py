@@ -25,6 +25,7 @@ from xml.etree import ElementTree
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
+from installed import installed
 import pytest
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
@@ -75,17 +76,6 @@ IMPACT_FIELDS = [
     {'name': 'impulse', 'unit': 'N s'}, {'name': 'energy_lost', 'unit': 'J'},
     {'name': 'x', 'unit': 'm'}, {'name': 's', 'unit': 'rad or m'},
 ]
-
-
-def installed(*parts: str) -> Path:
-    """Return a path in the colcon install; fail (never skip) if it is not there."""
-    install = os.environ.get('PENDIMPACT_INSTALL')
-    if not install:
-        pytest.fail('PENDIMPACT_INSTALL is not set: run the tests with tools/bootstrap test')
-    path = Path(install, *parts)
-    if not path.exists():
-        pytest.fail(f'{path} is missing: colcon did not install it')
-    return path
 
 
 def start_sim(log: Path, namespace: str, *ros_args: str,

@@ -11,6 +11,7 @@ import signal
 import subprocess
 import time
 
+from installed import program
 from pendimpact_ros.metrics import METRIC_NAMES
 import pytest
 
@@ -19,15 +20,6 @@ from test_sweep import write
 REPO = Path(__file__).resolve().parent.parent
 SINGLE = REPO / 'config' / 'paper_single.yaml'
 PNG = b'\x89PNG\r\n\x1a\n'
-
-
-def program(name: str) -> Path:
-    """Return an executable that colcon installed."""
-    install = os.environ.get('PENDIMPACT_INSTALL')
-    assert install, 'PENDIMPACT_INSTALL is not set: run the tests with tools/bootstrap test'
-    path = Path(install) / 'lib' / 'pendimpact_ros' / name
-    assert path.is_file(), f'{path} is missing: colcon build did not install it'
-    return path
 
 
 def sweep(*args: str | Path, timeout: float = 300) -> subprocess.CompletedProcess[str]:

@@ -11,6 +11,7 @@ import textwrap
 import time
 from typing import Iterator
 
+from installed import installed
 from pendimpact_ros.metrics import METRIC_NAMES
 import pytest
 from rcl_interfaces.srv import GetParameters
@@ -24,15 +25,6 @@ from test_sweep_cli import rows
 DOMAIN = random.SystemRandom().randrange(1, 102)
 NAMESPACE = f'/test_sweep_live_{os.getpid()}'
 NODE = f'{NAMESPACE}/pendimpact_sim'
-
-
-def installed(*parts: str) -> Path:
-    """Return a path in the colcon install; fail (never skip) if it is not there."""
-    install = os.environ.get('PENDIMPACT_INSTALL')
-    assert install, 'PENDIMPACT_INSTALL is not set: run the tests with tools/bootstrap test'
-    path = Path(install, *parts)
-    assert path.exists(), f'{path} is missing: colcon did not install it'
-    return path
 
 
 def environment() -> dict[str, str]:
