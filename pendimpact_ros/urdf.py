@@ -31,6 +31,14 @@ MAIN_MASS_TRAVEL = 1e3
 # Effort and velocity limits are required attributes; the model imposes none.
 _UNLIMITED = 1e9
 
+# Proportions of the drawing, shared by the URDF and the Rerun view: the main mass is a
+# box BODY_WIDTH x BODY_HEIGHT pendulum lengths, the bob a ball of BOB_RADIUS lengths,
+# the classical impactor a ball of BALL_RADIUS times the gap c.
+BODY_WIDTH = 0.3
+BODY_HEIGHT = 0.15
+BOB_RADIUS = 0.05
+BALL_RADIUS = 0.25
+
 _COLOURS = {
     'structure': '0.35 0.45 0.6 1',
     'absorber': '0.85 0.45 0.15 1',
@@ -129,9 +137,10 @@ def robot_description(params: Params) -> str:
 def _pendulum(robot: ET.Element, main: ET.Element, params: Params, m1: float,
               m2: float) -> None:
     length = params.pendulum_length
-    bob_r = 0.05 * length
-    _visual(main, 'body', 'structure', _box(0.3 * length, 0.15 * length, 0.15 * length))
-    _inertial(main, m1, 0.15 * length)
+    bob_r = BOB_RADIUS * length
+    _visual(main, 'body', 'structure', _box(BODY_WIDTH * length, BODY_HEIGHT * length,
+                                            BODY_HEIGHT * length))
+    _inertial(main, m1, BODY_HEIGHT * length)
     thickness = 0.2 * bob_r
     if params.absorber_type == 'single':
         # A bar at the vertical below the pivot. The pendulum swings on its +x face
@@ -168,7 +177,7 @@ def _pendulum(robot: ET.Element, main: ET.Element, params: Params, m1: float,
 def _classical(robot: ET.Element, main: ET.Element, params: Params, m1: float,
                m2: float) -> None:
     gap = float(params['absorber.gap'])
-    ball_r = 0.25 * gap
+    ball_r = BALL_RADIUS * gap
     wall = 0.1 * gap
     # The cavity sits on top of the main mass; the ball's centre moves on z = ball_r.
     _visual(main, 'body', 'structure', _box(2.0 * (gap + ball_r + wall), gap, gap),

@@ -41,6 +41,7 @@ import uuid
 import numpy as np
 import numpy.typing as npt
 from pendimpact_ros import kernel as K
+from pendimpact_ros import urdf
 from pendimpact_ros.errors import ConfigError, RecorderError
 from pendimpact_ros.metrics import bare_amplitude
 from pendimpact_ros.params import Params
@@ -134,8 +135,8 @@ class Scene:
         motion = _travel(params)
         if kind in ('single', 'double'):
             length = params.pendulum_length
-            width, height = 0.3 * length, 0.15 * length
-            bob = 0.05 * length
+            width, height = urdf.BODY_WIDTH * length, urdf.BODY_HEIGHT * length
+            bob = urdf.BOB_RADIUS * length
             alpha = float(params['absorber.clearance_angle'])
             stops: tuple[float, ...] = (0.0,) if kind == 'single' else (-alpha, alpha)
             gap = 0.0
@@ -144,7 +145,7 @@ class Scene:
         elif kind == 'classical':
             length, stops = 0.0, ()
             gap = float(params['absorber.gap'])
-            bob = 0.25 * gap
+            bob = urdf.BALL_RADIUS * gap
             width, height = 2.4 * (gap + bob), gap
             bottom, top = -1.0 * height, 0.5 * height + 2.6 * bob
             swing = 0.0
