@@ -453,6 +453,24 @@ def flatten(mapping: Mapping[str, Any], *, where: str = '',
     return flat
 
 
+def read_yaml_file(path: Path, what: str) -> Any:
+    """
+    Read a YAML file as yaml_load does; errors are ConfigError naming the file.
+
+    ``what`` says what the file is, for the message ('parameter file', 'sweep file').
+    """
+    try:
+        text = path.read_text(encoding='utf-8')
+    except OSError as exc:
+        raise ConfigError(f'{path}: cannot read the {what}: {exc.strerror}') from None
+    try:
+        return yaml_load(text)
+    except ConfigError as exc:
+        raise ConfigError(f'{path}: {exc}') from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f'{path}: not valid YAML: {_one_line(exc)}') from None
+
+
 def read_param_file(path: str | Path, *, node_name: str = NODE_NAME, wildcard: bool = True,
                     unknown: list[str] | None = None) -> dict[str, Any]:
     """
@@ -474,16 +492,7 @@ def read_param_file(path: str | Path, *, node_name: str = NODE_NAME, wildcard: b
     """
     path = Path(path)
     where = f'{path}: '
-    try:
-        text = path.read_text(encoding='utf-8')
-    except OSError as exc:
-        raise ConfigError(f'{where}cannot read parameter file: {exc.strerror}') from None
-    try:
-        document = yaml_load(text)
-    except ConfigError as exc:
-        raise ConfigError(f'{where}{exc}') from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(f'{where}not valid YAML: {_one_line(exc)}') from None
+    document = read_yaml_file(path, 'parameter file')
     if document is None:
         return {}
     if not isinstance(document, Mapping):

@@ -57,8 +57,7 @@ from pendimpact_ros import __version__
 from pendimpact_ros.errors import ConfigError, PendimpactError
 from pendimpact_ros.metrics import METRIC_NAMES
 from pendimpact_ros.params import flatten, Params, read_param_file, spec
-from pendimpact_ros.params import SPEC_BY_NAME, unknown_name_message, yaml_load
-import yaml
+from pendimpact_ros.params import read_yaml_file, SPEC_BY_NAME, unknown_name_message
 
 #: Keys a sweep file may have.
 SWEEP_KEYS = ('base', 'title', 'set', 'duration', 'steady_periods', 'vary', 'sets',
@@ -203,17 +202,7 @@ def load_sweep(path: str | Path) -> Sweep:
 
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding='utf-8')
-    except OSError as exc:
-        raise ConfigError(f'{path}: cannot read the sweep file: {exc.strerror}') from None
-    try:
-        document = yaml_load(text)
-    except ConfigError as exc:
-        raise ConfigError(f'{path}: {exc}') from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(f'{path}: not valid YAML: {" ".join(str(exc).split())}') from None
-    return parse_sweep(document, path=path)
+    return parse_sweep(read_yaml_file(path, 'sweep file'), path=path)
 
 
 def parse_sweep(document: Any, *, path: Path) -> Sweep:

@@ -59,7 +59,7 @@ def test_without_config_runs_the_papers_default_case() -> None:
     (['--duration', 'nan'], '--duration nan is invalid'),
     (['--duration', 'soon'], "invalid float value: 'soon'"),
     (['--steady-periods', '0'], 'steady_periods = 0 is invalid'),
-    (['/nonexistent/params.yaml'], 'cannot read parameter file'),
+    (['/nonexistent/params.yaml'], 'cannot read the parameter file'),
     (['--set', 'initial.state=[0, 0, -0.1, 0]'], 'single stop needs the pendulum angle'),
     (['--set', 'absorber.type=triple'], "one of 'none', 'single', 'double', 'classical'"),
     (['--no-such-option'], 'unrecognized arguments'),
