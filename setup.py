@@ -14,13 +14,13 @@ HERE = os.path.dirname(os.path.realpath(__file__))
 # One line per program: name -> 'module:function'.  A colcon build installs it as
 # lib/pendimpact_ros/NAME (what `ros2 run pendimpact_ros NAME` looks for), a pip install as
 # the console script pendimpact-NAME in the environment's bin/.  Add a line only together
-# with its module, e.g. 'sim': 'pendimpact_ros.node:main'.
+# with its module, e.g. 'sim': 'pendimpact_ros.node.sim_node:main'.
 PROGRAMS = {
-    'simulate': 'pendimpact_ros.cli_simulate:main',
-    'sim': 'pendimpact_ros.node:main',
-    'sweep': 'pendimpact_ros.cli_sweep:main',
-    'mcap-recover': 'pendimpact_ros.cli_mcap_recover:main',
-    'review': 'pendimpact_ros.cli_review:main',
+    'simulate': 'pendimpact_ros.cli.simulate:main',
+    'sim': 'pendimpact_ros.node.sim_node:main',
+    'sweep': 'pendimpact_ros.cli.sweep:main',
+    'mcap-recover': 'pendimpact_ros.cli.mcap_recover:main',
+    'review': 'pendimpact_ros.cli.review:main',
 }
 
 INSTALL_REQUIRES = [
@@ -143,8 +143,8 @@ setup(
     name=PACKAGE,
     version=MANIFEST.findtext('version').strip(),
     packages=find_packages(exclude=['test', 'test.*']),
-    # The MCAP schemas (pendimpact_ros/msgdefs.py).
-    package_data={PACKAGE: ['*.json']},
+    # The MCAP schemas (pendimpact_ros/recording/msgdefs.py).
+    package_data={PACKAGE + '.recording': ['*.json']},
     data_files=data_files(),
     python_requires='>=3.10',
     install_requires=INSTALL_REQUIRES,

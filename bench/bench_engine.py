@@ -25,8 +25,8 @@ from typing import Callable
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from peer_scipy import simulate_peer  # noqa: E402
-from pendimpact_ros.params import Params  # noqa: E402
-from pendimpact_ros.simulator import Simulator  # noqa: E402
+from pendimpact_ros.core.params import Params  # noqa: E402
+from pendimpact_ros.core.simulator import Simulator  # noqa: E402
 
 DURATION = 300.0
 PERIODS = 20

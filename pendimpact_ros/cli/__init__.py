@@ -1,0 +1,1 @@
+"""The command-line programs: argument parsing around the library, one module each."""

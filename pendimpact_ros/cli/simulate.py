@@ -1,0 +1,154 @@
+"""
+``simulate``: one offline run of the absorber, metrics as a table or JSON.
+
+Example: ``simulate config/paper_single.yaml --set absorber.restitution=0.8 --json``
+
+``--record RUN.mcap`` and ``--rerun RUN.rrd`` write the run as the node would: the same
+MCAP log (:mod:`pendimpact_ros.recording.recorder`) and the same Rerun views
+(:mod:`pendimpact_ros.viz.visualiser`), with samples at ``--sample-rate``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from typing import Any, Sequence
+
+from pendimpact_ros.cli import common as cli
+from pendimpact_ros.core.errors import ConfigError, IntegrationError
+from pendimpact_ros.core.metrics import METRIC_DESCRIPTIONS, METRIC_NAMES, METRIC_UNITS
+from pendimpact_ros.core.params import load, Params
+from pendimpact_ros.core.simulator import Output, Simulator
+
+DESCRIPTION = """\
+Simulate the impact vibration absorber offline from its initial state and print the
+metrics of the run:
+
+""" + '\n'.join(f'  {name:24s} [{METRIC_UNITS[name]}] {METRIC_DESCRIPTIONS[name]}'
+                for name in METRIC_NAMES) + """
+
+Parameters come from CONFIG (a ROS 2 parameter file such as config/paper_single.yaml,
+the same the node reads) and --set overrides; without CONFIG the built-in defaults
+are the paper's single-stop case. --record and --rerun write the motion sampled at
+--sample-rate as the node's MCAP log and as Rerun views (open them with `review` and
+`rerun`).
+
+exit codes: 0 ok, 1 the integration failed, 2 invalid input"""
+
+
+def build_parser(prog: str) -> cli.ArgumentParser:
+    """Return the argument parser of ``simulate``."""
+    parser = cli.ArgumentParser(prog=prog, description=DESCRIPTION)
+    cli.add_parameter_arguments(parser)
+    parser.add_argument('--duration', type=float, default=300.0, metavar='T',
+                        help='simulated time [s] (default: %(default)s)')
+    parser.add_argument('--steady-periods', type=int, default=20, metavar='N',
+                        help='excitation periods at the end over which a_ss and '
+                             'impacts_per_period are taken (default: %(default)s)')
+    parser.add_argument('--json', action='store_true',
+                        help='print one JSON object (metrics and run facts) instead of a table')
+    parser.add_argument('--record', metavar='FILE.mcap',
+                        help='write the run to an MCAP log, as the node records it')
+    parser.add_argument('--overwrite', action='store_true',
+                        help='let --record and --rerun replace existing files')
+    parser.add_argument('--rerun', metavar='FILE.rrd',
+                        help='write the Rerun views of the run to an .rrd file')
+    parser.add_argument('--sample-rate', type=float, default=100.0, metavar='HZ',
+                        help='samples per simulated second for --record and --rerun '
+                             '(default: %(default)s)')
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``simulate`` / ``pendimpact-simulate``."""
+    prog = cli.program_name('simulate')
+    args = build_parser(prog).parse_args(argv)
+    return cli.run_main(prog, lambda: _simulate(args))
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    params = load(args.config, args.overrides)
+    if not (math.isfinite(args.duration) and args.duration > 0):
+        raise ConfigError(f'--duration {args.duration!r} is invalid: allowed is a finite '
+                          'number > 0 [s]')
+    outputs = _Outputs(args, params)
+    try:
+        simulator = Simulator(params, sample_rate=outputs.sample_rate)
+        try:
+            result = simulator.run(args.duration, steady_periods=args.steady_periods)
+        except IntegrationError as exc:
+            # Keep what was simulated before the failure: it shows how it came about.
+            outputs.write(getattr(exc, 'output', None))
+            raise
+        outputs.write(result.output)
+    finally:
+        outputs.close()
+    report: dict[str, object] = dict(result.metrics.to_dict())
+    report.update(status='ok', duration=args.duration, steady_periods=args.steady_periods,
+                  impacts=result.impacts, steps=result.steps,
+                  rejected_steps=result.rejected_steps,
+                  rhs_evaluations=result.rhs_evaluations,
+                  contact_phases=result.contact_phases,
+                  wall_time=result.wall_time,
+                  absorber=params.absorber_type)
+    if args.json:
+        # allow_nan=False would raise on a NaN metric; null is what JSON readers expect.
+        clean = {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                 for k, v in report.items()}
+        print(json.dumps(clean))
+    else:
+        for name in METRIC_NAMES:
+            print(f'{name:24s} {report[name]:14.8g} {METRIC_UNITS[name]}')
+        print(f'{"impacts":24s} {result.impacts:14d}')
+        print(f'{"wall time":24s} {result.wall_time:14.4g} s '
+              f'(real-time factor {args.duration / max(result.wall_time, 1e-12):.3g})')
+    sys.stdout.flush()
+    return cli.EXIT_OK
+
+
+class _Outputs:
+    """The files --record and --rerun ask for, opened before the run so errors come first."""
+
+    def __init__(self, args: argparse.Namespace, params: Params) -> None:
+        self.sample_rate = 0.0
+        self._recorder: Any = None
+        self._visualiser: Any = None
+        if args.record is None and args.rerun is None:
+            return
+        if not (math.isfinite(args.sample_rate) and 0.0 < args.sample_rate <= 1e5):
+            raise ConfigError(f'--sample-rate {args.sample_rate!r} is invalid: allowed is a '
+                              'number in (0, 100000] [Hz]')
+        self.sample_rate = float(args.sample_rate)
+        try:
+            if args.record is not None:
+                from pendimpact_ros.recording.recorder import Recorder
+
+                self._recorder = Recorder(args.record, params, overwrite=args.overwrite,
+                                          sample_rate=self.sample_rate)
+            if args.rerun is not None:
+                from pendimpact_ros.viz.visualiser import Visualiser
+
+                self._visualiser = Visualiser(params, mode='save', path=args.rerun,
+                                              overwrite=args.overwrite)
+        except BaseException:
+            self.close()
+            raise
+
+    def write(self, output: Output | None) -> None:
+        if output is None:
+            return
+        if self._recorder is not None:
+            self._recorder.record_output(output)
+        if self._visualiser is not None:
+            self._visualiser.log_output(output)
+
+    def close(self) -> None:
+        for sink in (self._recorder, self._visualiser):
+            if sink is not None:
+                sink.close()
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,1111 @@
+"""
+The compiled inner loop: integration between impacts, impacts, contact phases.
+
+Between events the motion is integrated with the Dormand-Prince 8(5,3) pair (DOP853:
+FSAL, an 8th-order solution with error estimates of orders 5 and 3, controlled on the
+mechanical state relative to each coordinate's amplitude) and its continuous extension
+of order 7, whose three extra stages are computed only for the steps that need it: a
+stop within reach, a sample time, an extremum of x. Events are located on that
+polynomial:
+
+* impacts: the first root in the step of each gap polynomial g_j(theta) is isolated
+  between the critical points of the polynomial (so a graze that dips below zero and
+  comes back inside one step is caught) and refined by a safeguarded regula falsi to
+  round-off in theta, i.e. far below 1e-12 s;
+* a free flight that starts on a stop has g = 0 at its own start. The gap polynomial
+  is divided by theta^k there (k = 1 after a bounce, 2 when leaving from rest, 3 when
+  a contact phase ends), which removes the root at the start without hiding a return
+  inside the same step;
+* persistent contact begins when an impact sequence would accumulate (its next bounce
+  would be shorter than the shortest flight resolved) or the absorber rests on a stop
+  that the free motion presses into; the constrained motion is integrated with
+  ds/dt = 0, and the contact ends where its force turns tensile (a root of the force,
+  found by bracketing on sample points of the step and regula falsi).
+
+State vector y (per unit main mass): x, dx/dt, s, ds/dt, input work, damping loss.
+The kernels return at step boundaries only, when the target time is reached or an
+output buffer is full, so a caller can drain the buffers and call again.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from pendimpact_ros.core._jit import njit
+from pendimpact_ros.core.integrator import tableau
+from pendimpact_ros.core.model import (
+    accel_contact, accel_free, applied_force, contact_force, contact_lever,
+    impact_velocities, KIND_CLASSICAL, KIND_PENDULUM, kinetic_energy, normal_accel_free,
+    P_ATOL, P_B, P_EULER_DT, P_G, P_KIND, P_L, P_LAM2, P_M1, P_M11, P_MU, P_NSTOPS,
+    P_OMEGA, P_R, P_RTOL, P_STOP_LABEL, P_STOP_POS, P_STOP_SIGN, potential_energy,
+)
+
+# The shortest flight the impact model resolves, as a fraction of the system's shortest
+# period T = 2 pi / max(lambda, Omega, omega) (see time_scale). A bounce that would be
+# shorter, or an impact that follows the previous one sooner, is plastic: the flights
+# skipped stay within |a| (MIN_FLIGHT_FRACTION T)^2 / 8 of the stop (1e-11 rad for the
+# paper's case). This ends every Zeno accumulation in persistent contact, and bounds the
+# work per simulated second whatever r and the clearance are: without it a bouncing
+# sequence costs ~ log(1/eps) / (1 - r) impacts, and for r -> 1 a rattle between two stops
+# grows like 1 / sqrt(clearance) as the clearance vanishes.
+MIN_FLIGHT_FRACTION = 1e-5
+# Events at one instant beyond this count mean the model cannot decide what to do.
+MAX_EVENTS_AT_ONE_TIME = 64
+# Weight of the previous error in the PI step-size controller.
+PI_BETA = 0.04
+# Bounds of the step-size change per step (those of DOP853).
+STEP_SHRINK_MAX = 1.0 / 3.0
+STEP_GROWTH_MAX = 6.0
+TWO_PI = 2.0 * math.pi
+
+# The DOP853 tableau (core/integrator/tableau.py); numba freezes these arrays into the code.
+RK_C = tableau.C
+RK_A = tableau.A
+RK_B = tableau.B
+RK_E3 = tableau.E3
+RK_E5 = tableau.E5
+RK_D = tableau.D
+DENSE_BASIS = tableau.DENSE_BASIS
+NDENSE = tableau.DENSE_DEGREE       # the extension has the powers theta^1 .. theta^7
+NK = tableau.N_STAGES_DENSE         # rows of the stage array K
+ERROR_EXPONENT = 1.0 / 8.0          # the error estimate is of order 7
+
+NY = 6          # x, xd, s, sd, work_in, loss_damping
+NERR = 4        # components under error control
+Y_X, Y_XD, Y_S, Y_SD, Y_WORK, Y_DAMP = 0, 1, 2, 3, 4, 5
+
+# Workspace W: the integrator's persistent state between calls.
+W_T = 0             # current time [s]
+W_H = 1             # proposed step [s]
+W_MODE = 2          # -1 free flight, j >= 0 in contact with stop j
+W_DEP_STOP = 3      # stop the absorber has just left (-1: none)
+W_DEP_ORDER = 4     # k in g / theta^k for that stop during the next step
+W_THETA = 5         # excitation phase at W_T [rad], kept in [0, 2 pi)
+W_FSAL = 6          # 1 when K[0] holds f at the current state
+W_NEXT_SAMPLE = 7   # index k of the next sample time k / W_SAMPLE_RATE
+W_SAMPLE_RATE = 8   # samples per simulated second (0: none)
+W_STEPS = 9         # accepted steps
+W_REJECTED = 10     # rejected steps
+W_RHS = 11          # right-hand side evaluations
+W_SAME_TIME = 12    # events at the current instant, to stop a runaway cascade
+W_LAST_EVENT_T = 13
+W_IMPACTS = 14      # impacts since the accumulators were reset
+W_LOSS_IMPACT = 15  # impact loss per unit mass [J/kg], cumulative
+W_XABS_MAX = 16     # max |x| since the accumulators were reset [m]
+W_WIN_START = 17    # start of the steady window [s] (inf: no window)
+W_WIN_ACTIVE = 18
+W_WIN_XMIN = 19
+W_WIN_XMAX = 20
+W_WIN_IMPACTS = 21
+W_WIN_DAMP = 23     # damping loss and impact loss at the window start
+W_WIN_IMP = 24
+W_VIMP_MAX = 25     # largest contact-point speed before an impact [m/s]
+W_CONTACTS = 26     # contact phases entered
+W_EULER_XDD = 27    # euler: accelerations lagged by one step, as in the paper's eq. (7)
+W_EULER_SDD = 28
+W_EULER_N = 29      # euler: steps taken since W_EULER_T0
+W_EULER_T0 = 30
+W_EULER_PREV = 31   # euler: the state at the previous grid point (6 values)
+W_ERR_OLD = 37      # error norm of the last accepted step, for the PI controller
+W_FIXED_H = 38      # > 0: take steps of exactly this size, without error control (tests)
+W_YMAX = 39         # largest |y_i| so far of the 4 controlled components: the error scale
+W_LAST_IMPACT_T = 43     # time and stop of the last impact, to recognise a rattle
+W_LAST_IMPACT_STOP = 44
+W_SIZE = 45
+
+# Sample rows.
+S_T, S_X, S_XD, S_XDD, S_S, S_SD, S_SDD = 0, 1, 2, 3, 4, 5, 6
+S_FORCE = 7         # excitation + external force on the main mass [N]
+S_CONTACT = 8       # contact torque [N m] or force [N] of the stop in contact (0 in flight)
+S_THETA = 9         # excitation phase [rad]
+S_MODE = 10         # -1 in flight, stop index in contact
+S_ENERGY = 11       # kinetic + potential energy [J]
+S_WORK = 12         # input work since the start [J]
+S_DAMP = 13         # damping loss since the start [J]
+S_IMP = 14          # impact loss since the start [J]
+NS = 15
+
+# Event rows.
+E_T = 0             # impact time [s]
+E_STOP = 1          # stop label: -1 lower/left, +1 upper/right, 0 the single stop
+E_VB = 2            # normal relative velocity at the contact point before [m/s] (< 0)
+E_VA = 3            # and after [m/s] (= -r E_VB, or 0 when contact begins)
+E_IMPULSE = 4       # impulse at the contact point [N s]
+E_ELOST = 5         # kinetic energy lost [J]
+E_X = 6             # main-mass displacement [m]
+E_S = 7             # absorber coordinate [rad or m]
+E_RESIDUAL = 8      # gap g on the continuous extension at E_T, before projection
+E_CONTACT = 9       # 1 when the impact ends an accumulation and contact begins
+E_INDEX = 10        # stop index j
+E_XD_B = 11         # main-mass velocity before and after [m/s]
+E_XD_A = 12
+E_SD_B = 13         # absorber rate before and after [rad/s or m/s]
+E_SD_A = 14
+NE = 15
+
+# Status codes returned by the kernels.
+DONE = 0
+SAMPLES_FULL = 1
+EVENTS_FULL = 2
+FAIL_NONFINITE = -1
+FAIL_STEP_UNDERFLOW = -2
+FAIL_EVENT_CASCADE = -3
+
+
+def new_workspace(sample_rate: float) -> np.ndarray:
+    """Return a fresh workspace for a run starting at t = 0."""
+    W = np.zeros(W_SIZE)
+    W[W_MODE] = -1.0
+    W[W_DEP_STOP] = -1.0
+    W[W_LAST_IMPACT_STOP] = -1.0
+    W[W_SAMPLE_RATE] = sample_rate
+    W[W_LAST_EVENT_T] = -np.inf
+    W[W_WIN_START] = np.inf
+    return W
+
+
+@njit
+def reset_accumulators(W: np.ndarray, y: np.ndarray, window_start: float) -> None:
+    """Start the run accumulators (extrema, counts, steady window) at the present."""
+    W[W_IMPACTS] = 0.0
+    W[W_XABS_MAX] = abs(y[Y_X])
+    W[W_VIMP_MAX] = 0.0
+    W[W_CONTACTS] = 1.0 if W[W_MODE] >= 0.0 else 0.0
+    W[W_WIN_START] = window_start
+    W[W_WIN_ACTIVE] = 0.0
+    W[W_WIN_IMPACTS] = 0.0
+    if window_start <= W[W_T]:
+        _open_window(W, y)
+
+
+@njit
+def _open_window(W: np.ndarray, y: np.ndarray) -> None:
+    W[W_WIN_ACTIVE] = 1.0
+    W[W_WIN_XMIN] = y[Y_X]
+    W[W_WIN_XMAX] = y[Y_X]
+    W[W_WIN_DAMP] = y[Y_DAMP]
+    W[W_WIN_IMP] = W[W_LOSS_IMPACT]
+
+
+@njit
+def time_scale(P: np.ndarray) -> float:
+    """Shortest period of the system, 2 pi / max(lambda, Omega, omega) [s]."""
+    fastest = max(math.sqrt(P[P_LAM2]), P[P_OMEGA])
+    if int(P[P_KIND]) == KIND_PENDULUM:
+        fastest = max(fastest, math.sqrt(P[P_G] / P[P_L]))
+    return float(TWO_PI / fastest)
+
+
+@njit
+def gap(P: np.ndarray, s: float, j: int) -> float:
+    """Gap g_j = sigma_j (s - b_j) of stop j [rad or m]."""
+    return float(P[P_STOP_SIGN + 2 * j] * (s - P[P_STOP_POS + 2 * j]))
+
+
+@njit
+def init_mode(P: np.ndarray, y: np.ndarray, W: np.ndarray) -> None:
+    """Decide whether the run starts in flight, leaving a stop, or resting on it."""
+    W[W_MODE] = -1.0
+    W[W_DEP_STOP] = -1.0
+    W[W_FSAL] = 0.0
+    for j in range(int(P[P_NSTOPS])):
+        if gap(P, y[Y_S], j) != 0.0:
+            continue
+        vn = P[P_STOP_SIGN + 2 * j] * y[Y_SD]
+        if vn > 0.0:
+            W[W_DEP_STOP] = j
+            W[W_DEP_ORDER] = 1.0
+        elif vn == 0.0:
+            an = normal_accel_free(P, y[Y_X], y[Y_XD], y[Y_S], 0.0, j, W[W_THETA])
+            if an <= 0.0:
+                # Pressed onto the stop, or balanced on it (the paper's start at rest,
+                # where the force then grows and presses): contact, whose force is
+                # watched from here on.
+                W[W_MODE] = j
+            else:
+                W[W_DEP_STOP] = j
+                W[W_DEP_ORDER] = 2.0
+        # vn < 0: moving into the stop at t0; the first step finds the impact at t0.
+
+
+@njit
+def _rhs(P: np.ndarray, mode: int, y: np.ndarray, theta: float, out: np.ndarray) -> None:
+    xd = y[Y_XD]
+    if mode < 0:
+        xdd, sdd = accel_free(P, y[Y_X], xd, y[Y_S], y[Y_SD], theta)
+        out[Y_S] = y[Y_SD]
+    else:
+        xdd = accel_contact(P, y[Y_X], xd, theta)
+        sdd = 0.0
+        out[Y_S] = 0.0
+    out[Y_X] = xd
+    out[Y_XD] = xdd
+    out[Y_SD] = sdd
+    out[Y_WORK] = applied_force(P, theta) * xd
+    out[Y_DAMP] = P[P_B] * xd * xd
+
+
+@njit
+def _dense(y0: np.ndarray, C: np.ndarray, theta: float, out: np.ndarray) -> None:
+    """Evaluate the extension y0 + sum_k C[k] theta^(k+1) at theta in [0, 1]."""
+    for i in range(NY):
+        v = C[NDENSE - 1, i]
+        for k in range(NDENSE - 2, -1, -1):
+            v = v * theta + C[k, i]
+        out[i] = y0[i] + theta * v
+
+
+@njit
+def _dense1(y0: np.ndarray, C: np.ndarray, theta: float, i: int) -> float:
+    v = C[NDENSE - 1, i]
+    for k in range(NDENSE - 2, -1, -1):
+        v = v * theta + C[k, i]
+    return float(y0[i] + theta * v)
+
+
+# -- polynomial roots on [0, 1] ---------------------------------------------------------
+
+
+@njit
+def _poly(c: np.ndarray, n: int, x: float) -> float:
+    v = float(c[n])
+    for i in range(n - 1, -1, -1):
+        v = v * x + c[i]
+    return v
+
+
+@njit
+def _falsi_point(a: float, b: float, fa: float, fb: float) -> float:
+    """Next point of regula falsi in [a, b]; the midpoint if round-off puts it outside."""
+    x = (a * fb - b * fa) / (fb - fa)
+    return x if a < x < b else 0.5 * (a + b)
+
+
+@njit
+def _illinois(a: float, fa: float, b: float, fb: float, x: float, fx: float,
+              x_on_a_side: bool, side: int) -> tuple[float, float, float, float, int]:
+    """
+    Replace one end of the bracket by x; return (a, fa, b, fb, side).
+
+    The Illinois modification halves the value kept at the end that stays twice in a
+    row, so that the bracket shrinks from both sides instead of creeping from one.
+    """
+    if x_on_a_side:
+        if side == -1:
+            fb *= 0.5
+        return x, fx, b, fb, -1
+    if side == 1:
+        fa *= 0.5
+    return a, fa, x, fx, 1
+
+
+@njit
+def _monotone_root(c: np.ndarray, n: int, a: float, b: float, fa: float,
+                   fb: float) -> float:
+    """
+    Root of the degree-n polynomial c on [a, b], where it is monotone, fa > 0 >= fb.
+
+    Regula falsi with the Illinois modification, falling back to bisection when the
+    bracket stops shrinking; returns the end of the final bracket where c <= 0, so the
+    located event never precedes the crossing.
+    """
+    side = 0
+    for _ in range(200):
+        if b - a <= 2e-16 * max(1.0, abs(b)):
+            break
+        x = _falsi_point(a, b, fa, fb)
+        fx = _poly(c, n, x)
+        a, fa, b, fb, side = _illinois(a, fa, b, fb, x, fx, fx > 0.0, side)
+    return b
+
+
+@njit
+def _sign_change_root(c: np.ndarray, n: int, a: float, b: float, fa: float,
+                      fb: float) -> float:
+    # As _monotone_root for either direction of the sign change.
+    if fa > 0.0:
+        return _monotone_root(c, n, a, b, fa, fb)
+    neg = -c[:n + 1]
+    return _monotone_root(neg, n, a, b, -fa, -fb)
+
+
+@njit
+def roots_in_unit(c: np.ndarray, n: int, out: np.ndarray) -> int:
+    """
+    Write the real roots in (0, 1) of the polynomial c of degree n, increasing.
+
+    Each derivative is monotone between the roots of the next one, so the roots are
+    isolated from the (linear) (n-1)-th derivative down to c itself, with one bracketed
+    root finding per monotone interval. Returns how many were written (a root of even
+    multiplicity that never changes sign is only found if it falls on a breakpoint).
+    """
+    der = np.zeros((n + 1, n + 1))
+    for i in range(n + 1):
+        der[0, i] = c[i]
+    for k in range(1, n + 1):
+        for i in range(n + 1 - k):
+            der[k, i] = (i + 1) * der[k - 1, i + 1]
+    roots = np.zeros(n + 1)
+    found = np.zeros(n + 1)
+    nr = 0
+    for k in range(n - 1, -1, -1):
+        deg = n - k
+        nf = 0
+        a = 0.0
+        fa = _poly(der[k], deg, a)
+        for m in range(nr + 1):
+            b = roots[m] if m < nr else 1.0
+            fb = _poly(der[k], deg, b)
+            if fa == 0.0 and a > 0.0:
+                found[nf] = a
+                nf += 1
+            elif (fa > 0.0 and fb < 0.0) or (fa < 0.0 and fb > 0.0):
+                found[nf] = _sign_change_root(der[k], deg, a, b, fa, fb)
+                nf += 1
+            a, fa = b, fb
+        for m in range(nf):
+            roots[m] = found[m]
+        nr = nf
+    for m in range(nr):
+        out[m] = roots[m]
+    return nr
+
+
+@njit
+def first_descent_root(c: np.ndarray, n: int) -> float:
+    """
+    First theta in [0, 1] where the polynomial c (c[0] > 0 unless 0) reaches <= 0.
+
+    Returns -1 when it stays positive on [0, 1]. Checking the values at the critical
+    points catches a dip below zero between the two ends (grazing).
+    """
+    if c[0] <= 0.0:
+        return 0.0
+    bound = c[0]
+    for i in range(1, n + 1):
+        if c[i] < 0.0:
+            bound += c[i]
+    if bound > 0.0:
+        return -1.0       # positive on [0, 1] whatever theta is: the usual case
+    d = np.zeros(max(n, 1))
+    for i in range(1, n + 1):
+        d[i - 1] = i * c[i]
+    crit = np.zeros(max(n, 1))
+    nc = roots_in_unit(d, n - 1, crit) if n >= 2 else 0
+    a = 0.0
+    fa = c[0]
+    for k in range(nc + 1):
+        b = crit[k] if k < nc else 1.0
+        fb = _poly(c, n, b)
+        if fb <= 0.0:
+            return _monotone_root(c, n, a, b, fa, fb)
+        a, fa = b, fb
+    return -1.0
+
+
+# -- the Runge-Kutta step -----------------------------------------------------------
+
+
+@njit
+def _try_step(P: np.ndarray, mode: int, y: np.ndarray, theta0: float, h: float,
+              K: np.ndarray, W: np.ndarray, ys: np.ndarray, y1: np.ndarray) -> float:
+    """One DOP853 step from y; fills K[1..12] and y1, returns the error norm."""
+    om = P[P_OMEGA]
+    if W[W_FSAL] == 0.0:
+        _rhs(P, mode, y, theta0, K[0])
+        W[W_RHS] += 1.0
+        W[W_FSAL] = 1.0
+    for s in range(1, 12):
+        for i in range(NY):
+            acc = 0.0
+            for j in range(s):
+                acc += RK_A[s, j] * K[j, i]
+            ys[i] = y[i] + h * acc
+        _rhs(P, mode, ys, theta0 + om * RK_C[s] * h, K[s])
+    for i in range(NY):
+        acc = 0.0
+        for j in range(12):
+            acc += RK_B[j] * K[j, i]
+        y1[i] = y[i] + h * acc
+    _rhs(P, mode, y1, theta0 + om * h, K[12])
+    W[W_RHS] += 12.0
+    rtol = P[P_RTOL]
+    atol = P[P_ATOL]
+    err5 = 0.0
+    err3 = 0.0
+    for i in range(NERR):
+        e5 = 0.0
+        e3 = 0.0
+        for j in range(13):
+            e5 += RK_E5[j] * K[j, i]
+            e3 += RK_E3[j] * K[j, i]
+        # Relative to the component's amplitude so far, not to its value now: each
+        # coordinate of an oscillation crosses zero twice a period, where a scale of
+        # |y| would collapse to atol and force a burst of tiny (and rejected) steps.
+        sc = atol + rtol * max(W[W_YMAX + i], abs(y1[i]))
+        err5 += (e5 / sc) ** 2
+        err3 += (e3 / sc) ** 2
+    if err5 == 0.0 and err3 == 0.0:
+        return 0.0
+    # DOP853's estimate: the 5th-order one, damped where the 3rd-order one is larger.
+    return abs(h) * err5 / math.sqrt((err5 + 0.01 * err3) * NERR)
+
+
+@njit
+def _dense_prepare(P: np.ndarray, mode: int, y: np.ndarray, y1: np.ndarray,
+                   K: np.ndarray, h: float, theta0: float, W: np.ndarray, ys: np.ndarray,
+                   C: np.ndarray) -> None:
+    """Compute the three extra stages and the powers of theta of the extension."""
+    om = P[P_OMEGA]
+    for s in range(13, NK):
+        for i in range(NY):
+            acc = 0.0
+            for j in range(s):
+                acc += RK_A[s, j] * K[j, i]
+            ys[i] = y[i] + h * acc
+        _rhs(P, mode, ys, theta0 + om * RK_C[s] * h, K[s])
+    W[W_RHS] += 3.0
+    for i in range(NY):
+        dy = y1[i] - y[i]
+        f0 = dy
+        f1 = h * K[0, i] - dy
+        f2 = 2.0 * dy - h * (K[12, i] + K[0, i])
+        f3 = 0.0
+        f4 = 0.0
+        f5 = 0.0
+        f6 = 0.0
+        for j in range(NK):
+            f3 += RK_D[0, j] * K[j, i]
+            f4 += RK_D[1, j] * K[j, i]
+            f5 += RK_D[2, j] * K[j, i]
+            f6 += RK_D[3, j] * K[j, i]
+        f3 *= h
+        f4 *= h
+        f5 *= h
+        f6 *= h
+        for k in range(NDENSE):
+            C[k, i] = (f0 * DENSE_BASIS[0, k] + f1 * DENSE_BASIS[1, k]
+                       + f2 * DENSE_BASIS[2, k] + f3 * DENSE_BASIS[3, k]
+                       + f4 * DENSE_BASIS[4, k] + f5 * DENSE_BASIS[5, k]
+                       + f6 * DENSE_BASIS[6, k])
+
+
+@njit
+def _stops_out_of_reach(P: np.ndarray, y: np.ndarray, y1: np.ndarray, K: np.ndarray,
+                        h: float, W: np.ndarray) -> bool:
+    """
+    Return True when no stop can be reached within the step, without the extension.
+
+    |s(t) - s(t0)| <= h max |ds/dt|, and the stage derivatives sample ds/dt across the
+    step; the margin covers the growth of ds/dt between sample points. Most steps of a
+    swing pass this test and never pay for the extension's three extra stages.
+    """
+    n = int(P[P_NSTOPS])
+    if n == 0:
+        return True
+    dep = int(W[W_DEP_STOP])
+    if dep >= 0:
+        return False
+    vmax = 0.0
+    amax = 0.0
+    for j in range(13):
+        vmax = max(vmax, abs(K[j, Y_S]))
+        amax = max(amax, abs(K[j, Y_SD]))
+    reach = 1.25 * h * (vmax + 0.25 * h * amax)
+    for j in range(n):
+        if min(gap(P, y[Y_S], j), gap(P, y1[Y_S], j)) <= reach:
+            return False
+    return True
+
+
+# -- events within an accepted step -------------------------------------------------
+
+
+@njit
+def _first_impact(P: np.ndarray, y: np.ndarray, C: np.ndarray, W: np.ndarray,
+                  gc: np.ndarray) -> tuple[float, int]:
+    """Earliest theta in [0, 1] at which a gap closes, and the stop; (-1, -1) if none."""
+    best = -1.0
+    best_j = -1
+    dep = int(W[W_DEP_STOP])
+    for j in range(int(P[P_NSTOPS])):
+        sign = P[P_STOP_SIGN + 2 * j]
+        gc[0] = gap(P, y[Y_S], j)
+        for i in range(NDENSE):
+            gc[i + 1] = sign * C[i, Y_S]
+        n = NDENSE
+        if j == dep:
+            # Leaving this stop: g = 0 at theta = 0 by construction. Divide by theta^k
+            # so that the root at the start disappears; if the leading coefficient
+            # left is not positive (the departure is within round-off), divide once
+            # more rather than report the start itself as a return.
+            k = int(W[W_DEP_ORDER])
+            while k <= NDENSE and gc[k] <= 0.0:
+                k += 1
+            if k > NDENSE:
+                continue
+            for i in range(n - k + 1):
+                gc[i] = gc[i + k]
+            n -= k
+        th = first_descent_root(gc, n)
+        if th >= 0.0 and (best < 0.0 or th < best):
+            best = th
+            best_j = j
+    return best, best_j
+
+
+@njit
+def _liftoff(P: np.ndarray, y: np.ndarray, C: np.ndarray, h: float, theta0: float,
+             j: int, ys: np.ndarray) -> float:
+    """
+    First theta in [0, 1] where the contact force of stop j turns tensile; -1: none.
+
+    The force is smooth but not a polynomial in theta (it holds sin theta of the
+    excitation), so it is bracketed on five points of the step and refined by
+    regula falsi on the continuous extension.
+    """
+    om = P[P_OMEGA]
+    fa = contact_force(P, y[Y_X], y[Y_XD], j, theta0)
+    if fa < 0.0:
+        return 0.0
+    a = 0.0
+    for k in range(1, 5):
+        b = 0.25 * k
+        _dense(y, C, b, ys)
+        fb = contact_force(P, ys[Y_X], ys[Y_XD], j, theta0 + om * b * h)
+        if fb < 0.0:
+            if fa == 0.0:
+                return a
+            side = 0
+            for _ in range(200):
+                if b - a <= 2e-16:
+                    break
+                x = _falsi_point(a, b, fa, fb)
+                _dense(y, C, x, ys)
+                fx = contact_force(P, ys[Y_X], ys[Y_XD], j, theta0 + om * x * h)
+                a, fa, b, fb, side = _illinois(a, fa, b, fb, x, fx, fx >= 0.0, side)
+            return b
+        a, fa = b, fb
+    return -1.0
+
+
+@njit
+def _x_extremum(C: np.ndarray, a: float, b: float) -> float:
+    """Return theta of an interior extremum of x on [a, b], or -1 if there is none."""
+    fa = 0.0
+    fb = 0.0
+    for k in range(NDENSE - 1, -1, -1):
+        fa = fa * a + (k + 1) * C[k, Y_X]
+        fb = fb * b + (k + 1) * C[k, Y_X]
+    if (fa > 0.0 and fb < 0.0) or (fa < 0.0 and fb > 0.0):
+        c = np.empty(NDENSE)
+        for k in range(NDENSE):
+            c[k] = (k + 1) * C[k, Y_X]
+        return _sign_change_root(c, NDENSE - 1, a, b, fa, fb)
+    return -1.0
+
+
+@njit
+def _track(y: np.ndarray, C: np.ndarray, have_dense: bool, t0: float, h: float,
+           th_end: float, x_end: float, W: np.ndarray, ys: np.ndarray) -> None:
+    """
+    Update the extrema of x and the steady window over theta in [0, th_end].
+
+    Without the extension (``have_dense`` False) the caller has made sure that x has no
+    interior extremum and that the window does not open inside the step.
+    """
+    th_win = 2.0
+    if W[W_WIN_ACTIVE] != 0.0:
+        th_win = 0.0
+    elif have_dense and W[W_WIN_START] <= t0 + th_end * h:
+        th_win = max(0.0, (W[W_WIN_START] - t0) / h) if h > 0.0 else 0.0
+        th_win = min(th_win, th_end)
+        _dense(y, C, th_win, ys)
+        _open_window(W, ys)
+    _note_x(W, x_end, True)
+    if have_dense:
+        th = _x_extremum(C, 0.0, th_end)
+        if th >= 0.0:
+            _note_x(W, _dense1(y, C, th, Y_X), th >= th_win)
+
+
+@njit
+def _note_x(W: np.ndarray, x: float, in_window: bool) -> None:
+    if abs(x) > W[W_XABS_MAX]:
+        W[W_XABS_MAX] = abs(x)
+    if in_window and W[W_WIN_ACTIVE] != 0.0:
+        if x < W[W_WIN_XMIN]:
+            W[W_WIN_XMIN] = x
+        if x > W[W_WIN_XMAX]:
+            W[W_WIN_XMAX] = x
+
+
+@njit
+def _write_sample(P: np.ndarray, mode: int, t: float, yv: np.ndarray, theta: float,
+                  W: np.ndarray, S: np.ndarray, row: int, dy: np.ndarray) -> None:
+    _rhs(P, mode, yv, theta, dy)
+    m1 = P[P_M1]
+    S[row, S_T] = t
+    S[row, S_X] = yv[Y_X]
+    S[row, S_XD] = yv[Y_XD]
+    S[row, S_XDD] = dy[Y_XD]
+    S[row, S_S] = yv[Y_S]
+    S[row, S_SD] = yv[Y_SD]
+    S[row, S_SDD] = dy[Y_SD]
+    S[row, S_FORCE] = applied_force(P, theta) * m1
+    S[row, S_CONTACT] = 0.0
+    if mode >= 0:
+        S[row, S_CONTACT] = contact_force(P, yv[Y_X], yv[Y_XD], mode, theta) * m1
+    S[row, S_THETA] = theta - TWO_PI * math.floor(theta / TWO_PI)
+    S[row, S_MODE] = mode
+    S[row, S_ENERGY] = (kinetic_energy(P, yv[Y_XD], yv[Y_S], yv[Y_SD])
+                        + potential_energy(P, yv[Y_X], yv[Y_S])) * m1
+    S[row, S_WORK] = yv[Y_WORK] * m1
+    S[row, S_DAMP] = yv[Y_DAMP] * m1
+    S[row, S_IMP] = W[W_LOSS_IMPACT] * m1
+
+
+@njit
+def _emit_samples(P: np.ndarray, mode: int, y: np.ndarray, C: np.ndarray, t0: float,
+                  h: float, t_lim: float, theta0: float, W: np.ndarray, S: np.ndarray,
+                  ns: int, ys: np.ndarray, dy: np.ndarray) -> int:
+    """Write the samples k / rate <= t_lim that fall in this step; return the count."""
+    rate = W[W_SAMPLE_RATE]
+    if rate <= 0.0:
+        return ns
+    om = P[P_OMEGA]
+    while ns < S.shape[0]:
+        k = W[W_NEXT_SAMPLE]
+        tk = k / rate
+        if tk > t_lim:
+            break
+        th = (tk - t0) / h if h > 0.0 else 0.0
+        th = min(max(th, 0.0), 1.0)
+        _dense(y, C, th, ys)
+        _write_sample(P, mode, tk, ys, theta0 + om * (tk - t0), W, S, ns, dy)
+        ns += 1
+        W[W_NEXT_SAMPLE] = k + 1.0
+    return ns
+
+
+@njit
+def _emit_samples_here(P: np.ndarray, y: np.ndarray, W: np.ndarray, S: np.ndarray,
+                       ns: int, dy: np.ndarray) -> int:
+    # Samples due exactly at the current time when no step is taken (t_end == t).
+    rate = W[W_SAMPLE_RATE]
+    if rate <= 0.0:
+        return ns
+    while ns < S.shape[0] and W[W_NEXT_SAMPLE] / rate <= W[W_T]:
+        _write_sample(P, int(W[W_MODE]), W[W_NEXT_SAMPLE] / rate, y, W[W_THETA], W, S,
+                      ns, dy)
+        ns += 1
+        W[W_NEXT_SAMPLE] += 1.0
+    return ns
+
+
+@njit
+def _impact(P: np.ndarray, y: np.ndarray, j: int, residual: float, t: float,
+            theta: float, W: np.ndarray, E: np.ndarray, ne: int) -> int:
+    """Apply the impact or touch at stop j to y; write its event; return the count."""
+    sign = P[P_STOP_SIGN + 2 * j]
+    pos = P[P_STOP_POS + 2 * j]
+    y[Y_S] = pos          # on the stop exactly: the root is known to round-off
+    vn = sign * y[Y_SD]
+    W[W_DEP_STOP] = -1.0
+    W[W_MODE] = -1.0
+    r = P[P_R]
+    if vn >= 0.0:
+        # A touch without approach (a graze at zero speed, or a crossing within
+        # round-off while moving away): no impulse. Rest or leave.
+        an = normal_accel_free(P, y[Y_X], y[Y_XD], pos, y[Y_SD], j, theta)
+        if vn == 0.0 and an < 0.0:
+            W[W_MODE] = j
+            W[W_CONTACTS] += 1.0
+        else:
+            W[W_DEP_STOP] = j
+            W[W_DEP_ORDER] = 1.0 if vn > 0.0 else 2.0
+        return ne
+    t_before = kinetic_energy(P, y[Y_XD], pos, y[Y_SD])
+    xd_b = y[Y_XD]
+    sd_b = y[Y_SD]
+    min_flight = MIN_FLIGHT_FRACTION * time_scale(P)
+    if W[W_LAST_IMPACT_STOP] >= 0.0 and t - W[W_LAST_IMPACT_T] < min_flight:
+        r = 0.0       # the flight that ends here was too short to resolve
+    W[W_LAST_IMPACT_T] = t
+    W[W_LAST_IMPACT_STOP] = j
+    xd_a, sd_a, impulse = impact_velocities(P, xd_b, pos, sd_b, j, r)
+    vn_a = -r * vn
+    an = normal_accel_free(P, y[Y_X], xd_a, pos, sd_a, j, theta)
+    contact = False
+    if an < 0.0 and (vn_a <= 0.0 or 2.0 * vn_a <= -an * min_flight):
+        # Pressed onto the stop, the next bounce would be too short to resolve: end the
+        # accumulation with a plastic impact (the remaining bounces would dissipate
+        # exactly this normal kinetic energy) and rest on the stop.
+        xd_a, sd_a, impulse = impact_velocities(P, xd_b, pos, sd_b, j, 0.0)
+        sd_a = 0.0
+        vn_a = 0.0
+        contact = True
+    y[Y_XD] = xd_a
+    y[Y_SD] = sd_a
+    if contact:
+        W[W_MODE] = j
+        W[W_CONTACTS] += 1.0
+    else:
+        W[W_DEP_STOP] = j
+        W[W_DEP_ORDER] = 1.0 if vn_a > 0.0 else 2.0
+    lost = t_before - kinetic_energy(P, xd_a, pos, sd_a)
+    W[W_LOSS_IMPACT] += lost
+    m1 = P[P_M1]
+    lever = contact_lever(P)
+    speed = -vn * lever
+    W[W_IMPACTS] += 1.0
+    if speed > W[W_VIMP_MAX]:
+        W[W_VIMP_MAX] = speed
+    if W[W_WIN_ACTIVE] != 0.0:
+        W[W_WIN_IMPACTS] += 1.0
+    if ne < E.shape[0]:
+        E[ne, E_T] = t
+        E[ne, E_STOP] = P[P_STOP_LABEL + j]
+        E[ne, E_VB] = vn * lever
+        E[ne, E_VA] = vn_a * lever
+        E[ne, E_IMPULSE] = impulse * m1 / lever
+        E[ne, E_ELOST] = lost * m1
+        E[ne, E_X] = y[Y_X]
+        E[ne, E_S] = pos
+        E[ne, E_RESIDUAL] = residual
+        E[ne, E_CONTACT] = 1.0 if contact else 0.0
+        E[ne, E_INDEX] = j
+        E[ne, E_XD_B] = xd_b
+        E[ne, E_XD_A] = xd_a
+        E[ne, E_SD_B] = sd_b
+        E[ne, E_SD_A] = sd_a
+        ne += 1
+    return ne
+
+
+@njit
+def advance_event(P: np.ndarray, y: np.ndarray, K: np.ndarray, W: np.ndarray,
+                  t_end: float, S: np.ndarray, E: np.ndarray) -> tuple[int, int, int]:
+    """
+    Integrate with the event-driven method from W[W_T] to t_end.
+
+    Parameters
+    ----------
+    P : ndarray, shape (P_SIZE,)
+        Packed constants (``model.pack``).
+    y : ndarray, shape (6,)
+        State, updated in place.
+    K : ndarray, shape (NK, 6)
+        Stage derivatives; K[0] is reused between steps (FSAL) while W[W_FSAL] is 1.
+    W : ndarray, shape (W_SIZE,)
+        Workspace, updated in place.
+    t_end : float
+        Time to reach [s].
+    S, E : ndarray, shape (n, NS) and (m, NE)
+        Buffers for samples and impact events.
+
+    Returns
+    -------
+    status, n_samples, n_events
+        ``DONE`` when t_end is reached; ``SAMPLES_FULL`` / ``EVENTS_FULL`` to be called
+        again after draining; a negative ``FAIL_*`` code when the run cannot go on.
+
+    """
+    ns = 0
+    ne = 0
+    ys = np.empty(NY)
+    y1 = np.empty(NY)
+    dy = np.empty(NY)
+    C = np.empty((NDENSE, NY))
+    gc = np.empty(NDENSE + 1)
+    om = P[P_OMEGA]
+    rate = W[W_SAMPLE_RATE]
+    if W[W_H] <= 0.0:
+        # A first step a small fraction of the fastest period; the controller grows it.
+        W[W_H] = 1e-3 / max(om, 1.0, math.sqrt(P[P_LAM2]))
+    # Within round-off of t_end counts as there: a step of that size would underflow.
+    t_close = 4e-16 * max(1.0, abs(t_end))
+    while True:
+        t0 = W[W_T]
+        if t0 >= t_end - t_close:
+            if t0 < t_end:
+                W[W_T] = t_end
+            break
+        if ne >= E.shape[0]:
+            return EVENTS_FULL, ns, ne
+        fixed = W[W_FIXED_H] > 0.0
+        h = W[W_FIXED_H] if fixed else W[W_H]
+        truncated = False
+        if t0 + h >= t_end:
+            h = t_end - t0
+            truncated = True
+        if rate > 0.0:
+            room = S.shape[0] - ns
+            if room < 2:
+                return SAMPLES_FULL, ns, ne
+            # At most room - 1 sample times may fall inside the step.
+            h_room = (room - 1) / rate
+            if h > h_room:
+                h = h_room
+                truncated = True
+                if t_end - (t0 + h) <= t_close:
+                    h = t_end - t0
+        if h <= 1e-15 * max(1.0, abs(t0)):
+            return FAIL_STEP_UNDERFLOW, ns, ne
+        mode = int(W[W_MODE])
+        theta0 = W[W_THETA]
+        err = _try_step(P, mode, y, theta0, h, K, W, ys, y1)
+        if not math.isfinite(err) or not (math.isfinite(y1[Y_X]) and math.isfinite(y1[Y_S])):
+            if not math.isfinite(y[Y_X]):
+                return FAIL_NONFINITE, ns, ne
+            # A non-finite trial is treated as a very bad step: shrink hard.
+            err = 1e10
+        if fixed:
+            err = 0.0
+        if err > 1.0:
+            W[W_REJECTED] += 1.0
+            W[W_H] = h * max(0.2, 0.9 * err ** -ERROR_EXPONENT)
+            continue
+        W[W_STEPS] += 1.0
+        for i in range(NERR):
+            if abs(y1[i]) > W[W_YMAX + i]:
+                W[W_YMAX + i] = abs(y1[i])
+        # PI step control (Gustafsson; the exponents Hairer uses for this pair): the
+        # memory of the last error damps the oscillation of a pure I controller and
+        # keeps rejected steps rare.
+        err_old = max(W[W_ERR_OLD], 1e-4)
+        e = max(err, 1e-10)
+        factor = 0.9 * e ** (-ERROR_EXPONENT + 0.75 * PI_BETA) * err_old ** -PI_BETA
+        factor = min(STEP_GROWTH_MAX, max(STEP_SHRINK_MAX, factor))
+        W[W_ERR_OLD] = e
+        h_next = h * factor
+        W[W_H] = max(W[W_H], h_next) if truncated else h_next
+        # The extension costs three more evaluations: build it only when the step
+        # needs it (a stop within reach, a contact force to watch, a sample time, an
+        # extremum of x, the start of the steady window).
+        have_dense = False
+        th_ev = -1.0
+        j_ev = -1
+        if mode < 0:
+            if not _stops_out_of_reach(P, y, y1, K, h, W):
+                _dense_prepare(P, mode, y, y1, K, h, theta0, W, ys, C)
+                have_dense = True
+                th_ev, j_ev = _first_impact(P, y, C, W, gc)
+        else:
+            _dense_prepare(P, mode, y, y1, K, h, theta0, W, ys, C)
+            have_dense = True
+            th_ev = _liftoff(P, y, C, h, theta0, mode, ys)
+            j_ev = mode
+        t1 = t_end if (truncated and t0 + h >= t_end - t_close) else t0 + h
+        if th_ev < 0.0:
+            if not have_dense and (
+                    (rate > 0.0 and W[W_NEXT_SAMPLE] / rate <= t1)
+                    or (y[Y_XD] > 0.0) != (y1[Y_XD] > 0.0)
+                    or (W[W_WIN_ACTIVE] == 0.0 and W[W_WIN_START] <= t1)):
+                _dense_prepare(P, mode, y, y1, K, h, theta0, W, ys, C)
+                have_dense = True
+            if have_dense:
+                ns = _emit_samples(P, mode, y, C, t0, h, t1, theta0, W, S, ns, ys, dy)
+            _track(y, C, have_dense, t0, h, 1.0, y1[Y_X], W, ys)
+            for i in range(NY):
+                y[i] = y1[i]
+            for i in range(NY):
+                K[0, i] = K[12, i]
+            W[W_T] = t1
+            W[W_THETA] = _wrap(theta0 + om * h)
+            W[W_DEP_STOP] = -1.0
+            continue
+        # An event at theta th_ev: finish the step there.
+        t_ev = t0 + th_ev * h
+        ns = _emit_samples(P, mode, y, C, t0, h, t_ev, theta0, W, S, ns, ys, dy)
+        _track(y, C, True, t0, h, th_ev, _dense1(y, C, th_ev, Y_X), W, ys)
+        _dense(y, C, th_ev, ys)
+        residual = gap(P, ys[Y_S], j_ev) if mode < 0 else 0.0
+        for i in range(NY):
+            y[i] = ys[i]
+        theta_ev = theta0 + om * th_ev * h
+        W[W_T] = t_ev
+        W[W_THETA] = _wrap(theta_ev)
+        W[W_FSAL] = 0.0
+        if t_ev - W[W_LAST_EVENT_T] <= 1e-13 * max(1.0, abs(t_ev)):
+            W[W_SAME_TIME] += 1.0
+            if W[W_SAME_TIME] > MAX_EVENTS_AT_ONE_TIME:
+                return FAIL_EVENT_CASCADE, ns, ne
+        else:
+            W[W_SAME_TIME] = 0.0
+        W[W_LAST_EVENT_T] = t_ev
+        if mode < 0:
+            ne = _impact(P, y, j_ev, residual, t_ev, theta_ev, W, E, ne)
+        else:
+            # The contact force turned tensile: leave the stop with g = g' = g'' = 0.
+            y[Y_S] = P[P_STOP_POS + 2 * j_ev]
+            y[Y_SD] = 0.0
+            W[W_MODE] = -1.0
+            W[W_DEP_STOP] = j_ev
+            W[W_DEP_ORDER] = 3.0
+        if not (math.isfinite(y[Y_X]) and math.isfinite(y[Y_XD])):
+            return FAIL_NONFINITE, ns, ne
+    ns = _emit_samples_here(P, y, W, S, ns, dy)
+    return DONE, ns, ne
+
+
+@njit
+def _wrap(theta: float) -> float:
+    if theta >= TWO_PI or theta < 0.0:
+        return theta - TWO_PI * math.floor(theta / TWO_PI)
+    return theta
+
+
+# -- the paper's explicit Euler scheme ----------------------------------------------
+
+
+@njit
+def _euler_accels(P: np.ndarray, y: np.ndarray, theta: float, xdd_prev: float,
+                  sdd_prev: float) -> tuple[float, float]:
+    # Eq. (7): each acceleration is computed from the previous step's state and the
+    # other coordinate's previous acceleration, which decouples the mass matrix
+    # explicitly instead of inverting it.
+    x = y[Y_X]
+    xd = y[Y_XD]
+    s = y[Y_S]
+    sd = y[Y_SD]
+    q1 = -P[P_LAM2] * x - P[P_B] * xd + applied_force(P, theta)
+    kind = int(P[P_KIND])
+    if kind == KIND_PENDULUM:
+        mu = P[P_MU]
+        l_ = P[P_L]
+        q1 += mu * l_ * sd * sd * math.sin(s)
+        xdd = (q1 - mu * l_ * math.cos(s) * sdd_prev) / P[P_M11]
+        sdd = (-P[P_G] * math.sin(s) - math.cos(s) * xdd_prev) / l_
+        return xdd, sdd
+    if kind == KIND_CLASSICAL:
+        return (q1 - P[P_MU] * sdd_prev) / P[P_M11], -xdd_prev
+    return q1, 0.0
+
+
+@njit
+def _euler_samples(P: np.ndarray, y: np.ndarray, W: np.ndarray, t_lim: float,
+                   S: np.ndarray, ns: int, ys: np.ndarray, dy: np.ndarray) -> int:
+    # Samples in (t_prev, t_lim], interpolated linearly between the grid points.
+    rate = W[W_SAMPLE_RATE]
+    if rate <= 0.0:
+        return ns
+    dt = P[P_EULER_DT]
+    n = W[W_EULER_N]
+    t_cur = W[W_EULER_T0] + n * dt
+    om = P[P_OMEGA]
+    while ns < S.shape[0]:
+        tk = W[W_NEXT_SAMPLE] / rate
+        if tk > t_lim:
+            break
+        a = 1.0 if n == 0.0 else min(max(1.0 - (t_cur - tk) / dt, 0.0), 1.0)
+        for i in range(NY):
+            prev = W[W_EULER_PREV + i] if n > 0.0 else y[i]
+            ys[i] = prev + a * (y[i] - prev)
+        _write_sample(P, -1, tk, ys, W[W_THETA] + om * (tk - t_cur), W, S, ns, dy)
+        S[ns, S_XDD] = W[W_EULER_XDD]
+        S[ns, S_SDD] = W[W_EULER_SDD]
+        ns += 1
+        W[W_NEXT_SAMPLE] += 1.0
+    return ns
+
+
+@njit
+def advance_euler(P: np.ndarray, y: np.ndarray, W: np.ndarray, t_end: float,
+                  S: np.ndarray, E: np.ndarray) -> tuple[int, int, int]:
+    """
+    Integrate with the paper's explicit Euler scheme (eq. (7)) up to t_end.
+
+    The state lives on the grid t_n = W_EULER_T0 + n dt, which may run up to one step
+    ahead of t_end; samples at k / rate <= t_end are interpolated linearly between grid
+    points. A stop crossed during a step is an impact at the end of that step (the
+    paper's granularity): the velocities follow Newton's law and the coordinate is put
+    back onto the stop. Same outputs and status codes as :func:`advance_event`.
+    """
+    ns = 0
+    ne = 0
+    dt = P[P_EULER_DT]
+    om = P[P_OMEGA]
+    ys = np.empty(NY)
+    dy = np.empty(NY)
+    r = P[P_R]
+    m1 = P[P_M1]
+    lever = contact_lever(P)
+    while True:
+        t_cur = W[W_EULER_T0] + W[W_EULER_N] * dt
+        ns = _euler_samples(P, y, W, min(t_cur, t_end), S, ns, ys, dy)
+        if ns >= S.shape[0]:
+            return SAMPLES_FULL, ns, ne
+        if t_cur >= t_end:
+            break
+        if ne >= E.shape[0]:
+            return EVENTS_FULL, ns, ne
+        theta0 = W[W_THETA]
+        for i in range(NY):
+            W[W_EULER_PREV + i] = y[i]
+        x0, xd0, s0, sd0 = y[Y_X], y[Y_XD], y[Y_S], y[Y_SD]
+        xdd = W[W_EULER_XDD]
+        sdd = W[W_EULER_SDD]
+        xdd_new, sdd_new = _euler_accels(P, y, theta0, xdd, sdd)
+        y[Y_WORK] += applied_force(P, theta0) * xd0 * dt
+        y[Y_DAMP] += P[P_B] * xd0 * xd0 * dt
+        y[Y_X] = x0 + xd0 * dt
+        y[Y_S] = s0 + sd0 * dt
+        y[Y_XD] = xd0 + xdd * dt
+        y[Y_SD] = sd0 + sdd * dt
+        W[W_EULER_XDD] = xdd_new
+        W[W_EULER_SDD] = sdd_new
+        W[W_EULER_N] += 1.0
+        W[W_STEPS] += 1.0
+        W[W_RHS] += 1.0
+        t1 = W[W_EULER_T0] + W[W_EULER_N] * dt
+        W[W_THETA] = _wrap(theta0 + om * dt)
+        W[W_T] = t1
+        for j in range(int(P[P_NSTOPS])):
+            g = gap(P, y[Y_S], j)
+            if g >= 0.0:
+                continue
+            sign = P[P_STOP_SIGN + 2 * j]
+            pos = P[P_STOP_POS + 2 * j]
+            vn = sign * y[Y_SD]
+            y[Y_S] = pos
+            if vn >= 0.0:
+                continue
+            t_before = kinetic_energy(P, y[Y_XD], pos, y[Y_SD])
+            xd_a, sd_a, impulse = impact_velocities(P, y[Y_XD], pos, y[Y_SD], j, r)
+            lost = t_before - kinetic_energy(P, xd_a, pos, sd_a)
+            W[W_LOSS_IMPACT] += lost
+            W[W_IMPACTS] += 1.0
+            speed = -vn * lever
+            if speed > W[W_VIMP_MAX]:
+                W[W_VIMP_MAX] = speed
+            if W[W_WIN_ACTIVE] != 0.0:
+                W[W_WIN_IMPACTS] += 1.0
+            E[ne, E_T] = t1
+            E[ne, E_STOP] = P[P_STOP_LABEL + j]
+            E[ne, E_VB] = vn * lever
+            E[ne, E_VA] = sign * sd_a * lever
+            E[ne, E_IMPULSE] = impulse * m1 / lever
+            E[ne, E_ELOST] = lost * m1
+            E[ne, E_X] = y[Y_X]
+            E[ne, E_S] = pos
+            E[ne, E_RESIDUAL] = g
+            E[ne, E_CONTACT] = 0.0
+            E[ne, E_INDEX] = j
+            E[ne, E_XD_B] = y[Y_XD]
+            E[ne, E_XD_A] = xd_a
+            E[ne, E_SD_B] = y[Y_SD]
+            E[ne, E_SD_A] = sd_a
+            ne += 1
+            y[Y_XD] = xd_a
+            y[Y_SD] = sd_a
+            break
+        if not (math.isfinite(y[Y_X]) and math.isfinite(y[Y_S])
+                and math.isfinite(y[Y_XD]) and math.isfinite(y[Y_SD])):
+            return FAIL_NONFINITE, ns, ne
+        if W[W_WIN_ACTIVE] == 0.0 and W[W_WIN_START] <= t1:
+            _open_window(W, y)
+        _note_x(W, y[Y_X], True)
+    return DONE, ns, ne

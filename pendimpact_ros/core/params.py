@@ -1,0 +1,547 @@
+"""
+The parameters of a run: one frozen, typed, validated object.
+
+Every program (the node, ``simulate``, ``sweep``, ``review``) reads the same names, the
+ones of DESIGN.md section 1, from the same ROS 2 parameter file format::
+
+    pendimpact_sim:
+      ros__parameters:
+        structure:
+          natural_frequency: 1.5   # rad/s
+        absorber:
+          type: single
+
+The table :data:`SPECS` is the single declaration of every parameter: its type,
+default, unit, allowed range and whether it may change while the node runs. The node
+builds its ROS parameter descriptors from it; :class:`Params` validates against it.
+
+Values are SI. The equations of motion are written per unit main mass (the paper's
+scaling), so with ``structure.mass = 1`` the numbers are the paper's.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+from pathlib import Path
+import re
+import types
+from typing import Any, Iterable, Mapping, Sequence
+
+from pendimpact_ros.core.errors import ConfigError
+import yaml
+
+#: The node name under which parameter files keep their values.
+NODE_NAME = 'pendimpact_sim'
+
+ABSORBER_TYPES = ('none', 'single', 'double', 'classical')
+FORMULATIONS = ('exact', 'paper')
+INTEGRATORS = ('event', 'euler')
+RERUN_MODES = ('off', 'spawn', 'connect', 'serve', 'save')
+
+
+@dataclasses.dataclass(frozen=True)
+class ParamSpec:
+    """
+    Declaration of one parameter.
+
+    Attributes
+    ----------
+    name
+        Dotted name, e.g. ``'absorber.mass_ratio'``.
+    kind
+        One of ``'float'``, ``'int'``, ``'bool'``, ``'str'``, ``'float[]'``.
+    default
+        Value used when a file does not set it.
+    unit
+        SI unit, or ``'-'`` for dimensionless and flags.
+    description
+        One line for ``--help``, parameter descriptors and the README.
+    low, high
+        Bounds for numbers (None: unbounded on that side).
+    low_open, high_open
+        True where the bound itself is not allowed.
+    choices
+        Allowed values of a string parameter.
+    length
+        Required length of a ``'float[]'`` parameter.
+    read_only
+        True for structural parameters, which cannot change while the node runs.
+
+    """
+
+    name: str
+    kind: str
+    default: Any
+    unit: str
+    description: str
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False
+    high_open: bool = False
+    choices: tuple[str, ...] = ()
+    length: int | None = None
+    read_only: bool = False
+
+    def allowed(self) -> str:
+        """Describe the allowed values in words, for error messages."""
+        if self.choices:
+            return 'one of ' + ', '.join(repr(c) for c in self.choices)
+        if self.kind == 'bool':
+            return 'true or false'
+        if self.kind == 'str':
+            return 'a string'
+        if self.kind == 'float[]':
+            return f'a list of {self.length} finite numbers'
+        lo = '(' if self.low_open else '['
+        hi = ')' if self.high_open else ']'
+        a = '-inf' if self.low is None else _fmt(self.low)
+        b = 'inf' if self.high is None else _fmt(self.high)
+        what = 'an integer' if self.kind == 'int' else 'a finite number'
+        return f'{what} in {lo}{a}, {b}{hi}'
+
+    def check(self, value: Any) -> Any:
+        """Return ``value`` converted to this parameter's type, or raise ConfigError."""
+        if self.kind == 'float':
+            number = _as_float(value)
+            if number is None or not math.isfinite(number) or not self._in_range(number):
+                raise self._error(value)
+            return number
+        if self.kind == 'int':
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise self._error(value)
+            if not self._in_range(float(value)):
+                raise self._error(value)
+            return int(value)
+        if self.kind == 'bool':
+            if not isinstance(value, bool):
+                raise self._error(value)
+            return value
+        if self.kind == 'str':
+            if not isinstance(value, str) or (self.choices and value not in self.choices):
+                raise self._error(value)
+            return value
+        if self.kind == 'float[]':
+            if isinstance(value, (str, bytes)) or not isinstance(value, Sequence):
+                raise self._error(value)
+            numbers = [_as_float(v) for v in value]
+            if (self.length is not None and len(numbers) != self.length) or any(
+                    n is None or not math.isfinite(n) for n in numbers):
+                raise self._error(value)
+            return tuple(float(n) for n in numbers if n is not None)
+        raise AssertionError(f'unknown parameter kind {self.kind!r}')
+
+    def _in_range(self, number: float) -> bool:
+        if self.low is not None:
+            if number < self.low or (self.low_open and number == self.low):
+                return False
+        if self.high is not None:
+            if number > self.high or (self.high_open and number == self.high):
+                return False
+        return True
+
+    def _error(self, value: Any) -> ConfigError:
+        message = f'{self.name} = {value!r} is invalid: allowed is {self.allowed()}'
+        return ConfigError(message)
+
+
+def _fmt(number: float) -> str:
+    return f'{number:g}'
+
+
+def _as_float(value: Any) -> float | None:
+    # An integer is accepted where a float is expected (ROS users write `mass: 1`);
+    # a bool is not, although Python would let it pass as an int.
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    return float(value)
+
+
+_HALF_PI = math.pi / 2
+
+#: Every parameter, in the order of the sections of DESIGN.md.
+SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec('structure.mass', 'float', 1.0, 'kg',
+              'main mass m1; the equations are per unit m1', low=0.0, low_open=True,
+              high=1e9),
+    ParamSpec('structure.natural_frequency', 'float', 1.5, 'rad/s',
+              'natural frequency lambda = sqrt(k/m1) of the bare structure',
+              low=0.0, low_open=True, high=1e4),
+    ParamSpec('structure.damping', 'float', 0.1, '1/s',
+              'viscous damping b = d/m1 of the structure', low=0.0, high=1e4),
+    ParamSpec('excitation.amplitude', 'float', 0.5, 'N',
+              'amplitude P0 of the harmonic force P0 sin(theta) on the main mass',
+              low=0.0, high=1e12),
+    ParamSpec('excitation.frequency', 'float', 1.5, 'rad/s',
+              'excitation frequency Omega; the phase theta is integrated (dtheta/dt = '
+              'Omega) so a change keeps the force continuous', low=0.0, low_open=True,
+              high=1e4),
+    ParamSpec('absorber.type', 'str', 'single', '-',
+              'none (bare structure), single (one stop at the vertical), double (stops '
+              'at +-alpha) or classical (a mass in a cavity of half-width c)',
+              choices=ABSORBER_TYPES, read_only=True),
+    ParamSpec('absorber.mass_ratio', 'float', 0.04, '-',
+              'mass ratio mu = m2/m1 of the absorber', low=0.0, low_open=True, high=10.0),
+    ParamSpec('absorber.restitution', 'float', 0.6, '-',
+              'coefficient of restitution r of every impact', low=0.0, high=1.0),
+    ParamSpec('absorber.pendulum_frequency', 'float', 0.75, 'rad/s',
+              'pendulum frequency omega = sqrt(g/l); sets the length l = g/omega^2',
+              low=0.0, low_open=True, high=1e4),
+    ParamSpec('absorber.clearance_angle', 'float', 0.1, 'rad',
+              'half clearance alpha of the double stop (tan alpha = c/l)',
+              low=0.0, low_open=True, high=_HALF_PI, high_open=True),
+    ParamSpec('absorber.gap', 'float', 1.0, 'm',
+              'classical absorber: distance c from the centre of the cavity to each wall',
+              low=0.0, low_open=True, high=1e6),
+    ParamSpec('model.gravity', 'float', 9.81, 'm/s^2', 'gravitational acceleration g',
+              low=0.0, low_open=True, high=1e3, read_only=True),
+    ParamSpec('model.formulation', 'str', 'exact', '-',
+              'exact (Lagrange, (m1+m2) on x) or paper (the paper eqs. (1)/(5): m1 on x)',
+              choices=FORMULATIONS, read_only=True),
+    ParamSpec('model.integrator', 'str', 'event', '-',
+              'event (embedded Runge-Kutta 8(5,3), located impacts, persistent contact) or '
+              "euler (the paper's explicit Euler scheme, eq. (7))",
+              choices=INTEGRATORS, read_only=True),
+    ParamSpec('model.rtol', 'float', 1e-9, '-',
+              'relative error tolerance per step of the event integrator',
+              low=1e-14, high=1e-2, read_only=True),
+    ParamSpec('model.atol', 'float', 1e-12, 'm, rad, m/s, rad/s',
+              'absolute error tolerance per step of the event integrator (the relative '
+              "one applies to each coordinate's amplitude so far)",
+              low=1e-16, high=1e-2, read_only=True),
+    ParamSpec('model.euler_step', 'float', 1e-3, 's',
+              'time step of the euler integrator', low=0.0, low_open=True, high=0.1,
+              read_only=True),
+    ParamSpec('initial.state', 'float[]', (0.0, 0.0, 0.0, 0.0), 'm, m/s, rad or m, rad/s or m/s',
+              'initial (x, dx/dt, s, ds/dt); s is the pendulum angle or the position of the '
+              'classical impactor relative to the main mass', length=4),
+    ParamSpec('external_force.timeout', 'float', 0.5, 's',
+              'an external_force message is held this long (0 = until the next one)',
+              low=0.0, high=1e6),
+    ParamSpec('sim.real_time_factor', 'float', 1.0, '-',
+              'simulated seconds per wall second (0 = as fast as possible)',
+              low=0.0, high=100.0),
+    ParamSpec('sim.publish_rate', 'float', 100.0, 'Hz',
+              'rate of joint_states and main_mass/accel, in simulated time',
+              low=0.0, low_open=True, high=10000.0, read_only=True),
+    ParamSpec('sim.publish_clock', 'bool', True, '-', 'publish simulated time on /clock'),
+    ParamSpec('sim.start_paused', 'bool', False, '-', 'start paused (resume with ~/pause)',
+              read_only=True),
+    ParamSpec('record.path', 'str', '', '-', 'MCAP file to record to (empty = off)',
+              read_only=True),
+    ParamSpec('record.overwrite', 'bool', False, '-',
+              'allow record.path to replace an existing file', read_only=True),
+    ParamSpec('rerun.mode', 'str', 'off', '-', 'live Rerun view: off, spawn, connect, serve '
+              'or save', choices=RERUN_MODES, read_only=True),
+    ParamSpec('rerun.url', 'str', '', '-', 'viewer address for rerun.mode connect (empty = '
+              'the Rerun default); bind address for serve (empty = loopback)',
+              read_only=True),
+    ParamSpec('rerun.path', 'str', '', '-', '.rrd file for rerun.mode save', read_only=True),
+)
+
+SPEC_BY_NAME: dict[str, ParamSpec] = {spec.name: spec for spec in SPECS}
+
+
+def spec(name: str) -> ParamSpec:
+    """Return the declaration of parameter ``name``, or raise ConfigError."""
+    try:
+        return SPEC_BY_NAME[name]
+    except KeyError:
+        raise ConfigError(unknown_name_message(name)) from None
+
+
+def unknown_name_message(name: str, where: str = '') -> str:
+    """Say that ``name`` is not a parameter, suggesting the nearest valid one."""
+    close = difflib.get_close_matches(name, SPEC_BY_NAME, n=1, cutoff=0.6)
+    if not close:
+        # A misspelt section still usually keeps its leaf name.
+        leaf = name.rsplit('.', 1)[-1]
+        close = [n for n in SPEC_BY_NAME if n.rsplit('.', 1)[-1] == leaf][:1]
+    hint = f'; did you mean {close[0]!r}?' if close else ''
+    return f'{where}unknown parameter {name!r}{hint}'
+
+
+@dataclasses.dataclass(frozen=True)
+class Params:
+    """
+    A complete, validated parameter set.
+
+    Build it with :meth:`from_mapping`, :meth:`from_yaml` or :meth:`with_overrides`;
+    the constructor alone takes already-flat ``values`` and validates them too.
+    Attribute access uses the dotted names: ``params['absorber.mass_ratio']``, or the
+    typed shortcuts below for the physical ones.
+    """
+
+    values: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        checked: dict[str, Any] = {}
+        for name, value in self.values.items():
+            checked[name] = spec(name).check(value)
+        complete = {s.name: checked.get(s.name, s.default) for s in SPECS}
+        _check_consistency(complete)
+        object.__setattr__(self, 'values', types.MappingProxyType(complete))
+
+    def __hash__(self) -> int:
+        return hash(tuple(sorted(self.values.items())))
+
+    # -- construction -------------------------------------------------------------
+
+    @classmethod
+    def from_mapping(cls, mapping: Mapping[str, Any], *, where: str = '') -> Params:
+        """Build from a plain mapping, nested (``{'absorber': {'type': ...}}``) or dotted."""
+        return cls(flatten(mapping, where=where))
+
+    @classmethod
+    def from_yaml(cls, path: str | Path, *, node_name: str = NODE_NAME) -> Params:
+        """Build from a ROS 2 parameter file (``NODE: ros__parameters: {...}``)."""
+        return cls(read_param_file(path, node_name=node_name))
+
+    def with_overrides(self, overrides: Mapping[str, Any]) -> Params:
+        """Return a copy with the given dotted names changed (validated)."""
+        merged = dict(self.values)
+        merged.update(flatten(overrides))
+        return Params(merged)
+
+    # -- access -------------------------------------------------------------------
+
+    def __getitem__(self, name: str) -> Any:
+        try:
+            return self.values[name]
+        except KeyError:
+            raise ConfigError(unknown_name_message(name)) from None
+
+    def to_flat(self) -> dict[str, Any]:
+        """Return every parameter as ``{dotted name: value}`` (lists for arrays)."""
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in self.values.items()}
+
+    def to_nested(self) -> dict[str, Any]:
+        """Return the parameters as nested mappings, the layout of a parameter file."""
+        nested: dict[str, Any] = {}
+        for name, value in self.to_flat().items():
+            node = nested
+            *sections, leaf = name.split('.')
+            for section in sections:
+                node = node.setdefault(section, {})
+            node[leaf] = value
+        return nested
+
+    def to_yaml(self, node_name: str = NODE_NAME) -> str:
+        """Return a ROS 2 parameter file holding every parameter."""
+        return str(yaml.safe_dump({node_name: {'ros__parameters': self.to_nested()}},
+                                  sort_keys=False))
+
+    @property
+    def absorber_type(self) -> str:
+        """One of ``ABSORBER_TYPES``."""
+        return str(self.values['absorber.type'])
+
+    @property
+    def pendulum_length(self) -> float:
+        """Pendulum length l = g / omega^2 [m]."""
+        omega = float(self.values['absorber.pendulum_frequency'])
+        return float(self.values['model.gravity']) / (omega * omega)
+
+    @property
+    def excitation_period(self) -> float:
+        """Period 2 pi / Omega of the excitation [s]."""
+        return 2.0 * math.pi / float(self.values['excitation.frequency'])
+
+
+def _check_consistency(v: Mapping[str, Any]) -> None:
+    """Check what no single parameter can check alone."""
+    kind = v['absorber.type']
+    _, _, s0, sd0 = v['initial.state']       # finite: the array's own check saw to it
+    state = f'initial.state = {list(v["initial.state"])!r} is invalid: '
+    if kind == 'single' and not 0.0 <= s0 <= 2.0 * math.pi:
+        raise ConfigError(
+            f'{state}the single stop needs the pendulum angle 0 <= s <= 2 pi (the stop is '
+            f'at the vertical), got {s0:g}')
+    # |s| <= alpha < pi/2 keeps the double stop's pendulum below the horizontal too.
+    if kind == 'double' and abs(s0) > v['absorber.clearance_angle']:
+        raise ConfigError(
+            f'{state}the double stop needs |s| <= absorber.clearance_angle = '
+            f'{v["absorber.clearance_angle"]:g} rad, got {s0:g}')
+    if kind == 'classical' and abs(s0) > v['absorber.gap']:
+        raise ConfigError(
+            f'{state}the classical absorber needs |y| <= absorber.gap = '
+            f'{v["absorber.gap"]:g} m, got {s0:g}')
+    if kind == 'none' and (s0 != 0.0 or sd0 != 0.0):
+        raise ConfigError(
+            f'{state}absorber.type none has no absorber coordinate, so s and ds/dt must be 0')
+    if (v['model.formulation'] == 'paper' and kind in ('single', 'double')
+            and v['absorber.mass_ratio'] >= 1.0):
+        # The paper's mass matrix [[1, mu l cos], [mu l cos, mu l^2]] is singular at
+        # mu cos^2(phi) = 1: its equations only make sense for a light pendulum.
+        raise ConfigError(
+            f'absorber.mass_ratio = {v["absorber.mass_ratio"]!r} is invalid with '
+            "model.formulation 'paper': allowed is a number in (0, 1) (the paper's mass "
+            'matrix is singular at mu >= 1)')
+
+
+# -- files and overrides ------------------------------------------------------------
+
+
+class _Loader(yaml.SafeLoader):  # type: ignore[misc]  # yaml has no type information
+    """YAML that reads 1e-4 as a number, as ROS 2 does, and refuses a key given twice."""
+
+
+# YAML 1.1 (PyYAML) wants a decimal point in a float, so 1e-4 would be the string
+# '1e-4'; ROS 2 reads it as a double, and so must every program here. Quoted, it stays
+# a string.
+_Loader.add_implicit_resolver(
+    'tag:yaml.org,2002:float',
+    re.compile(r"""^(?:[-+]?[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+
+                 |[-+]?[0-9][0-9_]*\.[0-9_]*
+                 |[-+]?\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+                 |[-+]?\.(?:inf|Inf|INF)
+                 |\.(?:nan|NaN|NAN))$""", re.X),
+    list('-+0123456789.'))
+
+
+def _construct_mapping(loader: _Loader, node: yaml.MappingNode) -> dict[Any, Any]:
+    # PyYAML would silently keep the last of two equal keys: a typo'd file would lose a
+    # value without a word.
+    mapping: dict[Any, Any] = {}
+    for key_node, value_node in node.value:
+        key = loader.construct_object(key_node)
+        if key in mapping:
+            raise ConfigError(f'{key!r} is given twice (line {key_node.start_mark.line + 1})')
+        mapping[key] = loader.construct_object(value_node, deep=True)
+    return mapping
+
+
+_Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+
+
+def yaml_load(text: str) -> Any:
+    """
+    Parse YAML as the programs read parameter and sweep files (see _Loader).
+
+    Raises ConfigError for a key given twice, yaml.YAMLError for invalid YAML.
+    """
+    return yaml.load(text, Loader=_Loader)  # noqa: S506 - a SafeLoader subclass
+
+
+def flatten(mapping: Mapping[str, Any], *, where: str = '',
+            unknown: list[str] | None = None) -> dict[str, Any]:
+    """
+    Turn nested and dotted keys into ``{dotted name: value}``.
+
+    An unknown name raises ConfigError (with the nearest valid one), or, when an
+    ``unknown`` list is given, is appended to it and left out.
+    """
+    if not isinstance(mapping, Mapping):
+        raise ConfigError(f'{where}expected a mapping of parameters, got {mapping!r}')
+    flat: dict[str, Any] = {}
+
+    def walk(prefix: str, node: Mapping[str, Any]) -> None:
+        for key, value in node.items():
+            name = f'{prefix}{key}'
+            if name in SPEC_BY_NAME:
+                flat[name] = value
+            elif isinstance(value, Mapping) and any(
+                    n.startswith(name + '.') for n in SPEC_BY_NAME):
+                walk(name + '.', value)
+            elif unknown is not None:
+                unknown.append(name)
+            else:
+                raise ConfigError(unknown_name_message(name, where))
+
+    walk('', mapping)
+    return flat
+
+
+def read_yaml_file(path: Path, what: str) -> Any:
+    """
+    Read a YAML file as yaml_load does; errors are ConfigError naming the file.
+
+    ``what`` says what the file is, for the message ('parameter file', 'sweep file').
+    """
+    try:
+        text = path.read_text(encoding='utf-8')
+    except OSError as exc:
+        raise ConfigError(f'{path}: cannot read the {what}: {exc.strerror}') from None
+    try:
+        return yaml_load(text)
+    except ConfigError as exc:
+        raise ConfigError(f'{path}: {exc}') from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f'{path}: not valid YAML: {_one_line(exc)}') from None
+
+
+def read_param_file(path: str | Path, *, node_name: str = NODE_NAME, wildcard: bool = True,
+                    unknown: list[str] | None = None) -> dict[str, Any]:
+    """
+    Read a ROS 2 parameter file and return its parameters flat, unvalidated types.
+
+    Parameters
+    ----------
+    path
+        The file.
+    node_name
+        The section to read (``NODE:`` or ``/NODE:``).
+    wildcard
+        Read the ``/**:`` sections too.
+    unknown
+        If given, the file is read as ROS would read it for a node that has more
+        parameters than ours: unknown names are appended here instead of refused, and a
+        file without a matching section gives no parameters instead of an error.
+
+    """
+    path = Path(path)
+    where = f'{path}: '
+    document = read_yaml_file(path, 'parameter file')
+    if document is None:
+        return {}
+    if not isinstance(document, Mapping):
+        raise ConfigError(f'{where}expected `{node_name}: ros__parameters: ...` at the top')
+    # ROS 2 accepts the node's name, with or without a leading slash, and the '/**'
+    # wildcard; several may appear and are merged in file order.
+    found = False
+    flat: dict[str, Any] = {}
+    for key, section in document.items():
+        if str(key).lstrip('/') not in ((node_name, '**') if wildcard else (node_name,)):
+            continue
+        if not isinstance(section, Mapping) or 'ros__parameters' not in section:
+            raise ConfigError(f'{where}{key!r} has no ros__parameters mapping')
+        flat.update(flatten(section['ros__parameters'] or {}, where=where, unknown=unknown))
+        found = True
+    if not found and unknown is None:
+        raise ConfigError(
+            f'{where}no `{node_name}:` (or `/**:`) section with ros__parameters; found '
+            + ', '.join(repr(str(k)) for k in document))
+    return flat
+
+
+def _one_line(exc: BaseException) -> str:
+    return ' '.join(str(exc).split())
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """Parse ``NAME=VALUE`` (VALUE in YAML syntax: 0.5, true, [0, 0, 0.1, 0], single)."""
+    name, sep, raw = text.partition('=')
+    name = name.strip()
+    if not sep or not name:
+        raise ConfigError(f'--set {text!r}: expected NAME=VALUE, e.g. absorber.restitution=0.6')
+    spec(name)
+    try:
+        value = yaml_load(raw) if raw.strip() else ''
+    except yaml.YAMLError:
+        value = raw
+    if spec(name).kind == 'str' and not isinstance(value, str):
+        value = raw.strip()
+    return name, value
+
+
+def parse_overrides(texts: Iterable[str]) -> dict[str, Any]:
+    """Parse several ``NAME=VALUE`` strings; later ones win."""
+    return dict(parse_override(t) for t in texts)
+
+
+def load(path: str | Path | None = None, overrides: Iterable[str] = ()) -> Params:
+    """Read a parameter file (or the defaults) and apply ``--set`` overrides."""
+    base = read_param_file(path) if path is not None else {}
+    base.update(parse_overrides(overrides))
+    return Params(base)

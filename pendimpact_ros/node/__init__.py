@@ -1,0 +1,1 @@
+"""The ``sim`` node: everything that imports rclpy or the ROS message packages."""

@@ -1,0 +1,1 @@
+"""MCAP logs: writing, reading back and recovering them (no rclpy)."""

@@ -1,0 +1,202 @@
+"""
+Replay a log this project wrote in the live views, offline and without ROS.
+
+The MCAP file is decoded with ``mcap`` and ``mcap-ros2-support`` (its schemas travel in
+the file), turned back into the core's samples and impact events, and fed to the same
+:class:`~pendimpact_ros.viz.visualiser.Visualiser` the node uses, so ``review`` shows what the
+live view showed.
+
+What a log gives back: from ``joint_states`` the time, x, dx/dt, the force on the main
+mass (effort 0), s and ds/dt (the second joint); from ``main_mass/accel`` d2x/dt2; from
+``impacts`` the impact events; from the ``pendimpact`` metadata record the parameters
+(and ``pendimpact.parameters`` records for sets changed during the run). A sample time
+that comes again marks a reset (a new episode). Received commands go to the event log.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from typing import Any, Iterator
+
+import numpy as np
+import numpy.typing as npt
+from pendimpact_ros.core.errors import RecorderError
+from pendimpact_ros.core.integrator import kernel as K
+from pendimpact_ros.core.params import Params
+from pendimpact_ros.core.simulator import ImpactEvents, Output, Samples
+from pendimpact_ros.recording.recorder import METADATA_NAME, resolve
+
+FloatArray = npt.NDArray[np.float64]
+
+_NS_PER_S = 1_000_000_000
+_COMMANDS = ('excitation', 'external_force')
+
+
+@dataclasses.dataclass
+class Run:
+    """
+    A run read back from a log.
+
+    Attributes
+    ----------
+    params
+        The parameters the run started with.
+    samples
+        Rows of columns ``kernel.S_*``; the columns a log does not hold are NaN.
+    impacts
+        Rows of columns ``kernel.E_*``; the same for the engine's own columns.
+    episodes
+        Episode of each sample row (0 first, + 1 at each reset).
+    changes
+        (time [s], parameters) of each parameter set that came into force later.
+    commands
+        (time [s], topic, message) of each command received, as decoded.
+    version
+        Version of the package that wrote the log.
+
+    """
+
+    params: Params
+    samples: FloatArray
+    impacts: FloatArray
+    episodes: npt.NDArray[np.int64]
+    changes: list[tuple[float, Params]]
+    commands: list[tuple[float, str, Any]]
+    version: str
+
+
+def read(path: str | os.PathLike[str]) -> Run:
+    """
+    Read the run in an MCAP log written by the node or ``simulate --record``.
+
+    Raises
+    ------
+    RecorderError
+        If the file cannot be read or was not written by this project.
+
+    """
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    try:
+        stream = open(path, 'rb')
+    except OSError as exc:
+        raise RecorderError(f'cannot read {path}: {exc.strerror}') from None
+    with stream:
+        try:
+            reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+            records = {m.name: m.metadata for m in reader.iter_metadata()}
+            if METADATA_NAME not in records:
+                raise RecorderError(f'{path}: no {METADATA_NAME!r} metadata record: not a log '
+                                    'this project wrote')
+            meta = records[METADATA_NAME]
+            params = Params(json.loads(meta['parameters']))
+            namespace = meta.get('namespace', '')
+            changes = [(float(m.metadata['t']), Params(json.loads(m.metadata['parameters'])))
+                       for m in reader.iter_metadata()
+                       if m.name == f'{METADATA_NAME}.parameters']
+            topics = {resolve(name, namespace): name for name in
+                      ('joint_states', 'main_mass/accel', 'impacts', *_COMMANDS)}
+            joints: list[tuple[int, list[float]]] = []
+            accel: dict[int, float] = {}
+            impacts: list[list[float]] = []
+            commands: list[tuple[float, str, Any]] = []
+            for _, channel, message, decoded in reader.iter_decoded_messages(
+                    topics=list(topics), log_time_order=True):
+                name = topics[channel.topic]
+                if name == 'joint_states':
+                    joints.append((message.log_time, _joint_row(decoded)))
+                elif name == 'main_mass/accel':
+                    accel[message.log_time] = float(decoded.linear_acceleration.x)
+                elif name == 'impacts':
+                    impacts.append(list(decoded.data))
+                else:
+                    commands.append((message.log_time / _NS_PER_S, name, decoded))
+        except (McapError, OSError, ValueError, KeyError) as exc:
+            raise RecorderError(f'cannot read {path}: {type(exc).__name__}: {exc} (a log cut '
+                                'short by a crash: try mcap-recover)') from None
+    samples = np.full((len(joints), K.NS), np.nan)
+    if joints:
+        samples[:, [K.S_T, K.S_X, K.S_XD, K.S_FORCE, K.S_S, K.S_SD, K.S_CONTACT]] = [
+            row for _, row in joints]
+        samples[:, K.S_XDD] = [accel.get(t_ns, np.nan) for t_ns, _ in joints]
+    times = samples[:, K.S_T]
+    # A time that does not move on is a reset: the node publishes the reset state again.
+    episodes = np.concatenate([[0], np.cumsum(np.diff(times) <= 0.0)]).astype(np.int64) \
+        if len(times) else np.zeros(0, dtype=np.int64)
+    events = np.full((len(impacts), K.NE), np.nan)
+    if impacts:
+        events[:, :8] = impacts
+    return Run(params=params, samples=samples, impacts=events, episodes=episodes,
+               changes=changes, commands=commands, version=meta.get('version', ''))
+
+
+def _joint_row(msg: Any) -> list[float]:
+    t = msg.header.stamp.sec + msg.header.stamp.nanosec / _NS_PER_S
+    position, velocity, effort = list(msg.position), list(msg.velocity), list(msg.effort)
+
+    def second(values: list[float]) -> float:
+        return float(values[1]) if len(values) > 1 else 0.0
+
+    return [t, float(position[0]), float(velocity[0]), float(effort[0]), second(position),
+            second(velocity), second(effort)]
+
+
+def outputs(run: Run) -> Iterator[tuple[Output, Params, int]]:
+    """
+    Yield the run as the node gave it to its sinks: (output, params in force, episode).
+
+    The samples are cut at resets and at parameter changes; each impact goes with the
+    piece its time falls in.
+    """
+    t = run.samples[:, K.S_T]
+    cuts: set[int] = {int(c) + 1 for c in np.flatnonzero(np.diff(run.episodes))}
+    for when, _ in run.changes:
+        cuts.add(int(np.searchsorted(t, when, side='left')))
+    bounds = [0, *sorted(c for c in cuts if 0 < c < len(t)), len(t)]
+    impact_t = run.impacts[:, K.E_T]
+    taken = np.zeros(len(impact_t), dtype=bool)
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        if a == b:
+            continue
+        piece = run.samples[a:b]
+        end = piece[-1, K.S_T]
+        mine = (~taken) & (impact_t <= end) if b < len(t) else ~taken
+        taken |= mine
+        params = run.params
+        for when, changed in run.changes:
+            if when <= piece[0, K.S_T]:
+                params = changed
+        yield (Output(Samples(piece), ImpactEvents(run.impacts[mine])), params,
+               int(run.episodes[a]))
+    if len(t) == 0 and len(impact_t):
+        yield Output(Samples(run.samples), ImpactEvents(run.impacts)), run.params, 0
+
+
+def review(path: str | os.PathLike[str], *, mode: str, url: str = '', out: str = '',
+           overwrite: bool = False) -> Run:
+    """
+    Show the log at ``path`` in the Rerun views: ``mode`` save (to ``out``), spawn, connect.
+
+    Returns the run that was read.
+    """
+    from pendimpact_ros.viz.visualiser import Visualiser
+
+    run = read(path)
+    visualiser = Visualiser(run.params, mode=mode, url=url, path=out, overwrite=overwrite)
+    try:
+        commands = sorted(run.commands, key=lambda c: c[0])
+        for output, params, episode in outputs(run):
+            end = output.samples.t[-1] if len(output.samples) else np.inf
+            while commands and commands[0][0] <= end:
+                when, topic, message = commands.pop(0)
+                visualiser.on_command(topic, message, when)
+            visualiser.on_output(output, params, episode)
+        for when, topic, message in commands:
+            visualiser.on_command(topic, message, when)
+    finally:
+        visualiser.close()
+    return run

@@ -1,0 +1,105 @@
+"""
+What a run writes besides its topics: the MCAP log and the live Rerun view.
+
+``record.path`` (with ``record.overwrite``) opens a
+:class:`~pendimpact_ros.recording.recorder.Recorder` and ``rerun.mode`` (with
+``rerun.url``, ``rerun.path``) a :class:`~pendimpact_ros.viz.visualiser.Visualiser`, each
+in a process of its own (:mod:`pendimpact_ros.sinks.worker`), so that neither the
+encoding and compression of the log nor the Rerun SDK's work delays the node's timer.
+Both take the node's sink interface (``on_output``, ``on_command``, ``close``; the
+recorder also ``on_published`` for what the node publishes besides the core output).
+rerun-sdk is imported only in the view's process.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from pendimpact_ros.core.params import Params
+from pendimpact_ros.core.simulator import Output
+from pendimpact_ros.sinks.worker import Handover, WorkerClient
+
+
+class RemoteVisualiser:
+    """
+    The live Rerun view, run in a process of its own: the node's sink.
+
+    Raises
+    ------
+    RecorderError
+        If the view cannot be opened (an .rrd that exists, a bad address); the message
+        is the view's own.
+
+    """
+
+    def __init__(self, params: Params, *, overwrite: bool = False) -> None:
+        self._params = params
+        self._closed = False
+        self._client = WorkerClient('pendimpact_ros.viz.visualiser:open_child',
+                                    [params.to_flat(), overwrite], name='the Rerun view process')
+        self._handover = Handover(self._client)
+
+    @property
+    def pid(self) -> int:
+        """Return the process id of the view's process."""
+        return self._client.pid
+
+    def on_output(self, output: Output, params: Params, episode: int) -> None:
+        """Hand one core output to the view (the parameters only when they change)."""
+        flat = None
+        if params is not self._params:
+            self._params = params
+            flat = params.to_flat()
+        self._handover.put(('output', output.samples.data, output.impacts.data, flat, episode))
+
+    def on_command(self, topic: str, message: Any, sim_time: float) -> None:
+        """Hand a command the node received to the view's event log."""
+        self._handover.put(('command', topic, message, sim_time))
+
+    def close(self) -> None:
+        """Send what is left and wait for the view to finish; again does nothing."""
+        if not self._closed:
+            self._closed = True
+            self._handover.close()
+
+
+def open_sinks(params: Params, *, namespace: str = '', description: str | None = None,
+               start_time: float = 0.0) -> list[Any]:
+    """
+    Open the recorder and the visualiser that ``params`` ask for (possibly none).
+
+    Parameters
+    ----------
+    params
+        The parameters the run starts with (``record.*``, ``rerun.*``, ``sim.*``).
+    namespace
+        The node's namespace: the log's relative topics resolve in it.
+    description
+        The URDF the node publishes on robot_description.
+    start_time
+        Simulated time [s] the run starts at.
+
+    Raises
+    ------
+    RecorderError
+        If a file exists (and overwriting was not allowed) or cannot be created.
+    ConfigError
+        If ``rerun.*`` is inconsistent (``save`` without a path, a bad address).
+
+    """
+    sinks: list[Any] = []
+    try:
+        if params['record.path']:
+            from pendimpact_ros.recording.recorder import Recorder
+
+            sinks.append(Recorder(
+                str(params['record.path']), params, overwrite=bool(params['record.overwrite']),
+                namespace=namespace, sample_rate=float(params['sim.publish_rate']),
+                robot_description=description, start_time=start_time, background=True))
+        if params['rerun.mode'] != 'off':
+            sinks.append(RemoteVisualiser(params, overwrite=bool(params['record.overwrite'])))
+    except BaseException:
+        for sink in sinks:
+            sink.close()
+        raise
+    return sinks

@@ -1,0 +1,1 @@
+"""Parameter sweeps: sweep files, parallel runs, the results table and the plots."""

@@ -1,0 +1,224 @@
+"""
+Plots of a sweep's results: one PNG per metric, beside ``results.csv``.
+
+Each metric is drawn against the sweep's first varied parameter, one curve per value
+of the others, with the bare structure (no absorber, from ``bare.csv``) dashed where
+the metric means something without an absorber. matplotlib draws off-screen (Agg) and
+is imported only by this module, which the sweep imports only when it plots.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+import matplotlib
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from pendimpact_ros.core.errors import PendimpactError
+from pendimpact_ros.core.metrics import METRIC_DESCRIPTIONS, METRIC_NAMES, METRIC_UNITS
+from pendimpact_ros.core.params import spec
+from pendimpact_ros.sweep import sweep as sw
+
+#: Metrics that have a value for the structure alone.
+BARE_METRICS = ('a_max', 'a_ss', 'suppression', 'damping_loss_per_period')
+
+#: The paper's symbols for the parameters one usually varies.
+SYMBOLS = {
+    'structure.mass': 'm₁', 'structure.natural_frequency': 'λ',
+    'structure.damping': 'b', 'excitation.amplitude': 'P₀', 'excitation.frequency': 'Ω',
+    'absorber.mass_ratio': 'μ', 'absorber.restitution': 'r',
+    'absorber.pendulum_frequency': 'ω', 'absorber.clearance_angle': 'α',
+    'absorber.gap': 'c', 'model.gravity': 'g',
+}
+
+# Lines thin enough for 200-point curves, markers only on coarse ones.
+_MARKER_LIMIT = 30
+
+
+def axis_label(name: str) -> str:
+    """Return an axis label: the parameter's name, symbol and unit."""
+    symbol = SYMBOLS.get(name)
+    unit = spec(name).unit
+    text = f'{name} {symbol}' if symbol else name
+    return f'{text} [{unit}]' if unit and unit != '-' else f'{text} [-]'
+
+
+def value_label(name: str, value: Any) -> str:
+    """Return ``symbol = value unit`` for a legend entry."""
+    symbol = SYMBOLS.get(name, name)
+    unit = spec(name).unit
+    shown = f'{value:g}' if isinstance(value, float) else str(value)
+    return f'{symbol} = {shown}' + (f' {unit}' if unit and unit != '-' else '')
+
+
+def plot_sweep(sweep: sw.Sweep, out: Path, *, dpi: int = 100, jobs: int = 1,
+               metrics: Sequence[str] = METRIC_NAMES) -> list[Path]:
+    """
+    Draw one PNG per metric from ``out/results.csv`` (and ``out/bare.csv``).
+
+    Parameters
+    ----------
+    sweep
+        The sweep the table belongs to; it gives the axes, the curves and their order.
+    out
+        The output folder of :func:`pendimpact_ros.sweep.sweep.execute`.
+    dpi
+        Resolution [dots per inch] of the 7 x 4.2 inch figures.
+    jobs
+        Processes to draw in: more than 1 forks up to that many, each drawing some of
+        the metrics (a figure takes about 0.1 s).
+    metrics
+        The metrics to draw, by name.
+
+    Returns
+    -------
+    list of Path
+        The files written, ``out/<metric>.png``; none if nothing is varied.
+
+    """
+    matplotlib.use('Agg')
+    if not sweep.columns:
+        return []
+    plotter = _Plotter(sweep, out, dpi)
+    if jobs > 1 and len(metrics) > 1:
+        _draw_forked(jobs, metrics, plotter.draw)
+    else:
+        plotter.draw(metrics)
+    return [out / f'{metric}.png' for metric in metrics]
+
+
+def _draw_forked(jobs: int, metrics: Sequence[str],
+                 draw: Callable[[Sequence[str]], None]) -> None:
+    """Draw the metrics in forked processes, which inherit the data read here."""
+    context = multiprocessing.get_context('fork')
+    shares = [list(metrics[i::jobs]) for i in range(min(jobs, len(metrics)))]
+    processes = [context.Process(target=draw, args=(share,)) for share in shares]
+    for process in processes:
+        process.start()
+    for process in processes:
+        process.join()
+    failed = [p.exitcode for p in processes if p.exitcode != 0]
+    if failed:
+        raise PendimpactError(f'drawing the plots failed (exit code {failed[0]}; the '
+                              'error is above)')
+
+
+class _Plotter:
+    """The data of a sweep's plots, read once, and the drawing of one metric."""
+
+    def __init__(self, sweep: sw.Sweep, out: Path, dpi: int) -> None:
+        self.sweep = sweep
+        self.out = out
+        self.dpi = dpi
+        self.rows = sw.read_results(out / sw.RESULTS_FILE).by_key()
+        bare_file = out / sw.BARE_FILE
+        self.bare = sw.read_results(bare_file).by_key() if bare_file.exists() else {}
+        self.x_name = sweep.columns[0]
+        self.numeric = spec(self.x_name).kind in ('float', 'int')
+        self.categories = list(dict.fromkeys(run.values[0] for run in sweep.runs))
+        # Curves: the runs grouped by the values of every varied parameter but the first.
+        self.curves: dict[tuple[Any, ...], list[sw.Run]] = {}
+        for run in sweep.runs:
+            self.curves.setdefault(run.values[1:], []).append(run)
+        if self.numeric:
+            for runs in self.curves.values():
+                runs.sort(key=lambda run: float(run.values[0]))
+        # Computed once: each key costs a validated parameter set.
+        self.bare_keys = ({run.index: sw.bare_key(sweep, run) for run in sweep.runs}
+                          if self.bare else {})
+
+    def x_of(self, run: sw.Run) -> float:
+        """Return the x coordinate of a run: its value, or its category's position."""
+        if self.numeric:
+            return float(run.values[0])
+        return float(self.categories.index(run.values[0]))
+
+    def draw(self, metrics: Sequence[str]) -> None:
+        """Draw and save the figures of ``metrics``."""
+        for metric in metrics:
+            self._draw_one(metric)
+
+    def _draw_one(self, metric: str) -> None:
+        sweep = self.sweep
+        figure = Figure(figsize=(7.0, 4.2), dpi=self.dpi)
+        FigureCanvasAgg(figure)
+        # Fixed margins: an automatic layout would draw every figure twice.
+        figure.subplots_adjust(left=0.1, right=0.97, bottom=0.12, top=0.88)
+        ax = figure.add_subplot()
+        colors = _colors(len(self.curves))
+        failed = 0
+        bare_lines: list[tuple[list[float], list[float]]] = []
+        for (group, runs), color in zip(self.curves.items(), colors):
+            xs = [self.x_of(run) for run in runs]
+            ys = [_metric(self.rows.get(run.key), metric) for run in runs]
+            failed += sum(1 for run in runs if _failed(self.rows.get(run.key)))
+            label = ', '.join(value_label(name, value)
+                              for name, value in zip(sweep.columns[1:], group)) or None
+            ax.plot(xs, ys, color=color, lw=1.2, label=label,
+                    marker='o' if len(xs) <= _MARKER_LIMIT else None, ms=3)
+            if self.bare and metric in BARE_METRICS:
+                bare_lines.append((xs, [_metric(self.bare.get(self.bare_keys[run.index]),
+                                                metric) for run in runs]))
+        _draw_bare(ax, bare_lines, colors)
+        if not self.numeric:
+            ax.set_xticks(range(len(self.categories)), [str(c) for c in self.categories])
+        elif self.x_name in sweep.log_columns:
+            ax.set_xscale('log')
+        ax.set_xlabel(axis_label(self.x_name))
+        ax.set_ylabel(f'{metric} [{METRIC_UNITS[metric]}]')
+        title = sweep.title or sweep.path.stem
+        ax.set_title(f'{title}\n{metric}: {METRIC_DESCRIPTIONS[metric]}', fontsize=9)
+        ax.grid(True, lw=0.4, alpha=0.5)
+        if failed:
+            ax.text(0.99, 0.01, f'{failed} failed runs not shown', transform=ax.transAxes,
+                    ha='right', va='bottom', fontsize=8, color='firebrick')
+        if len(self.curves) > 1 or bare_lines:
+            ax.legend(fontsize=7, loc='best', framealpha=0.85,
+                      ncols=2 if len(self.curves) > 6 else 1)
+        # No creation time or version in the file: the same data give the same bytes.
+        figure.savefig(self.out / f'{metric}.png', metadata={'Software': None})
+
+
+def _metric(row: Mapping[str, Any] | None, metric: str) -> float:
+    if row is None:
+        return math.nan
+    value = row.get(metric, math.nan)
+    return float(value) if isinstance(value, (int, float)) else math.nan
+
+
+def _failed(row: Mapping[str, Any] | None) -> bool:
+    return row is not None and row.get(sw.STATUS) != sw.OK
+
+
+def _colors(n: int) -> list[Any]:
+    if n <= 10:
+        return [f'C{i}' for i in range(n)]
+    cmap = matplotlib.colormaps['viridis']
+    return [cmap(i / (n - 1)) for i in range(n)]
+
+
+def _draw_bare(ax: Any, lines: Sequence[tuple[list[float], list[float]]],
+               colors: Sequence[Any]) -> None:
+    """Draw the bare structure: one black curve if all curves share it, else one each."""
+    if not lines:
+        return
+    shared = all(_same(line, lines[0]) for line in lines)
+    if shared:
+        xs, ys = max(lines, key=lambda line: len(line[0]))
+        ax.plot(xs, ys, color='black', ls='--', lw=1.0, label='bare structure')
+        return
+    for (xs, ys), color in zip(lines, colors):
+        ax.plot(xs, ys, color=color, ls='--', lw=0.8)
+    ax.plot([], [], color='grey', ls='--', lw=0.8, label='bare structure (dashed)')
+
+
+def _same(a: tuple[list[float], list[float]], b: tuple[list[float], list[float]]) -> bool:
+    # Curves of different x sets (an irregular sweep from `sets`) are not compared.
+    points_a = dict(zip(*a))
+    points_b = dict(zip(*b))
+    common = points_a.keys() & points_b.keys()
+    return all(points_a[x] == points_b[x] or (math.isnan(points_a[x]) and math.isnan(
+        points_b[x])) for x in common)

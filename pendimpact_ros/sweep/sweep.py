@@ -1,0 +1,1315 @@
+"""
+Parameter sweeps: a sweep file becomes a list of runs, run offline, kept in a table.
+
+A sweep file (DESIGN.md section 4) names a parameter file, overrides, and what varies::
+
+    base: ../paper_single.yaml       # relative to this file; default: built-in values
+    title: Fig. 7                    # optional, for the plots
+    set: {absorber.restitution: 0.6}
+    duration: 300                    # s per run (default 300)
+    steady_periods: 20               # window for a_ss and impacts_per_period (default 20)
+    vary:                            # cartesian product, the last entry varying fastest
+      excitation.frequency: {start: 0.5, stop: 2.5, num: 201}   # spacing: linear or log
+      absorber.pendulum_frequency: [0.5, 0.75, 1.0]
+    sets:                            # and/or explicit sets, each combined with every
+      - {absorber.type: single}      # point of `vary`
+    record: runs/{index:04d}.mcap    # optional per-run outputs, relative to --out
+    rerun: runs/{index:04d}.rrd
+
+:func:`load_sweep` validates all of it before anything runs and raises
+:class:`~pendimpact_ros.core.errors.ConfigError` naming the file, the key and the reason.
+:func:`execute` runs the sweep with a backend (:class:`SerialBackend`,
+:class:`ForkBackend`, :class:`DaskBackend`) and appends each finished run to
+``results.csv`` (:class:`ResultsTable`), so that a second call with the same output
+folder resumes. The module imports no ROS and no plotting library.
+
+Per-run outputs go through the writers of ``simulate --record/--rerun``, written apart
+from the sweep: ``record`` gives each run's output (sampled at ``sim.publish_rate``) to a
+``pendimpact_ros.recording.recorder.Recorder``, ``rerun`` to a ``pendimpact_ros.viz.visualiser
+.Visualiser`` saving an .rrd file. :data:`OUTPUT_WRITERS` names them; a sweep file that
+asks for one that this installation cannot import is refused, naming the extra to install.
+"""
+
+from __future__ import annotations
+
+import collections
+import csv
+import dataclasses
+import hashlib
+import importlib
+import importlib.util
+import io
+import itertools
+import json
+import math
+import multiprocessing
+from multiprocessing import connection as mp_connection
+import os
+from pathlib import Path
+import shutil
+import signal
+import sys
+import time
+from typing import Any, Callable, IO, Iterable, Iterator, Mapping, Protocol, Sequence
+
+import numpy as np
+from pendimpact_ros import __version__
+from pendimpact_ros.core.errors import ConfigError, PendimpactError
+from pendimpact_ros.core.metrics import METRIC_NAMES
+from pendimpact_ros.core.params import flatten, Params, read_param_file, spec
+from pendimpact_ros.core.params import read_yaml_file, SPEC_BY_NAME, unknown_name_message
+
+#: Keys a sweep file may have.
+SWEEP_KEYS = ('base', 'title', 'set', 'duration', 'steady_periods', 'vary', 'sets',
+              'record', 'rerun')
+
+#: Keys of a range in ``vary``.
+RANGE_KEYS = ('start', 'stop', 'num', 'spacing')
+SPACINGS = ('linear', 'log')
+
+DEFAULT_DURATION = 300.0
+DEFAULT_STEADY_PERIODS = 20
+
+#: Parameters of the node alone: an offline run ignores them, a live sweep cannot set
+#: them (they are read-only or belong to the node), so a sweep file may not set them.
+NODE_ONLY_PREFIXES = ('sim.', 'record.', 'rerun.', 'external_force.')
+
+#: File names in the output folder.
+RESULTS_FILE = 'results.csv'
+BARE_FILE = 'bare.csv'
+MANIFEST_FILE = 'sweep.json'
+
+#: The last column of a results table.
+STATUS = 'status'
+OK = 'ok'
+
+#: Per-run output kinds: sweep-file key -> (module, writer class, file suffix, the
+#: package extra its imports need).
+OUTPUT_WRITERS = {
+    'record': ('pendimpact_ros.recording.recorder', 'Recorder', '.mcap', 'record'),
+    'rerun': ('pendimpact_ros.viz.visualiser', 'Visualiser', '.rrd', 'viz'),
+}
+
+#: Version of the output folder's layout, part of the fingerprint.
+_LAYOUT = 1
+
+
+# -- the sweep file ------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class Run:
+    """
+    One parameter set of a sweep.
+
+    Attributes
+    ----------
+    index
+        Position in the sweep, from 0.
+    values
+        Values of the sweep's varied parameters (``Sweep.columns``), as validated.
+    params
+        The complete parameter set of the run.
+
+    """
+
+    index: int
+    values: tuple[Any, ...]
+    params: Params
+
+    @property
+    def key(self) -> tuple[str, ...]:
+        """Return the values as written in the table: what identifies the run there."""
+        return tuple(format_value(v) for v in self.values)
+
+
+@dataclasses.dataclass(frozen=True)
+class Sweep:
+    """
+    A validated sweep file.
+
+    Attributes
+    ----------
+    path
+        The sweep file.
+    base
+        The parameter file its ``base`` names, or None for the built-in defaults.
+    common
+        Parameters every run shares before its varied values: base and ``set``, flat.
+    columns
+        The varied parameters, ``vary`` entries first, then the keys of ``sets`` in the
+        order they first appear; the first is the x axis of the plots.
+    runs
+        Every parameter set, in sweep order.
+    duration
+        Simulated time per run [s].
+    steady_periods
+        Excitation periods at the end of a run over which the steady metrics are taken.
+    log_columns
+        Varied parameters given as a log-spaced range (plotted on a log axis).
+    title
+        Title for the plots ('' for none).
+    outputs
+        Per-run output patterns, ``{'record': 'runs/{index:04d}.mcap', ...}``, relative
+        to the output folder.
+
+    """
+
+    path: Path
+    base: Path | None
+    common: Mapping[str, Any]
+    columns: tuple[str, ...]
+    runs: tuple[Run, ...]
+    duration: float
+    steady_periods: int
+    log_columns: frozenset[str] = frozenset()
+    title: str = ''
+    outputs: Mapping[str, str] = dataclasses.field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.runs)
+
+    def describe(self, mode: str = 'offline') -> dict[str, Any]:
+        """
+        Return what decides whether old rows of a results table are still valid.
+
+        Everything but the varied values themselves: adding points to a sweep keeps the
+        rows already computed; changing anything here makes them a different sweep.
+        """
+        common = {name: _jsonable(value) for name, value in sorted(self.common.items())
+                  if name not in self.columns and not name.startswith(NODE_ONLY_PREFIXES)}
+        return {
+            'layout': _LAYOUT, 'version': __version__, 'mode': mode,
+            'duration': self.duration, 'steady_periods': self.steady_periods,
+            'columns': list(self.columns), 'common': common,
+        }
+
+    def fingerprint(self, mode: str = 'offline') -> str:
+        """Return a digest of :meth:`describe`, stored beside the results."""
+        text = json.dumps(self.describe(mode), sort_keys=True, separators=(',', ':'))
+        return hashlib.sha256(text.encode('utf-8')).hexdigest()
+
+
+def load_sweep(path: str | Path) -> Sweep:
+    """
+    Read and validate a sweep file.
+
+    Raises
+    ------
+    ConfigError
+        If the file cannot be read, is not valid YAML, or anything in it is invalid;
+        the message names the file, the key and the reason.
+
+    """
+    path = Path(path)
+    return parse_sweep(read_yaml_file(path, 'sweep file'), path=path)
+
+
+def parse_sweep(document: Any, *, path: Path) -> Sweep:
+    """Validate the contents of a sweep file; ``path`` is where it came from."""
+    where = f'{path}: '
+    if not isinstance(document, Mapping):
+        raise ConfigError(f'{where}expected a mapping with the keys '
+                          f'{", ".join(SWEEP_KEYS)}, got {_short(document)}')
+    for key in document:
+        if key not in SWEEP_KEYS:
+            raise ConfigError(f'{where}{key}: unknown key{_suggest(str(key), SWEEP_KEYS)}; '
+                              f'allowed are {", ".join(SWEEP_KEYS)}')
+    if 'vary' not in document and 'sets' not in document:
+        raise ConfigError(f'{where}nothing to sweep: give `vary` (parameters and their '
+                          'values) or `sets` (a list of parameter sets)')
+
+    base_path: Path | None = None
+    common: dict[str, Any] = {}
+    if document.get('base') is not None:
+        base = document['base']
+        if not isinstance(base, str) or not base:
+            raise ConfigError(f'{where}base: expected the path of a parameter file, got '
+                              f'{_short(base)}')
+        base_path = (path.parent / base) if not os.path.isabs(base) else Path(base)
+        if not base_path.is_file():
+            raise ConfigError(f'{where}base: no parameter file {base_path}')
+        try:
+            common.update(read_param_file(base_path))
+        except ConfigError as exc:
+            raise ConfigError(f'{where}base: {exc}') from None
+
+    overrides = _parameters(document.get('set') or {}, f'{where}set: ')
+    common.update(overrides)
+    try:
+        Params(common)
+    except ConfigError as exc:
+        raise ConfigError(f'{where}set: {exc}') from None
+
+    duration = _number(document.get('duration', DEFAULT_DURATION), f'{where}duration: ',
+                       'the simulated time per run, a finite number > 0 [s]',
+                       positive=True)
+    steady = document.get('steady_periods', DEFAULT_STEADY_PERIODS)
+    if isinstance(steady, bool) or not isinstance(steady, int) or steady < 1:
+        raise ConfigError(f'{where}steady_periods: {_short(steady)} is invalid: allowed is '
+                          'an integer >= 1 (excitation periods)')
+    title = document.get('title', '')
+    if not isinstance(title, str):
+        raise ConfigError(f'{where}title: expected a string, got {_short(title)}')
+
+    axes, log_columns = _vary(document.get('vary'), where, set(overrides))
+    sets = _sets(document.get('sets'), where, set(axes))
+    columns = tuple(axes) + tuple(dict.fromkeys(k for s in sets for k in s))
+    outputs = {key: _output_pattern(document[key], f'{where}{key}: ', key)
+               for key in OUTPUT_WRITERS if document.get(key) not in (None, False)}
+
+    runs: list[Run] = []
+    seen: dict[tuple[Any, ...], int] = {}
+    points = list(itertools.product(*axes.values()))
+    for chosen in sets:
+        for point in points:
+            values = dict(common)
+            values.update(zip(axes, point))
+            values.update(chosen)
+            index = len(runs)
+            try:
+                params = Params(values)
+            except ConfigError as exc:
+                label = ', '.join(f'{c} = {_fmt(values.get(c))}' for c in columns)
+                raise ConfigError(f'{where}run {index} ({label}): {exc}') from None
+            run = Run(index, tuple(params[c] for c in columns), params)
+            if run.key in seen:
+                label = ', '.join(f'{c} = {k}' for c, k in zip(columns, run.key))
+                raise ConfigError(f'{where}runs {seen[run.key]} and {index} are the same '
+                                  f'parameter set ({label})')
+            seen[run.key] = index
+            runs.append(run)
+    return Sweep(path=path, base=base_path, common=common, columns=columns,
+                 runs=tuple(runs), duration=duration, steady_periods=steady,
+                 log_columns=frozenset(log_columns), title=title, outputs=outputs)
+
+
+def _parameters(mapping: Any, where: str) -> dict[str, Any]:
+    """Validate a mapping of parameter values (nested or dotted names)."""
+    if not isinstance(mapping, Mapping):
+        raise ConfigError(f'{where}expected a mapping of parameters to values, got '
+                          f'{_short(mapping)}')
+    flat = flatten(mapping, where=where)
+    checked: dict[str, Any] = {}
+    for name, value in flat.items():
+        _check_sweepable(name, f'{where.rstrip(": ")}.{name}: ')
+        try:
+            checked[name] = spec(name).check(value)
+        except ConfigError as exc:
+            raise ConfigError(f'{where.rstrip(": ")}.{name}: {exc}') from None
+    return checked
+
+
+def _check_sweepable(name: str, where: str) -> None:
+    if name.startswith(NODE_ONLY_PREFIXES):
+        raise ConfigError(f'{where}{name} belongs to the node and has no effect on a sweep '
+                          'run; set it on the node (or in the base file) instead')
+
+
+def _vary(vary: Any, where: str, fixed: set[str]) -> tuple[dict[str, list[Any]], set[str]]:
+    """Validate ``vary``: parameter -> values; return the values and the log axes."""
+    if vary is None:
+        return {}, set()
+    if not isinstance(vary, Mapping) or not vary:
+        raise ConfigError(f'{where}vary: expected a mapping of parameter names to lists '
+                          'of values or {start, stop, num} ranges, got ' + _short(vary))
+    axes: dict[str, list[Any]] = {}
+    log_columns: set[str] = set()
+    for name, entry in vary.items():
+        key = f'{where}vary.{name}: '
+        name = str(name)
+        if name not in SPEC_BY_NAME:
+            raise ConfigError(key + unknown_name_message(name) + ' (vary takes dotted '
+                              'names such as absorber.mass_ratio)')
+        _check_sweepable(name, key)
+        if name in fixed:
+            raise ConfigError(f'{key}{name} is both in `set` and in `vary`; the value in '
+                              '`set` would never be used: remove one')
+        declared = spec(name)
+        if isinstance(entry, Mapping):
+            values = _range(entry, key, name)
+            if entry.get('spacing') == 'log':
+                log_columns.add(name)
+        elif isinstance(entry, list) and (declared.kind != 'float[]' or (
+                entry and all(isinstance(e, list) for e in entry))):
+            if not entry:
+                raise ConfigError(f'{key}the list of values is empty')
+            values = []
+            for i, value in enumerate(entry):
+                try:
+                    values.append(declared.check(value))
+                except ConfigError as exc:
+                    raise ConfigError(f'{where}vary.{name}[{i}]: {exc}') from None
+        else:
+            raise ConfigError(f'{key}expected a list of values or a range {{start, stop, '
+                              f'num}}, got {_short(entry)} (a single value belongs in '
+                              '`set`)')
+        repeated = [v for v, n in collections.Counter(map(format_value, values)).items()
+                    if n > 1]
+        if repeated:
+            raise ConfigError(f'{key}the value {repeated[0]} is given more than once')
+        axes[name] = values
+    return axes, log_columns
+
+
+def _range(entry: Mapping[str, Any], key: str, name: str) -> list[Any]:
+    """Expand ``{start, stop, num, spacing}`` into values of parameter ``name``."""
+    declared = spec(name)
+    for k in entry:
+        if k not in RANGE_KEYS:
+            raise ConfigError(f'{key}unknown range key {k!r}{_suggest(str(k), RANGE_KEYS)}; '
+                              f'a range has {", ".join(RANGE_KEYS)}')
+    missing = [k for k in ('start', 'stop', 'num') if k not in entry]
+    if missing:
+        raise ConfigError(f'{key}the range lacks {", ".join(missing)}')
+    if declared.kind not in ('float', 'int'):
+        raise ConfigError(f'{key}a range needs a numeric parameter; {name} is '
+                          f'{declared.allowed()}: give a list of values')
+    start = _number(entry['start'], f'{key}start: ', 'a finite number')
+    stop = _number(entry['stop'], f'{key}stop: ', 'a finite number')
+    num = entry['num']
+    if isinstance(num, bool) or not isinstance(num, int) or num < 1:
+        raise ConfigError(f'{key}num: {_short(num)} is invalid: allowed is an integer >= 1 '
+                          '(the number of values, both ends included)')
+    spacing = entry.get('spacing', 'linear')
+    if spacing not in SPACINGS:
+        raise ConfigError(f'{key}spacing: {_short(spacing)} is invalid: allowed is '
+                          f'{" or ".join(SPACINGS)}')
+    if num > 1 and start == stop:
+        raise ConfigError(f'{key}start and stop are both {_fmt(start)}: {num} equal values')
+    if spacing == 'log' and not (start > 0 and stop > 0):
+        raise ConfigError(f'{key}a log range needs start > 0 and stop > 0, got start = '
+                          f'{_fmt(start)}, stop = {_fmt(stop)}')
+    if spacing == 'log':
+        grid = np.geomspace(start, stop, num)
+    else:
+        grid = np.linspace(start, stop, num)
+    values: list[Any] = []
+    for i, x in enumerate(grid):
+        value: float | int = float(x)
+        if declared.kind == 'int':
+            if value != round(value):
+                raise ConfigError(f'{key}{name} takes integers, but the range gives '
+                                  f'{_fmt(value)}')
+            value = int(round(value))
+        try:
+            values.append(declared.check(value))
+        except ConfigError as exc:
+            end = 'start' if i == 0 else 'stop' if i == num - 1 else f'value {i}'
+            raise ConfigError(f'{key}{end}: {exc}') from None
+    return values
+
+
+def _sets(sets: Any, where: str, varied: set[str]) -> list[dict[str, Any]]:
+    """Validate ``sets``; no sets is one empty set (the sweep is then ``vary`` alone)."""
+    if sets is None:
+        return [{}]
+    if not isinstance(sets, list) or not sets:
+        raise ConfigError(f'{where}sets: expected a non-empty list of parameter mappings, '
+                          f'got {_short(sets)}')
+    checked = []
+    for i, entry in enumerate(sets):
+        values = _parameters(entry if entry is not None else {}, f'{where}sets[{i}]: ')
+        both = sorted(set(values) & varied)
+        if both:
+            raise ConfigError(f'{where}sets[{i}].{both[0]}: {both[0]} is also in `vary`; '
+                              'a parameter is varied in one place only')
+        checked.append(values)
+    return checked
+
+
+def _output_pattern(value: Any, where: str, key: str) -> str:
+    """Validate a per-run output pattern; check that its writer is installed."""
+    suffix = OUTPUT_WRITERS[key][2]
+    if value is True:
+        value = f'runs/{{index:04d}}{suffix}'
+    if not isinstance(value, str) or not value:
+        raise ConfigError(f'{where}expected true or a file name pattern such as '
+                          f'runs/{{index:04d}}{suffix}, got {_short(value)}')
+    try:
+        names = {value.format(index=0), value.format(index=1)}
+    except (KeyError, IndexError, ValueError) as exc:
+        raise ConfigError(f'{where}{value!r} is not a valid pattern ({exc}); the one '
+                          'field is {index}, e.g. runs/{index:04d}' + suffix) from None
+    if len(names) != 2:
+        raise ConfigError(f'{where}{value!r} gives every run the same file: put {{index}} '
+                          'in it')
+    if not value.endswith(suffix):
+        raise ConfigError(f'{where}{value!r}: the file name must end in {suffix}')
+    try:
+        output_writer(key)
+    except ConfigError as exc:
+        raise ConfigError(f'{where}{exc}') from None
+    return value
+
+
+def output_writer(key: str) -> Any:
+    """
+    Return the class that writes the per-run output ``key`` ('record' or 'rerun').
+
+    Raises
+    ------
+    ConfigError
+        If the module that writes it is not installed (yet), cannot be imported (its
+        extra is missing), or lacks the class.
+
+    """
+    module_name, class_name, suffix, extra = OUTPUT_WRITERS[key]
+    if importlib.util.find_spec(module_name) is None:
+        raise ConfigError(f'per-run {suffix} files are not available: this '
+                          f'installation has no {module_name}')
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise ConfigError(f'per-run {suffix} files need {module_name}, which cannot be '
+                          f"imported here ({exc}): install the package's {extra!r} extra, "
+                          f"e.g. pip install 'pendimpact_ros[{extra}]'") from None
+    writer = getattr(module, class_name, None)
+    if writer is None:
+        raise ConfigError(f'per-run {suffix} files are not available: '
+                          f'{module_name} has no {class_name}')
+    return writer
+
+
+def write_output(key: str, path: Path, params: Params, result: Any) -> None:
+    """
+    Write one run's output (a :class:`~pendimpact_ros.core.simulator.RunResult`) to ``path``.
+
+    The file is the sweep's own, inside its output folder: one left by an interrupted
+    run is replaced.
+    """
+    writer_class = output_writer(key)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if key == 'record':
+        writer = writer_class(path, params, overwrite=True,
+                              sample_rate=float(params['sim.publish_rate']))
+        try:
+            writer.record_output(result.output)
+        finally:
+            writer.close()
+    else:
+        writer = writer_class(params, mode='save', path=str(path), overwrite=True)
+        try:
+            writer.log_output(result.output)
+        finally:
+            writer.close()
+
+
+def _number(value: Any, where: str, allowed: str, *, positive: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(
+            value) or (positive and value <= 0):
+        raise ConfigError(f'{where}{_short(value)} is invalid: allowed is {allowed}')
+    return float(value)
+
+
+def _suggest(name: str, choices: Iterable[str]) -> str:
+    import difflib
+    close = difflib.get_close_matches(name, list(choices), n=1, cutoff=0.6)
+    return f' (did you mean {close[0]!r}?)' if close else ''
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + '...'
+
+
+def _fmt(value: Any) -> str:
+    return f'{value:g}' if isinstance(value, float) else str(value)
+
+
+def _jsonable(value: Any) -> Any:
+    return list(value) if isinstance(value, tuple) else value
+
+
+def format_value(value: Any) -> str:
+    """
+    Return a parameter or metric value as a results table writes it.
+
+    Floats use Python's shortest round-trip form, so ``float(text) == value`` exactly
+    (``nan``, ``inf`` included); lists are JSON; booleans ``true``/``false``.
+    """
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, (tuple, list)):
+        return json.dumps([float(v) for v in value])
+    return str(value)
+
+
+def parse_value(name: str, text: str) -> Any:
+    """Read back a value of parameter ``name`` written by :func:`format_value`."""
+    kind = spec(name).kind
+    if kind == 'float':
+        return float(text)
+    if kind == 'int':
+        return int(text)
+    if kind == 'bool':
+        return text == 'true'
+    if kind == 'float[]':
+        return tuple(float(v) for v in json.loads(text))
+    return text
+
+
+# -- bare-structure reference runs ------------------------------------------------------
+
+
+#: Parameters that do not change the structure without absorber: the absorber's, and the
+#: formulation (the two differ only in the absorber's mass on x).
+BARE_IRRELEVANT = ('absorber.', 'model.formulation')
+
+
+def bare_columns(sweep: Sweep) -> tuple[str, ...]:
+    """Return the varied parameters that change the structure without absorber."""
+    return tuple(c for c in sweep.columns if not c.startswith(BARE_IRRELEVANT))
+
+
+def bare_params(params: Params) -> Params:
+    """Return ``params`` for the structure alone: no absorber, absorber coordinates 0."""
+    x0, xd0, _, _ = params['initial.state']
+    return params.with_overrides({'absorber.type': 'none', 'model.formulation': 'exact',
+                                  'initial.state': [x0, xd0, 0.0, 0.0]})
+
+
+def bare_key(sweep: Sweep, run: Run) -> tuple[str, ...]:
+    """Return the key, in the bare table, of the bare-structure run ``run`` compares with."""
+    params = bare_params(run.params)
+    return tuple(format_value(params[c]) for c in bare_columns(sweep))
+
+
+def bare_runs(sweep: Sweep) -> tuple[Run, ...]:
+    """
+    Return the distinct runs of the bare structure the sweep's plots compare with.
+
+    Each is a sweep run with ``absorber.type: none`` and the absorber at rest; runs that
+    differ only in absorber parameters share one. None if every run is already bare.
+    """
+    if all(run.params.absorber_type == 'none' for run in sweep.runs):
+        return ()
+    columns = bare_columns(sweep)
+    found: dict[tuple[str, ...], Run] = {}
+    for run in sweep.runs:
+        key = bare_key(sweep, run)
+        if key not in found:
+            params = bare_params(run.params)
+            found[key] = Run(len(found), tuple(params[c] for c in columns), params)
+    return tuple(found.values())
+
+
+# -- running ------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class Task:
+    """
+    One run as sent to a worker: plain data that pickles small.
+
+    ``table`` is 'results' or 'bare'; ``outputs`` maps per-run output kinds to file
+    paths.
+    """
+
+    table: str
+    index: int
+    params: Mapping[str, Any]
+    duration: float
+    steady_periods: int
+    outputs: Mapping[str, str] = dataclasses.field(default_factory=dict)
+
+
+@dataclasses.dataclass(frozen=True)
+class Outcome:
+    """
+    The result of one task.
+
+    ``metrics`` holds the values of :data:`~pendimpact_ros.core.metrics.METRIC_NAMES` in
+    order, or None when the run failed; ``status`` is 'ok' or the error, one line.
+    """
+
+    table: str
+    index: int
+    metrics: tuple[float, ...] | None
+    status: str
+
+
+def run_task(task: Task) -> Outcome:
+    """Simulate one task; any error becomes the outcome's status, never an exception."""
+    # Imported here so that the sweep file can be checked without loading the engine.
+    from pendimpact_ros.core.simulator import run as simulate
+
+    try:
+        params = Params(task.params)
+        rate = float(params['sim.publish_rate']) if task.outputs else 0.0
+        result = simulate(params, task.duration, steady_periods=task.steady_periods,
+                          sample_rate=rate)
+        for key, file_name in task.outputs.items():
+            write_output(key, Path(file_name), params, result)
+        metrics = tuple(result.metrics.to_dict().values())
+        return Outcome(task.table, task.index, metrics, OK)
+    except PendimpactError as exc:
+        status = ' '.join(str(exc).split())
+    except Exception as exc:  # noqa: B902 - one bad run must not end the sweep
+        status = f'{type(exc).__name__}: {" ".join(str(exc).split())}'
+    return Outcome(task.table, task.index, None, status or 'failed')
+
+
+def run_tasks(tasks: Sequence[Task]) -> list[Outcome]:
+    """Simulate a chunk of tasks: the unit of work sent to a worker process."""
+    return [run_task(task) for task in tasks]
+
+
+def warm_up(tasks: Iterable[Task]) -> None:
+    """
+    Load the engine's compiled code by a short run of each integrator the tasks use.
+
+    Done in the parent before worker processes are forked, so that they inherit the
+    loaded code instead of each loading the on-disk cache again (about 0.5 s each).
+    """
+    seen = set()
+    for task in tasks:
+        integrator = task.params.get('model.integrator')
+        if integrator in seen:
+            continue
+        seen.add(integrator)
+        short = dataclasses.replace(task, duration=min(task.duration, 1.0),
+                                    steady_periods=1, outputs={})
+        run_task(short)
+
+
+class Backend(Protocol):
+    """Runs chunks of tasks and yields their outcomes as they finish."""
+
+    #: Tasks that can run at once, to size the chunks.
+    slots: int
+
+    def start(self) -> None:
+        """Start the workers, if the backend has its own (idempotent)."""
+        ...
+
+    def run(self, chunks: Iterator[list[Task]]) -> Iterator[list[Outcome]]:
+        """Run every chunk; yield each one's outcomes when it is done."""
+        ...
+
+    def close(self) -> None:
+        """Stop the workers (idempotent)."""
+        ...
+
+
+class SerialBackend:
+    """Runs every task in this process, one at a time."""
+
+    slots = 1
+
+    def start(self) -> None:
+        """Nothing to start."""
+
+    def run(self, chunks: Iterator[list[Task]]) -> Iterator[list[Outcome]]:
+        """Run the chunks here, in order."""
+        for chunk in chunks:
+            for task in chunk:
+                yield [run_task(task)]
+
+    def close(self) -> None:
+        """Nothing to stop."""
+
+
+def _worker_main(conn: mp_connection.Connection,
+                 inherited: Sequence[mp_connection.Connection]) -> None:
+    # The parent handles Ctrl-C (the terminal sends it to the whole process group) and
+    # stops the workers itself.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # Close the parent's ends of the other workers' pipes, inherited by fork: while a
+    # copy stays open here, a worker would not see EOF when the parent dies.
+    for other in inherited:
+        other.close()
+    while True:
+        try:
+            chunk = conn.recv()
+        except (EOFError, OSError):
+            return
+        if chunk is None:
+            return
+        try:
+            conn.send(run_tasks(chunk))
+        except (BrokenPipeError, OSError):
+            return
+
+
+class _Worker:
+    def __init__(self, context: Any, others: Sequence[_Worker]) -> None:
+        parent, child = context.Pipe()
+        self.conn: mp_connection.Connection = parent
+        inherited = [parent] + [w.conn for w in others]
+        self.process = context.Process(target=_worker_main, args=(child, inherited),
+                                       daemon=True)
+        self.process.start()
+        child.close()
+        self.chunk: list[Task] | None = None
+
+    def stop(self) -> None:
+        if self.process.is_alive():
+            self.process.terminate()
+        self.process.join(timeout=5.0)
+        self.conn.close()
+
+
+class ForkBackend:
+    """
+    Runs chunks in ``jobs`` worker processes forked from this one, started once.
+
+    The workers inherit the imported, compiled engine (see :func:`warm_up`); each chunk
+    is one message there and one back. A worker that dies (a crash inside a run) is
+    replaced; its chunk is retried one task at a time, and a task that kills a worker
+    on its own becomes a failed outcome.
+    """
+
+    def __init__(self, jobs: int) -> None:
+        if jobs < 1:
+            raise ConfigError(f'--jobs {jobs} is invalid: allowed is an integer >= 1')
+        self.slots = jobs
+        self._context = multiprocessing.get_context('fork')
+        self._workers: list[_Worker] = []
+
+    def start(self) -> None:
+        """Fork the workers that are not running yet."""
+        while len(self._workers) < self.slots:
+            self._workers.append(_Worker(self._context, self._workers))
+
+    def run(self, chunks: Iterator[list[Task]]) -> Iterator[list[Outcome]]:
+        """Keep every worker busy with one chunk until the chunks run out."""
+        self.start()
+        retry: collections.deque[list[Task]] = collections.deque()
+        exhausted = False
+        while True:
+            for worker in self._workers:
+                if worker.chunk is not None:
+                    continue
+                chunk = retry.popleft() if retry else None
+                if chunk is None and not exhausted:
+                    chunk = next(chunks, None)
+                    exhausted = chunk is None
+                if chunk is None:
+                    break
+                worker.chunk = chunk
+                worker.conn.send(chunk)
+            busy = {w.conn: w for w in self._workers if w.chunk is not None}
+            if not busy:
+                return
+            for conn in mp_connection.wait(list(busy)):
+                worker = busy[conn]  # type: ignore[index]
+                try:
+                    outcomes: list[Outcome] = worker.conn.recv()
+                except (EOFError, OSError):
+                    outcomes = self._replace(worker, retry)
+                else:
+                    worker.chunk = None
+                if outcomes:
+                    yield outcomes
+
+    def _replace(self, worker: _Worker, retry: collections.deque[list[Task]]) -> list[
+            Outcome]:
+        chunk = worker.chunk or []
+        worker.process.join(timeout=5.0)
+        code = worker.process.exitcode
+        worker.stop()
+        position = self._workers.index(worker)
+        others = [w for w in self._workers if w is not worker]
+        self._workers[position] = _Worker(self._context, others)
+        if len(chunk) > 1:
+            retry.extend([task] for task in chunk)
+            return []
+        how = f'signal {-code}' if code is not None and code < 0 else f'exit code {code}'
+        return [Outcome(task.table, task.index, None,
+                        f'the worker process died during this run ({how})')
+                for task in chunk]
+
+    def close(self) -> None:
+        """Stop the workers: ask politely when idle, terminate them otherwise."""
+        workers, self._workers = self._workers, []
+        for worker in workers:
+            if worker.chunk is None and worker.process.is_alive():
+                try:
+                    worker.conn.send(None)
+                except OSError:
+                    pass
+                worker.process.join(timeout=1.0)
+            worker.stop()
+
+
+class DaskBackend:
+    """
+    Runs chunks on a Dask distributed cluster.
+
+    Parameters
+    ----------
+    scheduler
+        Address of the scheduler, e.g. ``tcp://127.0.0.1:8786``; the workers must be
+        able to import pendimpact_ros. Runs are pure Python and numba code that holds
+        the GIL: give the workers one thread each and as many processes as cores.
+    timeout
+        Seconds to wait for the scheduler [s].
+
+    """
+
+    def __init__(self, scheduler: str, *, timeout: float = 10.0) -> None:
+        try:
+            distributed = importlib.import_module('distributed')
+        except ImportError:
+            raise ConfigError('--executor dask needs the dask extra: pip install '
+                              '"pendimpact_ros[dask]" (dask[distributed])') from None
+        self._distributed = distributed
+        try:
+            self._client = distributed.Client(scheduler, timeout=timeout,
+                                              set_as_default=False)
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise ConfigError(f'--scheduler {scheduler}: cannot reach a Dask scheduler '
+                              f'there ({" ".join(str(exc).split())})') from None
+        threads = sum(self._client.nthreads().values())
+        self.slots = max(1, int(threads))
+
+    def start(self) -> None:
+        """Do nothing: the cluster's workers are already running."""
+
+    def run(self, chunks: Iterator[list[Task]]) -> Iterator[list[Outcome]]:
+        """Keep a few chunks per worker thread queued on the cluster."""
+        pending = self._distributed.as_completed(loop=self._client.loop)
+        in_flight = 0
+        for first in itertools.islice(chunks, 2 * self.slots):
+            pending.add(self._client.submit(run_tasks, first, pure=False))
+            in_flight += 1
+        while in_flight:
+            future = next(pending)
+            in_flight -= 1
+            try:
+                outcomes: list[Outcome] = future.result()
+            except Exception as exc:  # noqa: B902 - any worker-side failure ends here
+                raise PendimpactError(f'the Dask cluster failed a chunk of runs: '
+                                      f'{type(exc).__name__}: {exc}') from None
+            chunk: list[Task] | None = next(chunks, None)
+            if chunk is not None:
+                pending.add(self._client.submit(run_tasks, chunk, pure=False))
+                in_flight += 1
+            yield outcomes
+
+    def close(self) -> None:
+        """Disconnect from the scheduler; the cluster keeps running."""
+        client, self._client = self._client, None
+        if client is not None:
+            client.close()
+
+
+def default_jobs() -> int:
+    """Return the number of cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def chunk_size(tasks: int, slots: int) -> int:
+    """
+    Return how many tasks go into one message to a worker.
+
+    About 16 chunks per worker: few enough messages that their cost (a fraction of a
+    millisecond) is lost in the runs, small enough that the last chunks finish close
+    together and that an interrupted sweep loses little work.
+    """
+    return max(1, min(32, math.ceil(tasks / (16 * max(1, slots)))))
+
+
+# -- results tables -----------------------------------------------------------------
+
+
+class ResultsTable:
+    """
+    A results file: a header, then one row per finished run, appended as runs finish.
+
+    Parameters
+    ----------
+    path
+        The CSV file.
+    columns
+        The varied parameters, the first columns.
+    runs
+        The runs the table is for; an existing file's rows must each be one of them.
+
+    """
+
+    def __init__(self, path: Path, columns: Sequence[str], runs: Sequence[Run]) -> None:
+        self.path = path
+        self.columns = tuple(columns)
+        self.header = [*self.columns, *METRIC_NAMES, STATUS]
+        self.runs = tuple(runs)
+        self._by_key = {run.key: run for run in self.runs}
+        self.done: dict[int, list[str]] = {}
+        self._file: IO[str] | None = None
+        self._writer: Any = None
+        if path.exists():
+            self._read()
+
+    def _read(self) -> None:
+        with open(self.path, 'r+', encoding='utf-8', newline='') as f:
+            text = f.read()
+            if text and not text.endswith('\n'):
+                # The last row was cut short (the sweep was killed while writing it).
+                keep = text.rfind('\n') + 1
+                f.truncate(len(text[:keep].encode('utf-8')))
+                text = text[:keep]
+        reader = csv.reader(io.StringIO(text))
+        header = next(reader, None)
+        if header is None:
+            return
+        if header != self.header:
+            raise ConfigError(f'{self.path}: its columns ({", ".join(header)}) are not '
+                              f'this sweep\'s ({", ".join(self.header)}): use another --out')
+        for line, row in enumerate(reader, start=2):
+            if len(row) != len(self.header):
+                raise ConfigError(f'{self.path}:{line}: expected {len(self.header)} fields, '
+                                  f'found {len(row)}: the file is damaged')
+            run = self._by_key.get(tuple(row[:len(self.columns)]))
+            if run is None:
+                label = ', '.join(f'{c} = {v}' for c, v in zip(self.columns, row))
+                raise ConfigError(f'{self.path}:{line}: the row {label} is not a run of '
+                                  'this sweep any more: use another --out')
+            self.done[run.index] = row
+
+    @property
+    def pending(self) -> list[Run]:
+        """Return the runs without a row yet, in sweep order."""
+        return [run for run in self.runs if run.index not in self.done]
+
+    def append(self, outcome: Outcome) -> None:
+        """Write the row of a finished run (flushed by :meth:`flush`)."""
+        run = self.runs[outcome.index]
+        metrics = outcome.metrics or ()
+        row = [*run.key, *(format_value(m) for m in metrics)]
+        row += [''] * (len(self.columns) + len(METRIC_NAMES) - len(row))
+        row.append(outcome.status)
+        if self._file is None:
+            new = not self.path.exists() or self.path.stat().st_size == 0
+            self._file = open(self.path, 'a', encoding='utf-8', newline='')
+            self._writer = csv.writer(self._file, lineterminator='\n')
+            if new:
+                self._writer.writerow(self.header)
+        self._writer.writerow(row)
+        self.done[run.index] = row
+
+    def flush(self) -> None:
+        """Push the rows written so far to the file."""
+        if self._file is not None:
+            self._file.flush()
+
+    def close(self) -> None:
+        """
+        Close the file; once every run has its row, put the rows in sweep order.
+
+        The order of a finished table is then the same however the runs were spread
+        over workers, so two runs of one sweep give identical files.
+        """
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+        if len(self.done) != len(self.runs) or not self.runs:
+            return
+        tmp = self.path.with_name(self.path.name + '.tmp')
+        with open(tmp, 'w', encoding='utf-8', newline='') as f:
+            writer = csv.writer(f, lineterminator='\n')
+            writer.writerow(self.header)
+            writer.writerows(self.done[run.index] for run in self.runs)
+        os.replace(tmp, self.path)
+
+
+@dataclasses.dataclass(frozen=True)
+class Table:
+    """
+    A results file read back.
+
+    Attributes
+    ----------
+    columns
+        The varied parameters.
+    rows
+        One mapping per row: parameter values typed as declared, metrics as floats
+        (nan where a run failed), and ``status``.
+    keys
+        The varied values of each row as written.
+
+    """
+
+    columns: tuple[str, ...]
+    rows: tuple[Mapping[str, Any], ...]
+    keys: tuple[tuple[str, ...], ...] = ()
+
+    def by_key(self) -> dict[tuple[str, ...], Mapping[str, Any]]:
+        """Return the rows by their varied values as written (:attr:`Run.key`)."""
+        return dict(zip(self.keys, self.rows))
+
+
+def read_results(path: str | Path) -> Table:
+    """Read a ``results.csv`` (or ``bare.csv``) written by a sweep."""
+    path = Path(path)
+    with open(path, encoding='utf-8', newline='') as f:
+        reader = csv.reader(f)
+        header = next(reader, None)
+        if header is None or header[-1] != STATUS:
+            raise ConfigError(f'{path}: not a results table (no {STATUS} column)')
+        first_metric = header.index(METRIC_NAMES[0]) if METRIC_NAMES[0] in header else -1
+        if first_metric < 0 or tuple(header[first_metric:-1]) != METRIC_NAMES:
+            raise ConfigError(f'{path}: not a results table (its metric columns differ)')
+        columns = tuple(header[:first_metric])
+        rows = []
+        keys = []
+        for row in reader:
+            if len(row) != len(header):
+                continue
+            keys.append(tuple(row[:first_metric]))
+            entry: dict[str, Any] = {c: parse_value(c, v) for c, v in zip(columns, row)}
+            for name, text in zip(METRIC_NAMES, row[first_metric:-1]):
+                entry[name] = float(text) if text else math.nan
+            entry[STATUS] = row[-1]
+            rows.append(entry)
+    return Table(columns, tuple(rows), tuple(keys))
+
+
+# -- the output folder --------------------------------------------------------------
+
+
+def prepare_output(out: Path, sweep: Sweep, *, mode: str = 'offline') -> None:
+    """
+    Create the output folder or check that it holds an earlier part of this sweep.
+
+    Raises
+    ------
+    ConfigError
+        If ``out`` holds results of a different sweep (the message says what differs),
+        or results not written by a sweep.
+
+    """
+    manifest = out / MANIFEST_FILE
+    described = sweep.describe(mode)
+    if manifest.exists():
+        try:
+            stored = json.loads(manifest.read_text(encoding='utf-8'))
+            old = stored['describe']
+            fingerprint = stored['fingerprint']
+        except (OSError, ValueError, KeyError, TypeError):
+            raise ConfigError(f'{manifest}: damaged; remove {out} or use another '
+                              '--out') from None
+        if fingerprint != sweep.fingerprint(mode):
+            raise ConfigError(f'{out} holds results of a different sweep '
+                              f'({_difference(old, described)}); they would not be valid '
+                              'for this one: use another --out, or remove it')
+    elif (out / RESULTS_FILE).exists():
+        raise ConfigError(f'{out / RESULTS_FILE} exists but was not written by sweep (no '
+                          f'{MANIFEST_FILE}): use another --out')
+    out.mkdir(parents=True, exist_ok=True)
+    if not manifest.exists():
+        document = {'sweep_file': str(sweep.path.resolve()),
+                    'fingerprint': sweep.fingerprint(mode), 'runs': len(sweep),
+                    'describe': described}
+        tmp = manifest.with_name(manifest.name + '.tmp')
+        tmp.write_text(json.dumps(document, indent=2) + '\n', encoding='utf-8')
+        os.replace(tmp, manifest)
+
+
+def _difference(old: Mapping[str, Any], new: Mapping[str, Any]) -> str:
+    """Say in words how two :meth:`Sweep.describe` results differ."""
+    for key in ('mode', 'version', 'duration', 'steady_periods', 'columns', 'layout'):
+        if old.get(key) != new.get(key):
+            return f'{key} was {old.get(key)!r}, now {new.get(key)!r}'
+    old_common = old.get('common') or {}
+    new_common = new.get('common') or {}
+    for name in sorted(set(old_common) | set(new_common)):
+        if old_common.get(name) != new_common.get(name):
+            return f'{name} was {old_common.get(name)!r}, now {new_common.get(name)!r}'
+    return 'the fingerprint differs'
+
+
+# -- progress -----------------------------------------------------------------------
+
+
+class Progress:
+    """
+    A progress bar on a stream (stderr): runs done, rate, time left.
+
+    Drawn in place on a terminal, at most ten times a second; elsewhere (a log file, a
+    pipe) only the final line is written.
+    """
+
+    def __init__(self, total: int, *, stream: IO[str] | None = None,
+                 live: bool | None = None, label: str = 'sweep') -> None:
+        self.stream = stream if stream is not None else sys.stderr
+        self.live = self.stream.isatty() if live is None else live
+        self.total = total
+        self.label = label
+        self.done = 0
+        self.failed = 0
+        self.start = time.monotonic()
+        self._drawn = 0.0
+
+    def update(self, outcomes: Sequence[Outcome]) -> None:
+        """Count finished runs and redraw if it is time."""
+        self.done += len(outcomes)
+        self.failed += sum(1 for o in outcomes if o.status != OK)
+        now = time.monotonic()
+        if self.live and (now - self._drawn >= 0.1 or self.done == self.total):
+            self._drawn = now
+            self.stream.write('\r' + self._line(now) + '\x1b[K')
+            self.stream.flush()
+
+    def _line(self, now: float) -> str:
+        elapsed = max(now - self.start, 1e-9)
+        rate = self.done / elapsed
+        left = (self.total - self.done) / rate if rate > 0 else math.inf
+        width = max(10, min(30, shutil.get_terminal_size((80, 20)).columns - 60))
+        filled = int(width * self.done / self.total) if self.total else width
+        failed = f', {self.failed} failed' if self.failed else ''
+        return (f'{self.label}: [{"#" * filled}{"." * (width - filled)}] '
+                f'{self.done}/{self.total} runs{failed}  {rate:.1f} runs/s  '
+                f'{format_duration(left)} left')
+
+    def close(self) -> None:
+        """Clear the bar, leaving the line to the caller's final message."""
+        if self.live and self._drawn:
+            self.stream.write('\r\x1b[K')
+            self.stream.flush()
+            self._drawn = 0.0
+
+
+def format_duration(seconds: float) -> str:
+    """Format a time span for people: 2.4 s, 3 min 10 s, 1 h 05 min."""
+    if not math.isfinite(seconds):
+        return '?'
+    if seconds < 60:
+        return f'{seconds:.1f} s'
+    if seconds < 3600:
+        return f'{int(seconds // 60)} min {int(seconds % 60):02d} s'
+    return f'{int(seconds // 3600)} h {int(seconds % 3600 // 60):02d} min'
+
+
+# -- the whole sweep ----------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class Summary:
+    """
+    What :func:`execute` did.
+
+    ``ran`` runs (and ``bare_ran`` bare-structure runs) were done now, ``resumed`` were
+    in the table before, ``failed`` rows of the table (old and new) have an error
+    status; ``complete`` is False if the sweep was interrupted (Ctrl-C), with what was
+    done kept. ``startup_time`` [s] is spent loading
+    the engine and starting the workers, ``wall_time`` [s] running (the bare-structure
+    runs included).
+    """
+
+    runs: int
+    ran: int
+    bare_ran: int
+    resumed: int
+    failed: int
+    wall_time: float
+    startup_time: float
+    complete: bool
+
+
+def tasks_for(sweep: Sweep, out: Path, runs: Iterable[Run], table: str) -> Iterator[Task]:
+    """Turn runs into tasks; per-run output files are named inside ``out``."""
+    for run in runs:
+        outputs = ({key: str(out / pattern.format(index=run.index))
+                    for key, pattern in sweep.outputs.items()} if table == 'results'
+                   else {})
+        yield Task(table, run.index, run.params.to_flat(), sweep.duration,
+                   sweep.steady_periods, outputs)
+
+
+def _chunks(tasks: Iterable[Task], size: int) -> Iterator[list[Task]]:
+    iterator = iter(tasks)
+    while True:
+        chunk = list(itertools.islice(iterator, size))
+        if not chunk:
+            return
+        yield chunk
+
+
+def execute(sweep: Sweep, out: Path, backend: Backend, *, bare: bool = True,
+            stream: IO[str] | None = None, bar: bool | None = None,
+            mode: str = 'offline', preload: bool = False,
+            on_start: Callable[[], None] | None = None) -> Summary:
+    """
+    Run the runs of ``sweep`` not yet in ``out/results.csv`` and append their rows.
+
+    Parameters
+    ----------
+    sweep
+        A validated sweep.
+    out
+        The output folder: ``results.csv``, ``bare.csv`` (the bare-structure runs the
+        plots compare with, if ``bare``) and ``sweep.json`` (the fingerprint).
+    backend
+        Where the runs are done.
+    bare
+        Also run the bare structure for the plots.
+    stream, bar
+        Where the progress bar goes (default stderr) and whether to draw it (default:
+        when ``stream`` is a terminal).
+    mode
+        'offline' or 'live', part of the fingerprint: rows of one are not rows of the
+        other.
+    preload
+        Load the engine in this process before the backend starts its workers (for
+        :class:`ForkBackend`, whose workers then inherit it).
+    on_start
+        Called once the backend's workers run, to do something meanwhile in this
+        process (``sweep`` imports matplotlib then).
+
+    Returns
+    -------
+    Summary
+        Counts and time; ``complete`` is False if the sweep was interrupted.
+
+    """
+    prepare_output(out, sweep, mode=mode)
+    results = ResultsTable(out / RESULTS_FILE, sweep.columns, sweep.runs)
+    tables = {'results': results}
+    reference = bare_runs(sweep) if bare else ()
+    if reference:
+        tables['bare'] = ResultsTable(out / BARE_FILE, bare_columns(sweep), reference)
+    work: list[Task] = []
+    for name, table in tables.items():
+        work.extend(tasks_for(sweep, out, table.pending, name))
+    resumed = len(results.done)
+    progress = Progress(len(work), stream=stream, live=bar)
+    ran = bare_ran = 0
+    start = started = time.monotonic()
+    complete = False
+    try:
+        if work:
+            if preload:
+                warm_up(work)
+            backend.start()
+            started = time.monotonic()
+            progress.start = started
+            if on_start is not None:
+                on_start()
+            size = chunk_size(len(work), backend.slots)
+            for outcomes in backend.run(_chunks(work, size)):
+                for outcome in outcomes:
+                    tables[outcome.table].append(outcome)
+                    ran += outcome.table == 'results'
+                    bare_ran += outcome.table == 'bare'
+                for table in tables.values():
+                    table.flush()
+                progress.update(outcomes)
+        complete = True
+    except KeyboardInterrupt:
+        # What is done is in the tables; the caller says how to resume.
+        pass
+    finally:
+        progress.close()
+        backend.close()
+        for table in tables.values():
+            table.close()
+    failed = sum(1 for row in results.done.values() if row[-1] != OK)
+    return Summary(runs=len(sweep), ran=ran, bare_ran=bare_ran, resumed=resumed,
+                   failed=failed, wall_time=time.monotonic() - started,
+                   startup_time=started - start, complete=complete)

@@ -1,0 +1,1 @@
+"""The Rerun views, live and from logs."""

@@ -1,0 +1,666 @@
+"""
+The Rerun views of a run: live from the node or ``simulate``, or replayed by ``review``.
+
+What is shown (entity paths in brackets), all on one ``sim_time`` timeline:
+
+* time series of the main mass, x [m], dx/dt [m/s], d2x/dt2 [m/s^2]
+  (``/structure/x``, ``/structure/xd``, ``/structure/xdd``), of the force on it [N]
+  (``/structure/force``), and of the absorber's angle [rad] or position [m] and its rate
+  (``/absorber/s``, ``/absorber/sd``); each impact is a marked point on every one of them
+  (``.../impacts``) and a line in the event log (``/events``);
+* the phase map dx/dt against x (``/phase``), the paper's Figs. 5e and 6e, over the last
+  :data:`PHASE_PERIODS` excitation periods before the time cursor, impacts marked;
+* an animated drawing of the mechanism (``/mechanism``): the wall, the spring and the
+  damper, the main mass on its rail, the pendulum's rod and bob or the ball in its
+  cavity, and the stops, to scale.
+
+Rerun's 2D views draw y downwards; the drawing and the phase map are logged in physical
+coordinates (y up) under an entity flipped by a static ``Transform3D(scale=[1, -1, 1])``.
+
+Cost: samples are kept in numpy buffers and sent as columns (``send_columns``) at most
+every :data:`SEND_INTERVAL` seconds of wall time, and the drawing is made at
+:data:`FRAME_RATE` frames per simulated second, so a 1 kHz node keeps real time with the
+viewer on. ``rr.log`` (about 25 us a call) is used only for rare events.
+
+Sinks (``rerun.mode``): ``spawn`` starts a native viewer; ``connect`` streams to a viewer
+at ``rerun.url`` (default ``rerun+http://127.0.0.1:9876/proxy``); ``serve`` hosts a gRPC
+server that viewers connect to, on the loopback interface unless ``rerun.url`` names
+another address (``HOST`` or ``HOST:PORT``); ``save`` writes ``rerun.path`` (.rrd).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+import sys
+import time
+from typing import Any, Mapping, Sequence
+import uuid
+
+import numpy as np
+import numpy.typing as npt
+from pendimpact_ros.core import geometry as urdf
+from pendimpact_ros.core.errors import ConfigError, RecorderError
+from pendimpact_ros.core.integrator import kernel as K
+from pendimpact_ros.core.metrics import bare_amplitude
+from pendimpact_ros.core.params import Params
+from pendimpact_ros.core.simulator import ImpactEvents, Output, Samples
+import rerun as rr
+import rerun.blueprint as rrb
+
+FloatArray = npt.NDArray[np.float64]
+
+APPLICATION_ID = 'pendimpact'
+TIMELINE = 'sim_time'
+#: Frames of the mechanism drawing per simulated second.
+FRAME_RATE = 30.0
+#: Longest wall time [s] samples wait in the buffers before they are sent.
+SEND_INTERVAL = 0.1
+#: Samples that make the buffers be sent whatever the wall time.
+SEND_SAMPLES = 50_000
+#: The phase map shows this many excitation periods before the time cursor.
+PHASE_PERIODS = 10
+#: Default port of ``serve``: Rerun's own.
+SERVE_PORT = 9876
+MODES = ('spawn', 'connect', 'serve', 'save')
+
+_NS_PER_S = 1_000_000_000
+_BLUE = (31, 119, 180)
+_ORANGE = (255, 127, 14)
+_GREEN = (44, 160, 44)
+_RED = (214, 39, 40)
+_PURPLE = (148, 103, 189)
+_GREY = (90, 90, 90)
+_LIGHT = (170, 170, 170)
+_BLACK = (20, 20, 20)
+
+#: The series: entity, sample column, display name, colour.
+SERIES = (
+    ('/structure/x', K.S_X, 'x [m]', _BLUE),
+    ('/structure/xd', K.S_XD, 'dx/dt [m/s]', _BLUE),
+    ('/structure/xdd', K.S_XDD, 'd2x/dt2 [m/s^2]', _BLUE),
+    ('/structure/force', K.S_FORCE, 'force [N]', _PURPLE),
+    ('/absorber/s', K.S_S, 's', _ORANGE),
+    ('/absorber/sd', K.S_SD, 'ds/dt', _ORANGE),
+)
+#: The sample columns the views use: what a log must give back for ``review``.
+COLUMNS = tuple(sorted({column for _, column, _, _ in SERIES} | {K.S_T}))
+
+
+def absorber_names(absorber_type: str) -> tuple[str, str]:
+    """Return the titles of the absorber's coordinate and rate series."""
+    if absorber_type == 'classical':
+        return 'ball position y [m]', 'dy/dt [m/s]'
+    if absorber_type == 'none':
+        return 'absorber (none)', 'absorber rate (none)'
+    return 'pendulum angle phi [rad]', 'dphi/dt [rad/s]'
+
+
+def _travel(params: Params) -> float:
+    """Return the scale of the main mass's motion [m]: the bare structure's steady amplitude."""
+    # Capped: near an undamped resonance it grows without bound.
+    return min(bare_amplitude(params), 1e6)
+
+
+# -- the drawing ----------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class Scene:
+    """
+    Sizes of the drawing [m], from the parameters, and its bounds.
+
+    The main mass is a box of ``width`` x ``height`` centred at (x, 0) under a rail; the
+    spring (above) and the damper (below) join it to a wall at ``wall_x`` at rest. The
+    pendulum hangs from the centre of the box; the classical absorber's cavity sits on
+    top of it.
+    """
+
+    kind: str
+    width: float
+    height: float
+    wall_x: float
+    length: float          # pendulum length l [m]; 0 for the others
+    bob_radius: float
+    gap: float             # classical: half-width c of the cavity [m]
+    stops: tuple[float, ...]   # pendulum: stop angles [rad]
+    x_range: tuple[float, float]
+    y_range: tuple[float, float]
+
+    @staticmethod
+    def of(params: Params) -> Scene:
+        """Return the scene of ``params``."""
+        kind = params.absorber_type
+        motion = _travel(params)
+        if kind in ('single', 'double'):
+            length = params.pendulum_length
+            width, height = urdf.BODY_WIDTH * length, urdf.BODY_HEIGHT * length
+            bob = urdf.BOB_RADIUS * length
+            alpha = float(params['absorber.clearance_angle'])
+            stops: tuple[float, ...] = (0.0,) if kind == 'single' else (-alpha, alpha)
+            gap = 0.0
+            bottom, top = -1.15 * length, 0.6 * height
+            swing = length * math.sin(min(0.6, 2.0 * max(abs(s) for s in stops) + 0.3))
+        elif kind == 'classical':
+            length, stops = 0.0, ()
+            gap = float(params['absorber.gap'])
+            bob = urdf.BALL_RADIUS * gap
+            width, height = 2.4 * (gap + bob), gap
+            bottom, top = -1.0 * height, 0.5 * height + 2.6 * bob
+            swing = 0.0
+        else:
+            length, stops, gap, bob = 0.0, (), 0.0, 0.0
+            width = height = 1.0
+            bottom, top = -1.0 * height, 1.0 * height
+            swing = 0.0
+        spring = max(1.2 * width, 1.2 * motion)
+        wall_x = -0.5 * width - spring
+        right = 0.5 * width + motion + swing
+        reach = max(right - wall_x, top - bottom)
+        margin = 0.05 * reach
+        return Scene(kind=kind, width=width, height=height, wall_x=wall_x, length=length,
+                     bob_radius=bob, gap=gap, stops=stops,
+                     x_range=(wall_x - margin, max(right, wall_x + reach) + margin),
+                     y_range=(bottom - margin, top + margin))
+
+    def static(self) -> dict[str, Any]:
+        """Return what does not move: the wall and the rail."""
+        h = self.height
+        rail_y = 0.5 * h + 0.05 * h
+        wall = [[self.wall_x, -0.75 * h], [self.wall_x, rail_y + 0.1 * h]]
+        hatch = [[[self.wall_x, y], [self.wall_x - 0.08 * h, y - 0.08 * h]]
+                 for y in np.linspace(-0.7 * h, rail_y, 7)]
+        rail = [[self.wall_x, rail_y], [self.x_range[1], rail_y]]
+        return {
+            'wall': rr.LineStrips2D([wall, *hatch], colors=[_GREY], radii=[0.02 * h]),
+            'rail': rr.LineStrips2D([rail], colors=[_LIGHT], radii=[0.015 * h]),
+        }
+
+    def frames(self, x: FloatArray, s: FloatArray, length: float) -> dict[str, Any]:
+        """
+        Return the moving parts for each frame, as lists (one item per frame).
+
+        ``x`` [m] and ``s`` [rad or m] are the main mass's and the absorber's coordinates
+        of the frames; ``length`` is the pendulum length in force now [m].
+        """
+        n = len(x)
+        h, w = self.height, self.width
+        centres = np.stack([x, np.zeros(n)], axis=1)
+        parts: dict[str, Any] = {'mass': centres}
+        left = x - 0.5 * w
+        # The spring: a zigzag from the wall to the box, at a quarter height above centre.
+        t = np.linspace(0.0, 1.0, 26)
+        zig = np.zeros_like(t)
+        zig[2:-2:2], zig[3:-2:2] = 0.08 * h, -0.08 * h
+        springs = []
+        dampers = []
+        for xl in left:
+            xs = self.wall_x + t * (xl - self.wall_x)
+            springs.append(np.stack([xs, 0.25 * h + zig], axis=1))
+            # The damper: a cylinder fixed at the wall, a piston rod fixed to the box.
+            mid = self.wall_x + 0.5 * (xl - self.wall_x)
+            y0, r = -0.25 * h, 0.07 * h
+            cylinder = [[self.wall_x, y0], [mid - 0.15 * h, y0], [mid - 0.15 * h, y0 + r],
+                        [mid + 0.15 * h, y0 + r], [mid + 0.15 * h, y0 - r],
+                        [mid - 0.15 * h, y0 - r], [mid - 0.15 * h, y0]]
+            rod = [[xl, y0], [mid, y0], [mid, y0 + 0.8 * r], [mid, y0 - 0.8 * r]]
+            dampers.append([cylinder, rod])
+        parts['spring'] = springs
+        parts['damper'] = dampers
+        if self.kind in ('single', 'double'):
+            bob = np.stack([x + length * np.sin(s), -length * np.cos(s)], axis=1)
+            parts['rod'] = [[[xi, 0.0], list(b)] for xi, b in zip(x, bob)]
+            parts['bob'] = bob
+            stops = []
+            for xi in x:
+                frame = []
+                for angle in self.stops:
+                    # A bar across the path, where the bob's surface meets it.
+                    side = 1.0 if angle > 0.0 else -1.0
+                    a = angle + side * self.bob_radius / length
+                    inner, outer = length - 1.6 * self.bob_radius, length + 1.6 * self.bob_radius
+                    frame.append([[xi + inner * math.sin(a), -inner * math.cos(a)],
+                                  [xi + outer * math.sin(a), -outer * math.cos(a)]])
+                stops.append(frame)
+            parts['stops'] = stops
+        elif self.kind == 'classical':
+            c, r = self.gap, self.bob_radius
+            top = 0.5 * h
+            wall = c + r
+            parts['bob'] = np.stack([x + s, np.full(n, top + r)], axis=1)
+            parts['stops'] = [[[[xi - wall, top + 2.6 * r], [xi - wall, top],
+                                [xi + wall, top], [xi + wall, top + 2.6 * r]]] for xi in x]
+        return parts
+
+
+# -- the views ------------------------------------------------------------------------
+
+
+def blueprint(params: Params) -> rrb.Blueprint:
+    """Return the layout the viewer opens on: series, phase map, mechanism, events."""
+    scene = Scene.of(params)
+    s_name, sd_name = absorber_names(params.absorber_type)
+    titles = {'/structure/x': 'main mass x [m]', '/structure/xd': 'velocity dx/dt [m/s]',
+              '/structure/xdd': 'acceleration d2x/dt2 [m/s^2]',
+              '/structure/force': 'force on the main mass [N]', '/absorber/s': s_name,
+              '/absorber/sd': sd_name}
+    window = PHASE_PERIODS * params.excitation_period
+    # The series and the phase map show the same stretch of time, up to the cursor.
+    recent = rrb.VisibleTimeRange(
+        TIMELINE, start=rrb.TimeRangeBoundary.cursor_relative(seconds=-window),
+        end=rrb.TimeRangeBoundary.cursor_relative())
+    hidden = rrb.PlotLegend(visible=False)
+    series = {path: rrb.TimeSeriesView(origin=path, name=titles[path], plot_legend=hidden,
+                                       time_ranges=recent)
+              for path, _, _, _ in SERIES}
+    phase = rrb.Spatial2DView(origin='/phase', name='phase map dx/dt(x)',
+                              background=[255, 255, 255], time_ranges=recent)
+    # The drawing is flipped (y up): its y range is given negated.
+    mechanism = rrb.Spatial2DView(
+        origin='/mechanism', name='mechanism', background=[255, 255, 255],
+        visual_bounds=rrb.VisualBounds2D(x_range=list(scene.x_range),
+                                         y_range=[-scene.y_range[1], -scene.y_range[0]]))
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(series['/structure/x'], series['/structure/xd'],
+                         series['/structure/xdd'], series['/structure/force']),
+            rrb.Vertical(series['/absorber/s'], series['/absorber/sd'],
+                         rrb.TextLogView(origin='/events', name='events'),
+                         row_shares=[1, 1, 1]),
+            rrb.Vertical(mechanism, phase),
+            column_shares=[3, 3, 3]),
+        rrb.TimePanel(state='collapsed'),
+        rrb.SelectionPanel(state='collapsed'),
+        rrb.BlueprintPanel(state='collapsed'),
+        collapse_panels=True)
+
+
+def parse_serve_address(url: str) -> tuple[str, int]:
+    """Return (bind address, port) for ``serve`` from ``rerun.url`` (default: loopback)."""
+    text = url.strip()
+    if '://' in text:
+        text = text.split('://', 1)[1].split('/', 1)[0]
+    if not text:
+        return '127.0.0.1', SERVE_PORT
+    host, sep, port = text.rpartition(':')
+    if not sep or ']' in port:
+        return text.strip('[]'), SERVE_PORT
+    try:
+        number = int(port)
+    except ValueError:
+        number = -1
+    if not 0 <= number <= 65535:
+        raise ConfigError(f'rerun.url = {url!r} is invalid for rerun.mode serve: allowed is '
+                          'HOST or HOST:PORT with a port in [0, 65535]')
+    return host.strip('[]') or '127.0.0.1', number
+
+
+class Visualiser:
+    """
+    Rerun views of one run, fed with core outputs.
+
+    Parameters
+    ----------
+    params
+        The parameters the run starts with.
+    mode
+        One of :data:`MODES` (``rerun.mode`` without ``off``).
+    url
+        ``connect``: the viewer's address; ``serve``: the bind address (``rerun.url``).
+    path
+        ``save``: the .rrd file to write (``rerun.path``).
+    overwrite
+        ``save``: replace an existing file instead of refusing it.
+    recording_id
+        Rerun's recording id (default: a new UUID).
+    spawn_port
+        ``spawn``: the port of the viewer started.
+
+    Raises
+    ------
+    ConfigError
+        If the mode, url or path is invalid.
+    RecorderError
+        If the .rrd file exists and ``overwrite`` is false.
+
+    """
+
+    def __init__(self, params: Params, *, mode: str, url: str = '', path: str = '',
+                 overwrite: bool = False, recording_id: str | None = None,
+                 spawn_port: int = 9876) -> None:
+        if mode not in MODES:
+            raise ConfigError(f'rerun.mode = {mode!r} is invalid: allowed is one of '
+                              + ', '.join(repr(m) for m in ('off',) + MODES))
+        self.params = params
+        self.mode = mode
+        self.uri: str | None = None
+        self._closed = False
+        self._scene = Scene.of(params)
+        self._blueprint = blueprint(params)
+        self._rec = rr.RecordingStream(APPLICATION_ID,
+                                       recording_id=recording_id or str(uuid.uuid4()))
+        if mode == 'save':
+            if not path:
+                raise ConfigError('rerun.mode save needs rerun.path (an .rrd file)')
+            target = Path(path)
+            if target.exists() and not overwrite:
+                raise RecorderError(f'{target} exists: refusing to overwrite it (allow it '
+                                    'with --overwrite)')
+            self._rec.save(target, default_blueprint=self._blueprint)
+        elif mode == 'connect':
+            self._rec.connect_grpc(url or None, default_blueprint=self._blueprint)
+            self.uri = url or 'rerun+http://127.0.0.1:9876/proxy'
+        elif mode == 'serve':
+            host, port = parse_serve_address(url)
+            sink = rr.GrpcServerSink(bind_ip=host, port=port)
+            self._rec.set_sinks(sink, default_blueprint=self._blueprint)
+            self.uri = sink.uri
+        else:
+            self._rec.spawn(port=spawn_port, default_blueprint=self._blueprint)
+        self._buffer: list[FloatArray] = []
+        self._impacts: list[FloatArray] = []
+        self._buffered = 0
+        self._last_send = time.monotonic()
+        self._last_frame = -1
+        self._phase_tail: FloatArray | None = None   # last (t, x, xd) drawn on the phase map
+        self._previous: FloatArray | None = None     # last sample row sent
+        self._episode: int | None = None
+        self._started = False
+        self._log_statics()
+
+    # -- the sink interface of the node ------------------------------------------------
+
+    def on_output(self, output: Output, params: Params, episode: int) -> None:
+        """Take one core output (the node's sink interface)."""
+        if params is not self.params and params != self.params:
+            self._send()
+            self.params = params
+        if self._episode is not None and episode != self._episode:
+            self._send()
+            # A reset: the trajectory starts anew.
+            self._phase_tail = None
+            self._previous = None
+            if len(output.samples):
+                self.log_text(float(output.samples.t[0]), f'reset: episode {episode}')
+        self._episode = episode
+        self.log_output(output)
+
+    def on_command(self, topic: str, message: Any, sim_time: float) -> None:
+        """Note a command the node received in the event log."""
+        self.log_text(sim_time, f'{topic}: {describe(message)}')
+
+    def close(self) -> None:
+        """Send what is left and close the sinks; calling it again does nothing."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._send()
+            self._rec.flush()
+        finally:
+            self._rec.disconnect()
+
+    # -- feeding it -------------------------------------------------------------------
+
+    def log_output(self, output: Output) -> None:
+        """Buffer the samples and impacts of ``output``; send them when due."""
+        if self._closed:
+            return
+        if len(output.samples):
+            if not self._started:
+                self._started = True
+                self._log_start(float(output.samples.t[0]))
+            self._buffer.append(output.samples.data[:, COLUMNS])
+            self._buffered += len(output.samples)
+        if len(output.impacts):
+            self._impacts.append(output.impacts.data)
+        now = time.monotonic()
+        if self._buffered >= SEND_SAMPLES or now - self._last_send >= SEND_INTERVAL:
+            self._send()
+            self._last_send = now
+
+    def log_text(self, t: float, text: str, level: str = 'INFO') -> None:
+        """Write one line in the event log at simulated time ``t`` [s]."""
+        if self._closed:
+            return
+        self._rec.set_time(TIMELINE, duration=np.timedelta64(round(t * _NS_PER_S), 'ns'))
+        self._rec.log('/events', rr.TextLog(text, level=level))
+
+    def flush(self) -> None:
+        """Send everything buffered now."""
+        self._send()
+        self._rec.flush()
+
+    @property
+    def pending(self) -> bool:
+        """Tell whether samples or impacts wait in the buffers."""
+        return bool(self._buffer or self._impacts)
+
+    # -- what is sent -----------------------------------------------------------------
+
+    def _log_statics(self) -> None:
+        rec = self._rec
+        s_name, sd_name = absorber_names(self.params.absorber_type)
+        names = {'/absorber/s': s_name, '/absorber/sd': sd_name}
+        for path, _, name, colour in SERIES:
+            rec.log(path, rr.SeriesLines(colors=[colour], names=[names.get(path, name)],
+                                         widths=[1.5]), static=True)
+            rec.log(f'{path}/impacts', rr.SeriesPoints(colors=[_RED], names=['impact'],
+                                                       markers=['cross'], marker_sizes=[4.0]),
+                    static=True)
+        flip = rr.Transform3D(scale=[1.0, -1.0, 1.0])
+        rec.log('/mechanism/scene', flip, static=True)
+        rec.log('/phase/map', flip, static=True)
+        for name, archetype in self._scene.static().items():
+            rec.log(f'/mechanism/scene/{name}', archetype, static=True)
+        # A cross at the origin, small so that the view fits the data, not the cross.
+        arm = 0.05 * _travel(self.params)
+        rate = arm * float(self.params['excitation.frequency'])
+        rec.log('/phase/map/origin', rr.LineStrips2D(
+            [[[-arm, 0.0], [arm, 0.0]], [[0.0, -rate], [0.0, rate]]],
+            colors=[_GREY], radii=[0.1 * arm]), static=True)
+
+    def _log_start(self, t: float) -> None:
+        # Temporal, not static: static data on an entity hides all its temporal data.
+        self.log_text(t, f'absorber {self.params.absorber_type}; parameters: ' + ', '.join(
+            f'{k}={v}' for k, v in self.params.to_flat().items()
+            if not k.startswith(('record.', 'rerun.'))))
+
+    def _send(self) -> None:
+        if not self._buffer and not self._impacts:
+            return
+        samples = np.concatenate(self._buffer) if self._buffer else np.empty((0, len(COLUMNS)))
+        impacts = np.concatenate(self._impacts) if self._impacts else np.empty((0, K.NE))
+        self._buffer.clear()
+        self._impacts.clear()
+        self._buffered = 0
+        col = {c: i for i, c in enumerate(COLUMNS)}
+        if len(samples):
+            times = rr.TimeColumn(TIMELINE, duration=_ns(samples[:, col[K.S_T]]))
+            for path, column, _, _ in SERIES:
+                self._rec.send_columns(path, indexes=[times],
+                                       columns=rr.Scalars.columns(
+                                           scalars=samples[:, col[column]]))
+            self._draw(samples, col)
+        if len(impacts):
+            self._mark(impacts, samples, col)
+        if len(samples):
+            self._previous = samples[-1]
+
+    def _draw(self, samples: FloatArray, col: Mapping[int, int]) -> None:
+        t = samples[:, col[K.S_T]]
+        frame = np.floor(t * FRAME_RATE + 1e-9).astype(np.int64)
+        # The first sample of each new frame.
+        new = np.ones(len(t), dtype=bool)
+        new[1:] = frame[1:] != frame[:-1]
+        new &= frame > self._last_frame
+        picks = np.flatnonzero(new)
+        if len(picks) == 0:
+            return
+        self._last_frame = int(frame[picks[-1]])
+        x = samples[picks, col[K.S_X]]
+        s = samples[picks, col[K.S_S]]
+        times = rr.TimeColumn(TIMELINE, duration=_ns(t[picks]))
+        scene = self._scene
+        length = (self.params.pendulum_length if scene.kind in ('single', 'double') else 0.0)
+        parts = scene.frames(x, s, length)
+        n = len(picks)
+        h = scene.height
+        send = self._rec.send_columns
+        send('/mechanism/scene/mass', indexes=[times], columns=rr.Boxes2D.columns(
+            centers=parts['mass'], half_sizes=np.tile([0.5 * scene.width, 0.5 * h], (n, 1)),
+            colors=np.tile(_BLUE, (n, 1))))
+        send('/mechanism/scene/spring', indexes=[times], columns=rr.LineStrips2D.columns(
+            strips=parts['spring'], colors=np.tile(_GREY, (n, 1)),
+            radii=np.full(n, 0.012 * h)))
+        send('/mechanism/scene/damper', indexes=[times], columns=rr.LineStrips2D.columns(
+            strips=[s for pair in parts['damper'] for s in pair],
+            colors=np.tile(_GREY, (2 * n, 1)),
+            radii=np.full(2 * n, 0.012 * h)).partition([2] * n))
+        if 'bob' in parts:
+            radius = scene.bob_radius
+            if 'rod' in parts:
+                send('/mechanism/scene/rod', indexes=[times], columns=rr.LineStrips2D.columns(
+                    strips=parts['rod'], colors=np.tile(_BLACK, (n, 1)),
+                    radii=np.full(n, 0.2 * radius)))
+            send('/mechanism/scene/bob', indexes=[times], columns=rr.Points2D.columns(
+                positions=parts['bob'], radii=np.full(n, radius),
+                colors=np.tile(_ORANGE, (n, 1))))
+            per_frame = len(parts['stops'][0])
+            send('/mechanism/scene/stops', indexes=[times], columns=rr.LineStrips2D.columns(
+                strips=[s for frame_stops in parts['stops'] for s in frame_stops],
+                colors=np.tile(_BLACK, (n * per_frame, 1)),
+                radii=np.full(n * per_frame, 0.25 * radius)).partition([per_frame] * n))
+        self._phase(samples, col, picks)
+
+    def _phase(self, samples: FloatArray, col: Mapping[int, int],
+               picks: npt.NDArray[np.intp]) -> None:
+        # One strip per frame: the samples since the frame before, so that the trail up
+        # to the time cursor is complete however the samples were batched.
+        points = samples[:, [col[K.S_T], col[K.S_X], col[K.S_XD]]]
+        if self._phase_tail is not None:
+            points = np.vstack([self._phase_tail[None, :], points])
+            picks = picks + 1
+            starts = np.concatenate([[0], picks[:-1]])
+        else:
+            starts = np.concatenate([[picks[0]], picks[:-1]])
+        strips = [points[a:b + 1, 1:] for a, b in zip(starts, picks)]
+        keep = [i for i, strip in enumerate(strips) if len(strip) >= 2]
+        if keep:
+            times = rr.TimeColumn(TIMELINE, duration=_ns(points[picks[keep], 0]))
+            amplitude = _travel(self.params)
+            self._rec.send_columns('/phase/map/trajectory', indexes=[times],
+                                   columns=rr.LineStrips2D.columns(
+                                       strips=[strips[i] for i in keep],
+                                       colors=np.tile(_BLUE, (len(keep), 1)),
+                                       radii=np.full(len(keep), 0.006 * amplitude)))
+        self._phase_tail = points[picks[-1]]
+
+    def _mark(self, impacts: FloatArray, samples: FloatArray, col: Mapping[int, int]) -> None:
+        events = ImpactEvents(impacts)
+        t = events.t
+        times = rr.TimeColumn(TIMELINE, duration=_ns(t))
+        # Between samples the markers of the smooth series are interpolated; x and s are
+        # the impact's own.
+        known = samples
+        if self._previous is not None:
+            known = np.vstack([self._previous[None, :], samples])
+        values: dict[int, FloatArray] = {
+            K.S_X: impacts[:, K.E_X], K.S_S: impacts[:, K.E_S]}
+        for _, column, _, _ in SERIES:
+            if column not in values:
+                values[column] = (np.interp(t, known[:, col[K.S_T]], known[:, col[column]])
+                                  if len(known) else np.full(len(t), np.nan))
+        for path, column, _, _ in SERIES:
+            self._rec.send_columns(f'{path}/impacts', indexes=[times],
+                                   columns=rr.Scalars.columns(scalars=values[column]))
+        amplitude = _travel(self.params)
+        self._rec.send_columns('/phase/map/impacts', indexes=[times],
+                               columns=rr.Points2D.columns(
+                                   positions=np.stack([values[K.S_X], values[K.S_XD]], axis=1),
+                                   colors=np.tile(_RED, (len(t), 1)),
+                                   radii=np.full(len(t), 0.012 * amplitude)))
+        # From the columns, not ImpactEvent objects: a log read back by ``review`` has
+        # NaN in the engine's own columns (the stop index among them).
+        rows = zip(t.tolist(), events.stop.tolist(), events.v_before.tolist(),
+                   events.v_after.tolist(), events.energy_lost.tolist())
+        lines = [impact_line(when, int(stop), before, after, lost)
+                 for when, stop, before, after, lost in rows]
+        self._rec.send_columns('/events', indexes=[times], columns=rr.TextLog.columns(
+            text=lines, level=['INFO'] * len(lines)))
+
+
+def impact_line(t: float, stop: int, v_before: float, v_after: float,
+                energy_lost: float) -> str:
+    """Return the event-log line of one impact."""
+    where = {-1: 'lower/left stop', 1: 'upper/right stop', 0: 'stop'}.get(stop, f'stop {stop}')
+    return (f'impact at t = {t:.6f} s on the {where}: v {v_before:+.4g} -> {v_after:+.4g} m/s, '
+            f'{energy_lost:.4g} J lost')
+
+
+def describe(message: Any) -> str:
+    """Return a short text for a command message (excitation, external_force, services)."""
+    data = getattr(message, 'data', None)
+    if data is not None and not isinstance(data, (str, bytes, bool, int, float)):
+        return '[' + ', '.join(f'{float(v):.6g}' for v in data) + ']'
+    wrench = getattr(message, 'wrench', None)
+    if wrench is not None:
+        return f'force.x = {float(wrench.force.x):.6g} N'
+    fields = getattr(message, '__slots__', ())
+    parts = [f'{f.lstrip("_")}={getattr(message, f)!r}' for f in fields
+             if not f.startswith('_check')]
+    return ', '.join(parts) if parts else type(message).__name__
+
+
+def _ns(seconds: FloatArray) -> npt.NDArray[np.timedelta64]:
+    return np.rint(np.asarray(seconds) * _NS_PER_S).astype(np.int64).astype('timedelta64[ns]')
+
+
+def from_params(params: Params, *, overwrite: bool = False) -> Visualiser | None:
+    """Return the visualiser ``rerun.*`` asks for, or None for ``rerun.mode: off``."""
+    mode = str(params['rerun.mode'])
+    if mode == 'off':
+        return None
+    return Visualiser(params, mode=mode, url=str(params['rerun.url']),
+                      path=str(params['rerun.path']), overwrite=overwrite)
+
+
+class _ChildView:
+    """The live view's end in a process of its own (pendimpact_ros.sinks.worker)."""
+
+    def __init__(self, flat: Mapping[str, Any], overwrite: bool) -> None:
+        self._params = Params(flat)
+        view = from_params(self._params, overwrite=overwrite)
+        if view is None:
+            raise ConfigError('rerun.mode is off: there is no view to run')
+        self.view = view
+        if view.uri is not None:
+            print(f'pendimpact_ros: Rerun view ({view.mode}) at {view.uri}', file=sys.stderr)
+
+    def handle(self, items: Sequence[tuple[Any, ...]]) -> None:
+        for item in items:
+            if item[0] == 'output':
+                _, samples, impacts, flat, episode = item
+                if flat is not None:
+                    self._params = Params(flat)
+                self.view.on_output(Output(Samples(samples), ImpactEvents(impacts)),
+                                    self._params, episode)
+            else:
+                _, topic, message, t = item
+                self.view.on_command(topic, message, t)
+
+    def timeout(self) -> float | None:
+        # Samples still buffered go out when the node is quiet (paused) too.
+        return SEND_INTERVAL if self.view.pending else None
+
+    def tick(self) -> None:
+        self.view.flush()
+
+    def close(self) -> None:
+        self.view.close()
+
+
+def open_child(flat: Mapping[str, Any], overwrite: bool) -> _ChildView:
+    """Build the view of ``rerun.*`` in its own process (pendimpact_ros.sinks.factory)."""
+    return _ChildView(flat, overwrite)

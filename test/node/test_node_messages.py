@@ -1,0 +1,98 @@
+"""
+Core output as ROS messages (pendimpact_ros.node.messages) and the QoS table (qos).
+
+The expected layout is written out from DESIGN.md section 4 here, so that a change of
+either module that breaks the interface fails.
+"""
+
+from __future__ import annotations
+
+from fractions import Fraction
+import json
+
+import numpy as np
+from pendimpact_ros.core.integrator import kernel as K
+from pendimpact_ros.core.params import Params
+from pendimpact_ros.core.simulator import Simulator
+from pendimpact_ros.node import messages as rm
+from pendimpact_ros.node import qos
+import pytest
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
+
+
+@pytest.mark.parametrize('rate', [100.0, 1000.0, 300.0, 7.0])
+def test_sample_times_land_on_the_nanosecond_grid(rate: float) -> None:
+    # Up to about a day of simulated time, where a double still resolves 1e-11 s.
+    for k in (0, 1, 7, 12345, 10 ** 6):
+        t = k / rate
+        expected = round(Fraction(k * 10 ** 9) / Fraction(rate))
+        assert rm.to_nanoseconds(t) == expected
+        stamp = rm.time_message(t)
+        assert stamp.sec * 10 ** 9 + stamp.nanosec == expected
+        assert 0 <= stamp.nanosec < 10 ** 9
+
+
+def test_state_messages_carry_the_sample_columns() -> None:
+    simulator = Simulator(Params({'absorber.type': 'single',
+                                  'initial.state': [0.1, 0.2, 0.3, 0.4]}), sample_rate=10.0)
+    row = simulator.advance_to(0.5).samples.data[-1].tolist()
+    messages = rm.StateMessages('single')
+    messages.fill(row)
+    joints, imu = messages.joint_state, messages.imu
+    assert list(joints.name) == ['main_mass_joint', 'pendulum_joint']
+    assert list(joints.position) == [row[K.S_X], row[K.S_S]]
+    assert list(joints.velocity) == [row[K.S_XD], row[K.S_SD]]
+    assert list(joints.effort) == [row[K.S_FORCE], row[K.S_CONTACT]]
+    assert (joints.header.stamp.sec, joints.header.stamp.nanosec) == (0, 500_000_000)
+    assert imu.header.stamp == joints.header.stamp and imu.header.frame_id == 'main_mass'
+    assert imu.linear_acceleration.x == row[K.S_XDD]
+    assert imu.linear_acceleration.y == imu.linear_acceleration.z == 0.0
+    assert imu.orientation_covariance[0] == imu.angular_velocity_covariance[0] == -1.0
+    assert not np.any(imu.linear_acceleration_covariance)
+    # Refilled in place: the next sample overwrites every value.
+    messages.fill([0.0] * K.NS)
+    assert list(joints.position) == [0.0, 0.0] and joints.header.stamp.nanosec == 0
+
+
+@pytest.mark.parametrize('kind, names', [
+    ('none', ['main_mass_joint']),
+    ('double', ['main_mass_joint', 'pendulum_joint']),
+    ('classical', ['main_mass_joint', 'ball_joint']),
+])
+def test_joint_names_follow_the_absorber(kind: str, names: list[str]) -> None:
+    messages = rm.StateMessages(kind)
+    messages.fill([1.0] * K.NS)
+    assert list(messages.joint_state.name) == names
+    assert len(messages.joint_state.effort) == len(names)
+
+
+def test_impact_messages_and_their_field_list() -> None:
+    simulator = Simulator(Params({'absorber.type': 'single'}))
+    events = list(simulator.advance_to(20.0).impacts)
+    assert events
+    message = rm.impact_message(events[0])
+    assert list(message.data) == events[0].message_values()
+    assert message.data[0] == events[0].t and message.data[1] == 0.0
+    assert json.loads(rm.impact_fields_message().data) == [
+        {'name': 't', 'unit': 's'}, {'name': 'stop', 'unit': '-'},
+        {'name': 'v_before', 'unit': 'm/s'}, {'name': 'v_after', 'unit': 'm/s'},
+        {'name': 'impulse', 'unit': 'N s'}, {'name': 'energy_lost', 'unit': 'J'},
+        {'name': 'x', 'unit': 'm'}, {'name': 's', 'unit': 'rad or m'}]
+
+
+def test_clock_message() -> None:
+    assert rm.clock_message(12.25).clock.sec == 12
+    assert rm.clock_message(12.25).clock.nanosec == 250_000_000
+
+
+@pytest.mark.parametrize('topic, depth, latched', [
+    ('joint_states', 10, False), ('main_mass/accel', 10, False), ('impacts', 100, False),
+    ('impacts/fields', 1, True), ('robot_description', 1, True), ('/clock', 1, False),
+    ('excitation', 10, False), ('external_force', 10, False),
+])
+def test_qos_profiles_are_design_section_4(topic: str, depth: int, latched: bool) -> None:
+    profile = qos.PROFILES[topic]
+    assert profile.reliability == ReliabilityPolicy.RELIABLE
+    assert profile.history == HistoryPolicy.KEEP_LAST and profile.depth == depth
+    assert profile.durability == (DurabilityPolicy.TRANSIENT_LOCAL if latched
+                                  else DurabilityPolicy.VOLATILE)

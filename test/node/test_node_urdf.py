@@ -1,0 +1,154 @@
+"""
+The URDF of robot_description (pendimpact_ros.core.geometry), checked as a kinematic tree.
+
+Forward kinematics is done here from the URDF's own joints (origin, axis, rotation by
+Rodrigues' formula), independently of how urdf.py builds them, and compared with the
+model's geometry: the bob at (x + l sin phi, -l cos phi), the ball at x + y.
+"""
+
+from __future__ import annotations
+
+import math
+from xml.etree import ElementTree
+
+import numpy as np
+from pendimpact_ros.core.geometry import robot_description
+from pendimpact_ros.core.params import Params
+import pytest
+
+
+def parse(params: Params) -> ElementTree.Element:
+    return ElementTree.fromstring(robot_description(params))
+
+
+def numbers(text: str | None) -> np.ndarray:
+    assert text is not None
+    return np.array([float(v) for v in text.split()])
+
+
+def rotation(axis: np.ndarray, angle: float) -> np.ndarray:
+    k = axis / np.linalg.norm(axis)
+    cross = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + math.sin(angle) * cross + (1.0 - math.cos(angle)) * cross @ cross
+
+
+def position(robot: ElementTree.Element, link: str, joints: dict[str, float]) -> np.ndarray:
+    """Return the origin of ``link`` in world, for the given joint values."""
+    by_child = {j.find('child').get('link'): j for j in robot.iter('joint')}
+    chain = []
+    while link != 'world':
+        joint = by_child[link]
+        chain.append(joint)
+        link = joint.find('parent').get('link')
+    point, frame = np.zeros(3), np.eye(3)
+    for joint in reversed(chain):
+        origin = joint.find('origin')
+        assert numbers(origin.get('rpy')).tolist() == [0.0, 0.0, 0.0]
+        point = point + frame @ numbers(origin.get('xyz'))
+        value = joints.get(joint.get('name'), 0.0)
+        kind = joint.get('type')
+        if kind == 'prismatic':
+            point = point + frame @ numbers(joint.find('axis').get('xyz')) * value
+        elif kind == 'revolute':
+            frame = frame @ rotation(numbers(joint.find('axis').get('xyz')), value)
+        else:
+            assert kind == 'fixed'
+    return point
+
+
+def test_every_joint_connects_declared_links_into_one_tree() -> None:
+    for kind in ('none', 'single', 'double', 'classical'):
+        robot = parse(Params({'absorber.type': kind}))
+        links = {link.get('name') for link in robot.iter('link')}
+        children = [j.find('child').get('link') for j in robot.iter('joint')]
+        parents = {j.find('parent').get('link') for j in robot.iter('joint')}
+        assert len(children) == len(set(children)) == len(links) - 1
+        assert parents | set(children) <= links and 'world' not in children
+        for visual in robot.iter('visual'):
+            assert visual.find('material').get('name') in {
+                m.get('name') for m in robot.findall('material')}
+
+
+@pytest.mark.parametrize('kind, joints', [
+    ('none', {'main_mass_joint': 'prismatic'}),
+    ('single', {'main_mass_joint': 'prismatic', 'pendulum_joint': 'revolute',
+                'bob_joint': 'fixed'}),
+    ('double', {'main_mass_joint': 'prismatic', 'pendulum_joint': 'revolute',
+                'bob_joint': 'fixed'}),
+    ('classical', {'main_mass_joint': 'prismatic', 'ball_joint': 'prismatic'}),
+])
+def test_joints_are_the_joint_states_names(kind: str, joints: dict[str, str]) -> None:
+    robot = parse(Params({'absorber.type': kind}))
+    assert {j.get('name'): j.get('type') for j in robot.iter('joint')} == joints
+
+
+@pytest.mark.parametrize('kind', ['single', 'double'])
+def test_the_bob_moves_as_the_model_says(kind: str) -> None:
+    params = Params({'absorber.type': kind, 'absorber.pendulum_frequency': 0.75})
+    robot = parse(params)
+    length = 9.81 / 0.75 ** 2
+    for x, phi in ((0.0, 0.0), (0.3, 0.05), (-1.2, -0.08)):
+        if kind == 'single':
+            phi = abs(phi)
+        bob = position(robot, 'bob', {'main_mass_joint': x, 'pendulum_joint': phi})
+        assert np.allclose(bob, [x + length * math.sin(phi), 0.0, -length * math.cos(phi)])
+
+
+def test_joint_limits_are_the_stops() -> None:
+    def limits(robot: ElementTree.Element, name: str) -> tuple[float, float]:
+        (joint,) = [j for j in robot.iter('joint') if j.get('name') == name]
+        limit = joint.find('limit')
+        return float(limit.get('lower')), float(limit.get('upper'))
+
+    # The single stop is a bar at the vertical with two faces: 0 <= phi <= 2 pi.
+    single = parse(Params({'absorber.type': 'single'}))
+    assert limits(single, 'pendulum_joint') == pytest.approx((0.0, 2.0 * math.pi))
+    double = parse(Params({'absorber.type': 'double', 'absorber.clearance_angle': 0.05}))
+    assert limits(double, 'pendulum_joint') == (-0.05, 0.05)
+    classical = parse(Params({'absorber.type': 'classical', 'absorber.gap': 0.4}))
+    assert limits(classical, 'ball_joint') == (-0.4, 0.4)
+
+
+def test_the_double_stops_are_drawn_where_the_bob_meets_them() -> None:
+    alpha = 0.1
+    params = Params({'absorber.type': 'double', 'absorber.clearance_angle': alpha})
+    robot = parse(params)
+    bob_radius = float(robot.find("link[@name='bob']/visual/geometry/sphere").get('radius'))
+    length = params.pendulum_length
+    stops = [v for v in robot.find("link[@name='main_mass']").iter('visual')
+             if v.get('name', '').startswith('stop')]
+    assert len(stops) == 2
+    for visual, angle in zip(stops, (-alpha, alpha)):
+        centre = numbers(visual.find('origin').get('xyz'))
+        thickness = numbers(visual.find('geometry/box').get('size'))[0]
+        bob = np.array([length * math.sin(angle), 0.0, -length * math.cos(angle)])
+        tangent = np.array([math.cos(angle), 0.0, math.sin(angle)])
+        # Just beyond the bob's surface, along its path, on the outer side.
+        offset = centre - bob
+        assert np.dot(offset, tangent) * angle > 0.0
+        assert np.allclose(offset, tangent * np.dot(offset, tangent))
+        assert abs(np.dot(offset, tangent)) == pytest.approx(bob_radius + thickness / 2)
+
+
+def test_the_cavity_walls_stand_where_the_ball_meets_them() -> None:
+    params = Params({'absorber.type': 'classical', 'absorber.gap': 0.4})
+    robot = parse(params)
+    ball_radius = float(robot.find("link[@name='ball']/visual/geometry/sphere").get('radius'))
+    walls = [v for v in robot.find("link[@name='main_mass']").iter('visual')
+             if v.get('name', '').startswith('stop')]
+    assert len(walls) == 2
+    for visual, side in zip(walls, (-1.0, 1.0)):
+        centre = numbers(visual.find('origin').get('xyz'))
+        thickness = numbers(visual.find('geometry/box').get('size'))[0]
+        ball = position(robot, 'ball', {'ball_joint': side * 0.4})
+        # At y = +-c the ball's surface touches the wall's inner face.
+        assert abs(centre[0] - ball[0]) - thickness / 2 == pytest.approx(ball_radius)
+        assert centre[2] == pytest.approx(ball[2])
+
+
+def test_masses_are_the_parameters() -> None:
+    robot = parse(Params({'absorber.type': 'single', 'structure.mass': 2.0,
+                          'absorber.mass_ratio': 0.05}))
+    masses = {link.get('name'): float(link.find('inertial/mass').get('value'))
+              for link in robot.iter('link') if link.find('inertial') is not None}
+    assert masses == pytest.approx({'main_mass': 2.0, 'bob': 0.1})

@@ -1,0 +1,130 @@
+"""
+The installed ``sim`` recording a run: the log a stopped node leaves behind.
+
+The node runs as a real process with ``record.path`` and ``rerun.mode: save``; this
+process sends it an excitation and an external force command over DDS (a private
+context, a domain of its own), then stops it with SIGINT or SIGTERM, and reads the files
+back with readers we did not write.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+import random
+import signal
+import subprocess
+import time
+from typing import Any
+
+from helpers import mcap_readers
+import pytest
+
+rclpy = pytest.importorskip('rclpy')
+
+RATE = 200.0
+PERIOD_NS = 5_000_000
+
+
+def _publish_commands(namespace: str, domain: int) -> None:
+    from geometry_msgs.msg import WrenchStamped
+    from rclpy.context import Context
+    from std_msgs.msg import Float64MultiArray
+
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    try:
+        node = rclpy.create_node('recorder_test_commander', namespace=namespace,
+                                 context=context)
+        excitation = node.create_publisher(Float64MultiArray, 'excitation', 10)
+        force = node.create_publisher(WrenchStamped, 'external_force', 10)
+        deadline = time.monotonic() + 20.0
+        while (excitation.get_subscription_count() == 0
+               or force.get_subscription_count() == 0) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert excitation.get_subscription_count() > 0, 'the node never subscribed'
+        excitation.publish(Float64MultiArray(data=[0.5, 1.4]))
+        message = WrenchStamped()
+        message.wrench.force.x = 0.25
+        force.publish(message)
+        time.sleep(0.5)
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+@pytest.mark.parametrize('stop', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+def test_a_stopped_node_leaves_a_complete_log(tmp_path: Path, stop: signal.Signals) -> None:
+    domain = random.SystemRandom().randrange(1, 102)
+    namespace = f'/recorder_{os.getpid()}_{stop.name.lower()}'
+    log, views = tmp_path / 'run.mcap', tmp_path / 'run.rrd'
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               CI='1')
+    node = subprocess.Popen(
+        [str(mcap_readers.program('sim')), '--ros-args', '-r', f'__ns:={namespace}',
+         '-p', f'record.path:={log}', '-p', 'rerun.mode:=save', '-p', f'rerun.path:={views}',
+         '-p', f'sim.publish_rate:={RATE}'],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+    try:
+        _publish_commands(namespace, domain)
+        time.sleep(2.0)  # at least one /diagnostics, at 1 Hz of wall time
+    finally:
+        node.send_signal(stop)
+        try:
+            output, _ = node.communicate(timeout=60)
+        except subprocess.TimeoutExpired:
+            node.kill()
+            output, _ = node.communicate()
+    # Whatever the exit, the log must be complete: rosbags refuses anything else.
+    content = mcap_readers.read_rosbags(log)
+    ns = namespace
+    expected_types = {
+        f'{ns}/joint_states': 'sensor_msgs/msg/JointState',
+        f'{ns}/main_mass/accel': 'sensor_msgs/msg/Imu',
+        f'{ns}/impacts/fields': 'std_msgs/msg/String',
+        f'{ns}/robot_description': 'std_msgs/msg/String',
+        f'{ns}/excitation': 'std_msgs/msg/Float64MultiArray',
+        f'{ns}/external_force': 'geometry_msgs/msg/WrenchStamped',
+        '/clock': 'rosgraph_msgs/msg/Clock',
+        '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
+        '/tf': 'tf2_msgs/msg/TFMessage', '/tf_static': 'tf2_msgs/msg/TFMessage'}
+    types = {t: v for t, v in content.types.items() if t != f'{ns}/impacts'}
+    assert types == expected_types, output
+    counts = content.counts()
+    n = counts[f'{ns}/joint_states']
+    assert n >= RATE, output
+    assert counts[f'{ns}/main_mass/accel'] == counts['/tf'] == counts['/clock'] == n
+    times = content.times[f'{ns}/joint_states']
+    assert all(t % PERIOD_NS == 0 for t in times) and times == sorted(set(times))
+    assert content.times['/tf'] == content.times['/clock'] == times
+    assert counts['/diagnostics'] >= 1
+    assert [list(m.data) for m in content.messages[f'{ns}/excitation']] == [[0.5, 1.4]]
+    assert [m.wrench.force.x for m in content.messages[f'{ns}/external_force']] == [0.25]
+    # The commands are logged at the simulated time they arrived.
+    assert times[0] <= content.times[f'{ns}/excitation'][0] <= times[-1]
+    same, metadata, _ = mcap_readers.read_mcap(log)
+    assert same.counts() == counts
+    parameters: dict[str, Any] = json.loads(metadata['pendimpact']['parameters'])
+    assert parameters['record.path'] == str(log)
+    assert parameters['sim.publish_rate'] == RATE
+    assert metadata['pendimpact']['namespace'] == namespace
+    mcap_readers.check_with_rerun(log, tmp_path)
+    # The live view, saved: the same samples.
+    verified = mcap_readers.rerun('rrd', 'verify', str(views))
+    assert verified.returncode == 0, verified.stdout + verified.stderr
+    _, _, rows = mcap_readers.rrd_entities(views)
+    assert rows['/structure/x'] == n
+
+
+def test_an_existing_log_is_refused(tmp_path: Path) -> None:
+    log = tmp_path / 'run.mcap'
+    log.write_bytes(b'precious')
+    env = dict(os.environ, ROS_DOMAIN_ID=str(random.SystemRandom().randrange(1, 102)),
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', CI='1')
+    done = subprocess.run([str(mcap_readers.program('sim')), '--ros-args',
+                           '-p', f'record.path:={log}'], capture_output=True, text=True,
+                          timeout=60, env=env, check=False)
+    assert done.returncode == 1
+    assert 'refusing to overwrite' in done.stderr
+    assert log.read_bytes() == b'precious'
