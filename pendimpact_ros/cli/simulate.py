@@ -20,7 +20,8 @@ from pendimpact_ros.cli import common as cli
 from pendimpact_ros.core.errors import ConfigError, IntegrationError
 from pendimpact_ros.core.metrics import METRIC_DESCRIPTIONS, METRIC_NAMES, METRIC_UNITS
 from pendimpact_ros.core.params import load, Params
-from pendimpact_ros.core.simulator import Output, Simulator
+from pendimpact_ros.core.records import Output
+from pendimpact_ros.core.simulator import Simulator
 
 DESCRIPTION = """\
 Simulate the impact vibration absorber offline from its initial state and print the

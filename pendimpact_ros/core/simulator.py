@@ -15,19 +15,20 @@ from __future__ import annotations
 
 import dataclasses
 import enum
-import json
 import math
 import time
-from typing import Iterator, Sequence
+from typing import Sequence
 
 import numpy as np
 import numpy.typing as npt
 
 from pendimpact_ros.core import model
+from pendimpact_ros.core import records
 from pendimpact_ros.core.errors import ConfigError, IntegrationError
 from pendimpact_ros.core.integrator import kernel as K
 from pendimpact_ros.core.metrics import compute_metrics, Metrics, RunExtrema
 from pendimpact_ros.core.params import Params
+from pendimpact_ros.core.records import ImpactEvents, Output, Samples
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -44,137 +45,6 @@ class Status(enum.Enum):
 
     OK = 'ok'
     FAILED = 'failed'
-
-
-@dataclasses.dataclass(frozen=True)
-class Samples:
-    """
-    Samples of the motion at exact times, one row each (columns ``kernel.S_*``).
-
-    Units: t [s]; x [m]; s [rad or m]; velocities and accelerations accordingly;
-    force [N] applied to the main mass; contact [N m or N] of the stop in contact;
-    energy, work and losses [J] since the simulator started.
-    """
-
-    data: FloatArray
-
-    def __len__(self) -> int:
-        return int(self.data.shape[0])
-
-    def _col(self, i: int) -> FloatArray:
-        return self.data[:, i]
-
-    t = property(lambda self: self._col(K.S_T), doc='sample times [s]')
-    x = property(lambda self: self._col(K.S_X), doc='main-mass displacement [m]')
-    xd = property(lambda self: self._col(K.S_XD), doc='main-mass velocity [m/s]')
-    xdd = property(lambda self: self._col(K.S_XDD), doc='main-mass acceleration [m/s^2]')
-    s = property(lambda self: self._col(K.S_S), doc='absorber angle [rad] or position [m]')
-    sd = property(lambda self: self._col(K.S_SD), doc='absorber rate [rad/s or m/s]')
-    sdd = property(lambda self: self._col(K.S_SDD), doc='absorber acceleration')
-    force = property(lambda self: self._col(K.S_FORCE),
-                     doc='excitation plus external force on the main mass [N]')
-    contact = property(lambda self: self._col(K.S_CONTACT),
-                       doc='contact torque [N m] or force [N] (0 in flight)')
-    theta = property(lambda self: self._col(K.S_THETA), doc='excitation phase [rad]')
-    mode = property(lambda self: self._col(K.S_MODE),
-                    doc='-1 in flight, else index of the stop in contact')
-    energy = property(lambda self: self._col(K.S_ENERGY), doc='kinetic + potential [J]')
-    work = property(lambda self: self._col(K.S_WORK), doc='input work [J]')
-    loss_damping = property(lambda self: self._col(K.S_DAMP), doc='damping loss [J]')
-    loss_impact = property(lambda self: self._col(K.S_IMP), doc='impact loss [J]')
-
-
-@dataclasses.dataclass(frozen=True)
-class ImpactEvent:
-    """
-    One impact, with the fields of the ``impacts`` topic and two of the engine's.
-
-    Attributes
-    ----------
-    t : impact time [s]
-    stop : -1 lower/left, +1 upper/right, 0 the single stop
-    v_before, v_after : normal relative velocity at the contact point [m/s]; negative
-        approaching, so v_after = -r v_before (0 when persistent contact begins)
-    impulse : impulse at the contact point [N s]
-    energy_lost : kinetic energy lost [J]
-    x : main-mass displacement [m]
-    s : absorber coordinate [rad or m], on the stop
-    gap_residual : the gap on the continuous extension at t, before projection onto the
-        stop [rad or m]
-    contact_begins : True when this impact ends an accumulation and contact begins
-    stop_index : which stop (gap function) of the model: with ``stop``, the single stop's
-        two faces (phi = 0 and 2 pi) share label 0 and differ here
-    xd_before, xd_after : main-mass velocity [m/s]
-    sd_before, sd_after : absorber rate [rad/s or m/s]
-
-    """
-
-    t: float
-    stop: int
-    v_before: float
-    v_after: float
-    impulse: float
-    energy_lost: float
-    x: float
-    s: float
-    gap_residual: float
-    contact_begins: bool
-    stop_index: int
-    xd_before: float
-    xd_after: float
-    sd_before: float
-    sd_after: float
-
-    #: Field names and units of the ``impacts`` message, in order.
-    FIELDS = (
-        ('t', 's'), ('stop', '-'), ('v_before', 'm/s'), ('v_after', 'm/s'),
-        ('impulse', 'N s'), ('energy_lost', 'J'), ('x', 'm'), ('s', 'rad or m'),
-    )
-
-    def message_values(self) -> list[float]:
-        """Return the eight values of the ``impacts`` message (DESIGN.md section 4)."""
-        return [self.t, float(self.stop), self.v_before, self.v_after, self.impulse,
-                self.energy_lost, self.x, self.s]
-
-
-@dataclasses.dataclass(frozen=True)
-class ImpactEvents:
-    """Impact events, one row each (columns ``kernel.E_*``)."""
-
-    data: FloatArray
-
-    def __len__(self) -> int:
-        return int(self.data.shape[0])
-
-    def __iter__(self) -> Iterator[ImpactEvent]:
-        for row in self.data:
-            yield ImpactEvent(
-                t=float(row[K.E_T]), stop=int(row[K.E_STOP]), v_before=float(row[K.E_VB]),
-                v_after=float(row[K.E_VA]), impulse=float(row[K.E_IMPULSE]),
-                energy_lost=float(row[K.E_ELOST]), x=float(row[K.E_X]),
-                s=float(row[K.E_S]), gap_residual=float(row[K.E_RESIDUAL]),
-                contact_begins=bool(row[K.E_CONTACT]), stop_index=int(row[K.E_INDEX]),
-                xd_before=float(row[K.E_XD_B]),
-                xd_after=float(row[K.E_XD_A]), sd_before=float(row[K.E_SD_B]),
-                sd_after=float(row[K.E_SD_A]))
-
-    t = property(lambda self: self.data[:, K.E_T], doc='impact times [s]')
-    stop = property(lambda self: self.data[:, K.E_STOP], doc='stop labels')
-    v_before = property(lambda self: self.data[:, K.E_VB], doc='normal velocity before')
-    v_after = property(lambda self: self.data[:, K.E_VA], doc='normal velocity after')
-    impulse = property(lambda self: self.data[:, K.E_IMPULSE], doc='impulses [N s]')
-    energy_lost = property(lambda self: self.data[:, K.E_ELOST], doc='losses [J]')
-    gap_residual = property(lambda self: self.data[:, K.E_RESIDUAL], doc='gap at t')
-    contact_begins = property(lambda self: self.data[:, K.E_CONTACT] != 0.0,
-                              doc='contact begins after the impact')
-
-
-@dataclasses.dataclass(frozen=True)
-class Output:
-    """What one call to :meth:`Simulator.advance_to` produced."""
-
-    samples: Samples
-    impacts: ImpactEvents
 
 
 @dataclasses.dataclass(frozen=True)
@@ -215,32 +85,12 @@ class RunResult:
     wall_time: float
 
 
-#: Nanoseconds per second, for stamps and log times.
-NS_PER_S = 1_000_000_000
-
-
-def to_nanoseconds(t: float) -> int:
-    """
-    Return simulated time ``t`` [s] in integer nanoseconds, rounded to the nearest.
-
-    Sample times k / rate are not exact binary fractions; rounding (not truncating)
-    puts them on the nanosecond grid k * 1e9 / rate wherever that is a whole number.
-    Topic stamps and log times both come from here, so they always agree.
-    """
-    return round(t * NS_PER_S)
-
-
-def impact_fields_json() -> str:
-    """Return the impact fields as JSON, ``[{"name": ..., "unit": ...}, ...]``."""
-    return json.dumps([{'name': name, 'unit': unit} for name, unit in ImpactEvent.FIELDS])
-
-
 #: Parameters a running simulator cannot change: they decide what is being simulated.
 STRUCTURAL = ('absorber.type', 'model.gravity', 'model.formulation', 'model.integrator',
               'model.rtol', 'model.atol', 'model.euler_step')
 
-_EMPTY_S = np.empty((0, K.NS))
-_EMPTY_E = np.empty((0, K.NE))
+_EMPTY_S = np.empty((0, records.NS))
+_EMPTY_E = np.empty((0, records.NE))
 
 
 class Simulator:
@@ -485,8 +335,8 @@ class Simulator:
             raise ConfigError(f'advance_to({t!r}): time cannot go back from {self._t!r}')
         rate = self._W[K.W_SAMPLE_RATE]
         n_expected = int((t - self._t) * rate) + 2 if rate > 0.0 else 0
-        S = np.empty((min(max(n_expected, 2), 1 << 16), K.NS))
-        E = np.empty((self._event_capacity, K.NE))
+        S = np.empty((min(max(n_expected, 2), 1 << 16), records.NS))
+        E = np.empty((self._event_capacity, records.NE))
         sample_chunks: list[FloatArray] = []
         event_chunks: list[FloatArray] = []
         while True:
@@ -503,7 +353,7 @@ class Simulator:
                 break
             if status == K.EVENTS_FULL and self._event_capacity < (1 << 16):
                 self._event_capacity *= 4
-                E = np.empty((self._event_capacity, K.NE))
+                E = np.empty((self._event_capacity, records.NE))
             if status < 0:
                 self._t = float(self._W[K.W_T])
                 self._failure = f'{_FAILURES[status]} at t = {self._t:.9g} s'

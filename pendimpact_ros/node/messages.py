@@ -15,8 +15,9 @@ from __future__ import annotations
 from typing import Sequence
 
 from builtin_interfaces.msg import Time
-from pendimpact_ros.core.integrator import kernel as K
-from pendimpact_ros.core.simulator import impact_fields_json, ImpactEvent, NS_PER_S, to_nanoseconds
+from pendimpact_ros.core import records as R
+from pendimpact_ros.core.records import (
+    impact_fields_json, ImpactEvent, NS_PER_S, to_nanoseconds)
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray, String
@@ -86,22 +87,22 @@ class StateMessages:
         self._accel = self.imu.linear_acceleration
 
     def fill(self, row: Sequence[float]) -> None:
-        """Fill both messages from one sample row (columns ``kernel.S_*``)."""
-        sec, nanosec = divmod(round(row[K.S_T] * NS_PER_S), NS_PER_S)
+        """Fill both messages from one sample row (columns ``records.S_*``)."""
+        sec, nanosec = divmod(to_nanoseconds(row[R.S_T]), NS_PER_S)
         stamp = self._js_stamp
         stamp.sec = sec
         stamp.nanosec = nanosec
         stamp = self._imu_stamp
         stamp.sec = sec
         stamp.nanosec = nanosec
-        self._position[0] = row[K.S_X]
-        self._velocity[0] = row[K.S_XD]
-        self._effort[0] = row[K.S_FORCE]
+        self._position[0] = row[R.S_X]
+        self._velocity[0] = row[R.S_XD]
+        self._effort[0] = row[R.S_FORCE]
         if self._two:
-            self._position[1] = row[K.S_S]
-            self._velocity[1] = row[K.S_SD]
-            self._effort[1] = row[K.S_CONTACT]
-        self._accel.x = row[K.S_XDD]
+            self._position[1] = row[R.S_S]
+            self._velocity[1] = row[R.S_SD]
+            self._effort[1] = row[R.S_CONTACT]
+        self._accel.x = row[R.S_XDD]
 
 
 def impact_message(event: ImpactEvent) -> Float64MultiArray:

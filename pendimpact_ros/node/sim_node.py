@@ -86,7 +86,8 @@ from pendimpact_ros.core.errors import ConfigError, IntegrationError, Pendimpact
 from pendimpact_ros.core.geometry import robot_description
 from pendimpact_ros.core.params import (
     NODE_NAME, Params, ParamSpec, read_param_file, SPEC_BY_NAME, SPECS, unknown_name_message)
-from pendimpact_ros.core.simulator import Output, Simulator, Status
+from pendimpact_ros.core.records import Output
+from pendimpact_ros.core.simulator import Simulator, Status
 from pendimpact_ros.node import messages as rm
 from pendimpact_ros.node import qos
 from pendimpact_ros.sinks.factory import open_sinks

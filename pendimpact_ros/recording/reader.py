@@ -22,10 +22,10 @@ from typing import Any, Iterator
 
 import numpy as np
 import numpy.typing as npt
+from pendimpact_ros.core import records as R
 from pendimpact_ros.core.errors import RecorderError
-from pendimpact_ros.core.integrator import kernel as K
 from pendimpact_ros.core.params import Params
-from pendimpact_ros.core.simulator import ImpactEvents, Output, Samples
+from pendimpact_ros.core.records import ImpactEvents, Output, Samples
 from pendimpact_ros.recording.recorder import METADATA_NAME, resolve
 
 FloatArray = npt.NDArray[np.float64]
@@ -44,9 +44,9 @@ class Run:
     params
         The parameters the run started with.
     samples
-        Rows of columns ``kernel.S_*``; the columns a log does not hold are NaN.
+        Rows of columns ``records.S_*``; the columns a log does not hold are NaN.
     impacts
-        Rows of columns ``kernel.E_*``; the same for the engine's own columns.
+        Rows of columns ``records.E_*``; the same for the engine's own columns.
     episodes
         Episode of each sample row (0 first, + 1 at each reset).
     changes
@@ -118,16 +118,16 @@ def read(path: str | os.PathLike[str]) -> Run:
         except (McapError, OSError, ValueError, KeyError) as exc:
             raise RecorderError(f'cannot read {path}: {type(exc).__name__}: {exc} (a log cut '
                                 'short by a crash: try mcap-recover)') from None
-    samples = np.full((len(joints), K.NS), np.nan)
+    samples = np.full((len(joints), R.NS), np.nan)
     if joints:
-        samples[:, [K.S_T, K.S_X, K.S_XD, K.S_FORCE, K.S_S, K.S_SD, K.S_CONTACT]] = [
+        samples[:, [R.S_T, R.S_X, R.S_XD, R.S_FORCE, R.S_S, R.S_SD, R.S_CONTACT]] = [
             row for _, row in joints]
-        samples[:, K.S_XDD] = [accel.get(t_ns, np.nan) for t_ns, _ in joints]
-    times = samples[:, K.S_T]
+        samples[:, R.S_XDD] = [accel.get(t_ns, np.nan) for t_ns, _ in joints]
+    times = samples[:, R.S_T]
     # A time that does not move on is a reset: the node publishes the reset state again.
     episodes = np.concatenate([[0], np.cumsum(np.diff(times) <= 0.0)]).astype(np.int64) \
         if len(times) else np.zeros(0, dtype=np.int64)
-    events = np.full((len(impacts), K.NE), np.nan)
+    events = np.full((len(impacts), R.NE), np.nan)
     if impacts:
         events[:, :8] = impacts
     return Run(params=params, samples=samples, impacts=events, episodes=episodes,
@@ -152,23 +152,23 @@ def outputs(run: Run) -> Iterator[tuple[Output, Params, int]]:
     The samples are cut at resets and at parameter changes; each impact goes with the
     piece its time falls in.
     """
-    t = run.samples[:, K.S_T]
+    t = run.samples[:, R.S_T]
     cuts: set[int] = {int(c) + 1 for c in np.flatnonzero(np.diff(run.episodes))}
     for when, _ in run.changes:
         cuts.add(int(np.searchsorted(t, when, side='left')))
     bounds = [0, *sorted(c for c in cuts if 0 < c < len(t)), len(t)]
-    impact_t = run.impacts[:, K.E_T]
+    impact_t = run.impacts[:, R.E_T]
     taken = np.zeros(len(impact_t), dtype=bool)
     for a, b in zip(bounds[:-1], bounds[1:]):
         if a == b:
             continue
         piece = run.samples[a:b]
-        end = piece[-1, K.S_T]
+        end = piece[-1, R.S_T]
         mine = (~taken) & (impact_t <= end) if b < len(t) else ~taken
         taken |= mine
         params = run.params
         for when, changed in run.changes:
-            if when <= piece[0, K.S_T]:
+            if when <= piece[0, R.S_T]:
                 params = changed
         yield (Output(Samples(piece), ImpactEvents(run.impacts[mine])), params,
                int(run.episodes[a]))

@@ -47,10 +47,10 @@ import numpy as np
 import numpy.typing as npt
 
 from pendimpact_ros import __version__
+from pendimpact_ros.core import records as R
 from pendimpact_ros.core.errors import RecorderError
-from pendimpact_ros.core.integrator import kernel as K
 from pendimpact_ros.core.params import Params
-from pendimpact_ros.core.simulator import (
+from pendimpact_ros.core.records import (
     impact_fields_json, ImpactEvent, ImpactEvents, NS_PER_S, Output, to_nanoseconds)
 from pendimpact_ros.recording import cdr
 from pendimpact_ros.recording import msgdefs
@@ -515,8 +515,8 @@ def _stamp_bytes(t_ns: int) -> bytes:
 
 
 def _sample_row(values: Mapping[str, float], t_ns: int) -> list[float]:
-    row = [0.0] * K.NS
-    row[K.S_T] = t_ns / NS_PER_S
+    row = [0.0] * R.NS
+    row[R.S_T] = t_ns / NS_PER_S
     for name, value in values.items():
         row[int(name)] = value
     return row
@@ -692,7 +692,7 @@ class MessageFactory:
         self.robot_description = (urdf.robot_description(params)
                                   if robot_description is None else robot_description)
         state = ros_messages.StateMessages(params.absorber_type)
-        columns = [str(c) for c in range(K.NS) if c != K.S_T]
+        columns = [str(c) for c in range(R.NS) if c != R.S_T]
 
         def make(which: str) -> Callable[[Mapping[str, float], int], bytes]:
             def encode(values: Mapping[str, float], t_ns: int) -> bytes:
@@ -708,9 +708,9 @@ class MessageFactory:
         self.clock = FixedLayout(lambda values, t_ns: cdr.clock(
             ros_messages.clock_message(t_ns / NS_PER_S)), [])
         names = ros_messages.joint_names(params.absorber_type)
-        positions = {names[0]: K.S_X}
+        positions = {names[0]: R.S_X}
         if len(names) > 1:
-            positions[names[1]] = K.S_S
+            positions[names[1]] = R.S_S
         self.tf = TransformBuilder(self.robot_description, positions)
 
     @staticmethod
@@ -780,7 +780,7 @@ class _Writer:
     def output(self, samples: FloatArray, impacts: FloatArray,
                extra: Sequence[tuple[int, str, bytes]] = ()) -> None:
         """
-        Write samples (rows ``kernel.S_*``), impacts (rows ``kernel.E_*``) and ``extra``.
+        Write samples (rows ``records.S_*``), impacts (rows ``records.E_*``) and ``extra``.
 
         ``extra`` holds ready payloads ``(t_ns, topic, payload)``. Everything is written
         in time order (stable), so chunks never overlap in time.
@@ -798,7 +798,7 @@ class _Writer:
             payloads.extend(data)
 
         if len(samples):
-            t_ns = np.rint(samples[:, K.S_T] * NS_PER_S).astype(np.int64)
+            t_ns = np.rint(samples[:, R.S_T] * NS_PER_S).astype(np.int64)
             streams = self.factory.state(samples, t_ns)
             for rank, (cid, stream) in enumerate(zip(self._cids, streams)):
                 if cid > 0:
@@ -976,8 +976,8 @@ def _apply(writer: _Writer, items: Sequence[tuple[Any, ...]]) -> None:
 
     def write() -> None:
         if samples or impacts or extra:
-            writer.output(np.concatenate(samples) if samples else np.empty((0, K.NS)),
-                          np.concatenate(impacts) if impacts else np.empty((0, K.NE)),
+            writer.output(np.concatenate(samples) if samples else np.empty((0, R.NS)),
+                          np.concatenate(impacts) if impacts else np.empty((0, R.NE)),
                           extra)
         samples.clear()
         impacts.clear()

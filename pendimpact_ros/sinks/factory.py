@@ -16,7 +16,7 @@ from __future__ import annotations
 from typing import Any
 
 from pendimpact_ros.core.params import Params
-from pendimpact_ros.core.simulator import Output
+from pendimpact_ros.core.records import Output
 from pendimpact_ros.sinks.worker import Handover, WorkerClient
 
 

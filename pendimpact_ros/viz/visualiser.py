@@ -41,11 +41,11 @@ import uuid
 import numpy as np
 import numpy.typing as npt
 from pendimpact_ros.core import geometry as urdf
+from pendimpact_ros.core import records as R
 from pendimpact_ros.core.errors import ConfigError, RecorderError
-from pendimpact_ros.core.integrator import kernel as K
 from pendimpact_ros.core.metrics import bare_amplitude
 from pendimpact_ros.core.params import Params
-from pendimpact_ros.core.simulator import ImpactEvents, Output, Samples
+from pendimpact_ros.core.records import ImpactEvents, Output, Samples
 import rerun as rr
 import rerun.blueprint as rrb
 
@@ -77,15 +77,15 @@ _BLACK = (20, 20, 20)
 
 #: The series: entity, sample column, display name, colour.
 SERIES = (
-    ('/structure/x', K.S_X, 'x [m]', _BLUE),
-    ('/structure/xd', K.S_XD, 'dx/dt [m/s]', _BLUE),
-    ('/structure/xdd', K.S_XDD, 'd2x/dt2 [m/s^2]', _BLUE),
-    ('/structure/force', K.S_FORCE, 'force [N]', _PURPLE),
-    ('/absorber/s', K.S_S, 's', _ORANGE),
-    ('/absorber/sd', K.S_SD, 'ds/dt', _ORANGE),
+    ('/structure/x', R.S_X, 'x [m]', _BLUE),
+    ('/structure/xd', R.S_XD, 'dx/dt [m/s]', _BLUE),
+    ('/structure/xdd', R.S_XDD, 'd2x/dt2 [m/s^2]', _BLUE),
+    ('/structure/force', R.S_FORCE, 'force [N]', _PURPLE),
+    ('/absorber/s', R.S_S, 's', _ORANGE),
+    ('/absorber/sd', R.S_SD, 'ds/dt', _ORANGE),
 )
 #: The sample columns the views use: what a log must give back for ``review``.
-COLUMNS = tuple(sorted({column for _, column, _, _ in SERIES} | {K.S_T}))
+COLUMNS = tuple(sorted({column for _, column, _, _ in SERIES} | {R.S_T}))
 
 
 def absorber_names(absorber_type: str) -> tuple[str, str]:
@@ -471,13 +471,13 @@ class Visualiser:
         if not self._buffer and not self._impacts:
             return
         samples = np.concatenate(self._buffer) if self._buffer else np.empty((0, len(COLUMNS)))
-        impacts = np.concatenate(self._impacts) if self._impacts else np.empty((0, K.NE))
+        impacts = np.concatenate(self._impacts) if self._impacts else np.empty((0, R.NE))
         self._buffer.clear()
         self._impacts.clear()
         self._buffered = 0
         col = {c: i for i, c in enumerate(COLUMNS)}
         if len(samples):
-            times = rr.TimeColumn(TIMELINE, duration=_ns(samples[:, col[K.S_T]]))
+            times = rr.TimeColumn(TIMELINE, duration=_ns(samples[:, col[R.S_T]]))
             for path, column, _, _ in SERIES:
                 self._rec.send_columns(path, indexes=[times],
                                        columns=rr.Scalars.columns(
@@ -489,7 +489,7 @@ class Visualiser:
             self._previous = samples[-1]
 
     def _draw(self, samples: FloatArray, col: Mapping[int, int]) -> None:
-        t = samples[:, col[K.S_T]]
+        t = samples[:, col[R.S_T]]
         frame = np.floor(t * FRAME_RATE + 1e-9).astype(np.int64)
         # The first sample of each new frame.
         new = np.ones(len(t), dtype=bool)
@@ -499,8 +499,8 @@ class Visualiser:
         if len(picks) == 0:
             return
         self._last_frame = int(frame[picks[-1]])
-        x = samples[picks, col[K.S_X]]
-        s = samples[picks, col[K.S_S]]
+        x = samples[picks, col[R.S_X]]
+        s = samples[picks, col[R.S_S]]
         times = rr.TimeColumn(TIMELINE, duration=_ns(t[picks]))
         scene = self._scene
         length = (self.params.pendulum_length if scene.kind in ('single', 'double') else 0.0)
@@ -538,7 +538,7 @@ class Visualiser:
                picks: npt.NDArray[np.intp]) -> None:
         # One strip per frame: the samples since the frame before, so that the trail up
         # to the time cursor is complete however the samples were batched.
-        points = samples[:, [col[K.S_T], col[K.S_X], col[K.S_XD]]]
+        points = samples[:, [col[R.S_T], col[R.S_X], col[R.S_XD]]]
         if self._phase_tail is not None:
             points = np.vstack([self._phase_tail[None, :], points])
             picks = picks + 1
@@ -567,10 +567,10 @@ class Visualiser:
         if self._previous is not None:
             known = np.vstack([self._previous[None, :], samples])
         values: dict[int, FloatArray] = {
-            K.S_X: impacts[:, K.E_X], K.S_S: impacts[:, K.E_S]}
+            R.S_X: impacts[:, R.E_X], R.S_S: impacts[:, R.E_S]}
         for _, column, _, _ in SERIES:
             if column not in values:
-                values[column] = (np.interp(t, known[:, col[K.S_T]], known[:, col[column]])
+                values[column] = (np.interp(t, known[:, col[R.S_T]], known[:, col[column]])
                                   if len(known) else np.full(len(t), np.nan))
         for path, column, _, _ in SERIES:
             self._rec.send_columns(f'{path}/impacts', indexes=[times],
@@ -578,7 +578,7 @@ class Visualiser:
         amplitude = _travel(self.params)
         self._rec.send_columns('/phase/map/impacts', indexes=[times],
                                columns=rr.Points2D.columns(
-                                   positions=np.stack([values[K.S_X], values[K.S_XD]], axis=1),
+                                   positions=np.stack([values[R.S_X], values[R.S_XD]], axis=1),
                                    colors=np.tile(_RED, (len(t), 1)),
                                    radii=np.full(len(t), 0.012 * amplitude)))
         # From the columns, not ImpactEvent objects: a log read back by ``review`` has

@@ -21,10 +21,11 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from helpers.spinning import spin_for, spin_until
 import numpy as np
+from pendimpact_ros.core import records as R
 from pendimpact_ros.core.errors import ConfigError
-from pendimpact_ros.core.integrator import kernel as K
 from pendimpact_ros.core.params import Params, SPECS
-from pendimpact_ros.core.simulator import Output, Status
+from pendimpact_ros.core.records import Output
+from pendimpact_ros.core.simulator import Status
 from pendimpact_ros.node import qos
 from pendimpact_ros.node.messages import time_message
 from pendimpact_ros.node.sim_node import SimNode
@@ -67,7 +68,7 @@ class RecordingSink:
     def samples(self, episode: int | None = None) -> np.ndarray:
         """Return every sample row received (of one episode), in order."""
         rows = [o.samples.data for o, _, e in self.outputs if episode is None or e == episode]
-        return np.concatenate(rows) if rows else np.empty((0, K.NS))
+        return np.concatenate(rows) if rows else np.empty((0, R.NS))
 
     def segments(self) -> list[tuple[np.ndarray, Params]]:
         """Return the non-empty sample blocks with the parameters in force."""
@@ -330,7 +331,7 @@ def test_samples_are_on_the_grid_without_gaps_and_in_real_time(make_rig) -> None
     start = time.monotonic()
     rig.spin_for(1.5)
     wall = time.monotonic() - start
-    t = rig.sink.samples()[:, K.S_T]
+    t = rig.sink.samples()[:, R.S_T]
     k = np.round(t * 200.0)
     assert np.array_equal(k, np.arange(len(k))), 'samples k / rate from k = 0, none missing'
     assert np.all(t == k / 200.0)
@@ -363,7 +364,7 @@ def test_an_overrun_is_counted_and_caught_up_and_a_stall_is_dropped(make_rig) ->
     assert rig.node.counters['slips'] == 1
     # Dropped: the simulated time now lags by the stall.
     assert time.monotonic() - rig.node._sim.t == pytest.approx(lag + 1.5, abs=0.1)
-    t = rig.sink.samples()[:, K.S_T]
+    t = rig.sink.samples()[:, R.S_T]
     assert np.array_equal(np.round(t * 100.0), np.arange(len(t))), 'no sample skipped'
 
 
@@ -415,12 +416,12 @@ def test_an_excitation_phase_sets_when_the_change_happens(make_rig) -> None:
     switch = frequencies.index(1.0)
     before, after = segments[switch - 1][0][-1], segments[switch][0][0]
     # The switch time seen from both sides: theta reached pi/2 there, exactly.
-    t_before = before[K.S_T] - _phase_at(before[K.S_THETA], math.pi / 2) / 1.5
-    t_after = after[K.S_T] - _phase_at(after[K.S_THETA], math.pi / 2) / 1.0
+    t_before = before[R.S_T] - _phase_at(before[R.S_THETA], math.pi / 2) / 1.5
+    t_after = after[R.S_T] - _phase_at(after[R.S_THETA], math.pi / 2) / 1.0
     assert abs(t_before - t_after) < 1e-9
-    assert before[K.S_T] <= t_after <= after[K.S_T]
+    assert before[R.S_T] <= t_after <= after[R.S_T]
     # The force follows the new amplitude from there: 0.8 sin(theta).
-    assert after[K.S_FORCE] == pytest.approx(0.8 * math.sin(after[K.S_THETA]), abs=1e-12)
+    assert after[R.S_FORCE] == pytest.approx(0.8 * math.sin(after[R.S_THETA]), abs=1e-12)
 
 
 def test_an_amplitude_change_at_phase_zero_keeps_the_force_continuous(make_rig) -> None:
@@ -430,7 +431,7 @@ def test_an_amplitude_change_at_phase_zero_keeps_the_force_continuous(make_rig) 
     rig.publish_excitation(2.0, 1.5, 0.0)
     rig.spin_until(lambda: rig.parameter('excitation.amplitude') == 2.0, timeout=20.0)
     rig.spin_for(0.1)
-    force = rig.sink.samples()[:, K.S_FORCE]
+    force = rig.sink.samples()[:, R.S_FORCE]
     # |dF/dt| <= P0 Omega: no step larger than that bound allows at 1 kHz.
     assert np.max(np.abs(np.diff(force))) <= 2.0 * 1.5 / 1000.0 * 1.001
 
@@ -460,8 +461,8 @@ def test_external_force_is_held_for_its_timeout_then_dropped(make_rig) -> None:
     assert rig.call('pause', False).success
     rig.spin_until(lambda: rig.node._sim.t > t0 + 1.0)
     rows = rig.sink.samples()
-    t = rows[:, K.S_T]
-    external = rows[:, K.S_FORCE] - 0.5 * np.sin(rows[:, K.S_THETA])
+    t = rows[:, R.S_T]
+    external = rows[:, R.S_FORCE] - 0.5 * np.sin(rows[:, R.S_THETA])
     # Held from t0 (the sample at t0 was taken before) to t0 + 0.5; a sample that falls
     # on either end by round-off may show either value.
     held = (t > t0 + 1e-9) & (t < t0 + 0.5 - 1e-9)
@@ -487,8 +488,8 @@ def test_stale_and_future_force_messages_are_refused(make_rig) -> None:
     rig.spin_until(lambda: rig.node._sim.t > t0 + 0.5)
     assert rig.node.counters['external_force_timeouts'] == 1
     rows = rig.sink.samples()
-    t = rows[:, K.S_T]
-    external = rows[:, K.S_FORCE] - 0.5 * np.sin(rows[:, K.S_THETA])
+    t = rows[:, R.S_T]
+    external = rows[:, R.S_FORCE] - 0.5 * np.sin(rows[:, R.S_THETA])
     assert np.allclose(external[(t > t0 + 1e-9) & (t < t0 + 0.3 - 1e-9)], 1.0, atol=1e-12)
     assert np.allclose(external[(t < t0 - 1e-9) | (t > t0 + 0.3 + 1e-9)], 0.0, atol=1e-12)
 
@@ -515,11 +516,11 @@ def test_pause_step_and_resume(make_rig) -> None:
     for _ in range(3):
         assert rig.call('step').success
     rig.spin_for(0.1)
-    t = rig.sink.samples()[count:, K.S_T]
+    t = rig.sink.samples()[count:, R.S_T]
     assert np.allclose(t, t0 + np.arange(1, 4) / 50.0, atol=1e-12)
     assert rig.call('pause', False).success
     rig.spin_for(0.3)
-    t = rig.sink.samples()[:, K.S_T]
+    t = rig.sink.samples()[:, R.S_T]
     assert np.array_equal(np.round(t * 50.0), np.arange(len(t)))
 
 
@@ -534,11 +535,11 @@ def test_reset_restarts_the_mechanism_and_keeps_time(make_rig) -> None:
     last_before = rig.sink.samples(episode=0)[-1]
     # Time goes on (no time sampled twice); the mechanism starts again from rest at
     # phase 0, so one sample later it has barely moved.
-    assert last_before[K.S_T] == reset_at
-    assert first[K.S_T] == pytest.approx(reset_at + 0.01, abs=1e-12)
-    assert first[K.S_THETA] == pytest.approx(1.5 * 0.01, abs=1e-12)
-    assert abs(first[K.S_X]) < 1e-5
-    assert np.max(np.abs(rig.sink.samples(episode=0)[:, K.S_X])) > 0.1
+    assert last_before[R.S_T] == reset_at
+    assert first[R.S_T] == pytest.approx(reset_at + 0.01, abs=1e-12)
+    assert first[R.S_THETA] == pytest.approx(1.5 * 0.01, abs=1e-12)
+    assert abs(first[R.S_X]) < 1e-5
+    assert np.max(np.abs(rig.sink.samples(episode=0)[:, R.S_X])) > 0.1
     assert rig.node._sim.episode == 1
 
 
@@ -562,7 +563,7 @@ def test_a_non_finite_state_stops_with_an_error_and_reset_recovers(make_rig) -> 
     rig.spin_until(lambda: rig.node.status == Status.OK)
     rig.spin_until(lambda: len(rig.sink.samples(episode=1)) > 0)
     first = rig.sink.samples(episode=1)[0]
-    assert abs(first[K.S_X]) < 1e-6 and first[K.S_T] - t_failed < 0.02
+    assert abs(first[R.S_X]) < 1e-6 and first[R.S_T] - t_failed < 0.02
 
 
 def test_sinks_get_commands_and_a_failing_sink_is_dropped(make_rig) -> None:

@@ -11,7 +11,7 @@ from fractions import Fraction
 import json
 
 import numpy as np
-from pendimpact_ros.core.integrator import kernel as K
+from pendimpact_ros.core import records as R
 from pendimpact_ros.core.params import Params
 from pendimpact_ros.core.simulator import Simulator
 from pendimpact_ros.node import messages as rm
@@ -40,17 +40,17 @@ def test_state_messages_carry_the_sample_columns() -> None:
     messages.fill(row)
     joints, imu = messages.joint_state, messages.imu
     assert list(joints.name) == ['main_mass_joint', 'pendulum_joint']
-    assert list(joints.position) == [row[K.S_X], row[K.S_S]]
-    assert list(joints.velocity) == [row[K.S_XD], row[K.S_SD]]
-    assert list(joints.effort) == [row[K.S_FORCE], row[K.S_CONTACT]]
+    assert list(joints.position) == [row[R.S_X], row[R.S_S]]
+    assert list(joints.velocity) == [row[R.S_XD], row[R.S_SD]]
+    assert list(joints.effort) == [row[R.S_FORCE], row[R.S_CONTACT]]
     assert (joints.header.stamp.sec, joints.header.stamp.nanosec) == (0, 500_000_000)
     assert imu.header.stamp == joints.header.stamp and imu.header.frame_id == 'main_mass'
-    assert imu.linear_acceleration.x == row[K.S_XDD]
+    assert imu.linear_acceleration.x == row[R.S_XDD]
     assert imu.linear_acceleration.y == imu.linear_acceleration.z == 0.0
     assert imu.orientation_covariance[0] == imu.angular_velocity_covariance[0] == -1.0
     assert not np.any(imu.linear_acceleration_covariance)
     # Refilled in place: the next sample overwrites every value.
-    messages.fill([0.0] * K.NS)
+    messages.fill([0.0] * R.NS)
     assert list(joints.position) == [0.0, 0.0] and joints.header.stamp.nanosec == 0
 
 
@@ -61,7 +61,7 @@ def test_state_messages_carry_the_sample_columns() -> None:
 ])
 def test_joint_names_follow_the_absorber(kind: str, names: list[str]) -> None:
     messages = rm.StateMessages(kind)
-    messages.fill([1.0] * K.NS)
+    messages.fill([1.0] * R.NS)
     assert list(messages.joint_state.name) == names
     assert len(messages.joint_state.effort) == len(names)
 

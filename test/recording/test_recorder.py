@@ -16,10 +16,11 @@ from types import SimpleNamespace
 
 from helpers import mcap_readers
 import numpy as np
+from pendimpact_ros.core import records as R
 from pendimpact_ros.core.errors import RecorderError
-from pendimpact_ros.core.integrator import kernel as K
 from pendimpact_ros.core.params import Params
-from pendimpact_ros.core.simulator import ImpactEvent, Output, Simulator
+from pendimpact_ros.core.records import ImpactEvent, Output
+from pendimpact_ros.core.simulator import Simulator
 from pendimpact_ros.recording.recorder import (
     FixedLayout, McapLog, MessageFactory, Recorder, TOPICS, TransformBuilder)
 import pytest
@@ -94,10 +95,10 @@ def test_log_reads_back_completely(tmp_path: Path, single: tuple[Params, Output]
     # The state itself.
     js = content.messages['/joint_states']
     assert [list(m.name) for m in js[:1]] == [['main_mass_joint', 'pendulum_joint']]
-    np.testing.assert_array_equal([m.position for m in js], samples.data[:, [K.S_X, K.S_S]])
-    np.testing.assert_array_equal([m.velocity for m in js], samples.data[:, [K.S_XD, K.S_SD]])
+    np.testing.assert_array_equal([m.position for m in js], samples.data[:, [R.S_X, R.S_S]])
+    np.testing.assert_array_equal([m.velocity for m in js], samples.data[:, [R.S_XD, R.S_SD]])
     np.testing.assert_array_equal([m.effort for m in js],
-                                  samples.data[:, [K.S_FORCE, K.S_CONTACT]])
+                                  samples.data[:, [R.S_FORCE, R.S_CONTACT]])
     np.testing.assert_array_equal(
         [m.linear_acceleration.x for m in content.messages['/main_mass/accel']], samples.xdd)
     # One impacts message per impact, at its own time, with the fields of the topic.
@@ -134,16 +135,16 @@ def test_state_payloads_are_the_nodes_messages() -> None:
     for kind in ('single', 'double', 'classical', 'none'):
         params = Params({'absorber.type': kind})
         factory = MessageFactory(params)
-        rows = rng.normal(size=(50, K.NS)) * 1e3
-        rows[:, K.S_T] = np.sort(rng.uniform(0.0, 1e5, size=50))
-        t_ns = np.rint(rows[:, K.S_T] * 1e9).astype(np.int64)
+        rows = rng.normal(size=(50, R.NS)) * 1e3
+        rows[:, R.S_T] = np.sort(rng.uniform(0.0, 1e5, size=50))
+        t_ns = np.rint(rows[:, R.S_T] * 1e9).astype(np.int64)
         joints, accel, tf, clock = factory.state(rows, t_ns)
         state = ros_messages.StateMessages(kind)
         for i, row in enumerate(rows.tolist()):
             state.fill(row)
             assert joints[i] == cdr.joint_state(state.joint_state), kind
             assert accel[i] == cdr.imu(state.imu), kind
-            assert clock[i] == cdr.clock(ros_messages.clock_message(row[K.S_T]))
+            assert clock[i] == cdr.clock(ros_messages.clock_message(row[R.S_T]))
         assert len(tf) == len(rows)
 
 
@@ -190,14 +191,14 @@ def test_tf_puts_the_links_where_the_model_has_them(kind: str) -> None:
     params = Params({'absorber.type': kind})
     description = urdf.robot_description(params)
     second = 'ball_joint' if kind == 'classical' else 'pendulum_joint'
-    builder = TransformBuilder(description, {'main_mass_joint': K.S_X, second: K.S_S})
+    builder = TransformBuilder(description, {'main_mass_joint': R.S_X, second: R.S_S})
     rng = random.Random(kind)
-    rows = np.zeros((20, K.NS))
-    rows[:, K.S_T] = np.arange(20) * 0.1
-    rows[:, K.S_X] = [rng.uniform(-3, 3) for _ in range(20)]
+    rows = np.zeros((20, R.NS))
+    rows[:, R.S_T] = np.arange(20) * 0.1
+    rows[:, R.S_X] = [rng.uniform(-3, 3) for _ in range(20)]
     limit = 0.1 if kind == 'double' else 1.0 if kind == 'classical' else 0.8
-    rows[:, K.S_S] = [rng.uniform(0 if kind == 'single' else -limit, limit) for _ in range(20)]
-    payloads = builder.encode(rows, np.rint(rows[:, K.S_T] * 1e9).astype(np.int64))
+    rows[:, R.S_S] = [rng.uniform(0 if kind == 'single' else -limit, limit) for _ in range(20)]
+    payloads = builder.encode(rows, np.rint(rows[:, R.S_T] * 1e9).astype(np.int64))
     from rosbags.typesys import get_typestore, Stores
 
     store = get_typestore(Stores.ROS2_JAZZY)
@@ -208,7 +209,7 @@ def test_tf_puts_the_links_where_the_model_has_them(kind: str) -> None:
     for row, payload in zip(rows, payloads):
         moving = store.deserialize_cdr(payload, 'tf2_msgs/msg/TFMessage').transforms
         where = _compose(list(moving) + list(fixed))
-        x, s = row[K.S_X], row[K.S_S]
+        x, s = row[R.S_X], row[R.S_S]
         np.testing.assert_allclose(where['main_mass'], [x, 0.0, 0.0], atol=1e-12)
         if kind == 'classical':
             # The ball's centre rides at z = its radius above the main mass's origin.

@@ -7,9 +7,10 @@ from types import SimpleNamespace
 
 from helpers import mcap_readers
 import numpy as np
-from pendimpact_ros.core.integrator import kernel as K
+from pendimpact_ros.core import records as R
 from pendimpact_ros.core.params import Params
-from pendimpact_ros.core.simulator import ImpactEvents, Output, Samples, Simulator
+from pendimpact_ros.core.records import ImpactEvents, Output, Samples
+from pendimpact_ros.core.simulator import Simulator
 from pendimpact_ros.recording.recorder import Recorder
 import pytest
 
@@ -64,8 +65,8 @@ def test_resets_parameter_sets_and_commands(tmp_path: Path) -> None:
         sim.reset()
         # The node publishes the state at the reset time again, from the new episode.
         again = before.samples.data[-1:].copy()
-        again[0, [K.S_X, K.S_XD, K.S_S, K.S_SD]] = 0.0
-        recorder.record_output(Output(Samples(again), ImpactEvents(np.empty((0, K.NE)))))
+        again[0, [R.S_X, R.S_XD, R.S_S, R.S_SD]] = 0.0
+        recorder.record_output(Output(Samples(again), ImpactEvents(np.empty((0, R.NE)))))
         recorder.record_output(sim.advance_to(4.0))
     run = review.read(log)
     assert run.params == params and run.changes == [(2.0, changed)]
@@ -75,7 +76,7 @@ def test_resets_parameter_sets_and_commands(tmp_path: Path) -> None:
     assert [(p == changed, episode) for _, p, episode in pieces] == [
         (False, 0), (True, 0), (True, 1)]
     assert sum(len(o.samples) for o, _, _ in pieces) == len(run.samples)
-    np.testing.assert_array_equal(run.samples[:, K.S_X],
+    np.testing.assert_array_equal(run.samples[:, R.S_X],
                                   np.concatenate([o.samples.x for o, _, _ in pieces]))
     review.review(log, mode='save', out=str(out))
     _, texts = mcap_readers.rrd_column(out, '/events', 'TextLog:text')

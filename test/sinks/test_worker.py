@@ -5,13 +5,13 @@ from __future__ import annotations
 from typing import Any, Sequence
 
 import numpy as np
-from pendimpact_ros.core.integrator import kernel as K
+from pendimpact_ros.core import records as R
 from pendimpact_ros.sinks.worker import coalesce_outputs, Handover, LocalClient
 
 
 def _output(rows: float, *rest: object) -> tuple[object, ...]:
-    samples = np.full((1, K.NS), rows)
-    return ('output', samples, np.empty((0, K.NE)), *rest)
+    samples = np.full((1, R.NS), rows)
+    return ('output', samples, np.empty((0, R.NE)), *rest)
 
 
 def test_adjacent_outputs_merge_in_order() -> None:

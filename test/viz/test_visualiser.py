@@ -13,10 +13,11 @@ from types import SimpleNamespace
 
 from helpers import mcap_readers
 import numpy as np
+from pendimpact_ros.core import records as R
 from pendimpact_ros.core.errors import ConfigError, RecorderError
-from pendimpact_ros.core.integrator import kernel as K
 from pendimpact_ros.core.params import Params
-from pendimpact_ros.core.simulator import ImpactEvents, Output, Samples, Simulator
+from pendimpact_ros.core.records import ImpactEvents, Output, Samples
+from pendimpact_ros.core.simulator import Simulator
 import pytest
 
 rr = pytest.importorskip('rerun')
@@ -81,7 +82,7 @@ def test_saved_views_hold_the_run(tmp_path: Path) -> None:
     # Impacts: on the x and s series at the impact's own values; one log line each.
     times, values = mcap_readers.rrd_column(path, '/structure/x/impacts', 'Scalars:scalars')
     assert times == [round(t * 1e9) for t in output.impacts.t]
-    np.testing.assert_array_equal([v[0] for v in values], output.impacts.data[:, K.E_X])
+    np.testing.assert_array_equal([v[0] for v in values], output.impacts.data[:, R.E_X])
     _, texts = mcap_readers.rrd_column(path, '/events', 'TextLog:text')
     lines = [text for batch in texts for text in batch]
     assert sum(line.startswith('impact at') for line in lines) == m
@@ -94,7 +95,7 @@ def test_saved_views_hold_the_run(tmp_path: Path) -> None:
     length = params.pendulum_length
     for t_ns, (bob,) in zip(times, bobs):
         row = by_time[t_ns]
-        x, s = row[K.S_X], row[K.S_S]
+        x, s = row[R.S_X], row[R.S_S]
         assert bob == pytest.approx([x + length * math.sin(s), -length * math.cos(s)],
                                     rel=1e-6, abs=1e-5)
     # The phase map: one strip per frame, each starting where the one before ended.
@@ -114,7 +115,7 @@ def test_classical_ball_and_bare_structure(tmp_path: Path) -> None:
     by_time = {round(t * 1e9): row for t, row in zip(output.samples.t, output.samples.data)}
     for t_ns, (ball,) in zip(times, balls):
         row = by_time[t_ns]
-        assert ball[0] == pytest.approx(row[K.S_X] + row[K.S_S], abs=1e-5)
+        assert ball[0] == pytest.approx(row[R.S_X] + row[R.S_S], abs=1e-5)
     bare = tmp_path / 'bare.rrd'
     record(bare, Params({'absorber.type': 'none'}), 3.0)
     entities, _, _ = mcap_readers.rrd_entities(bare)

@@ -41,6 +41,11 @@ from pendimpact_ros.core.model import (
     P_ATOL, P_B, P_EULER_DT, P_G, P_KIND, P_L, P_LAM2, P_M1, P_M11, P_MU, P_NSTOPS,
     P_OMEGA, P_R, P_RTOL, P_STOP_LABEL, P_STOP_POS, P_STOP_SIGN, potential_energy,
 )
+from pendimpact_ros.core.records import (  # noqa: F401 (the rows the kernels write)
+    E_CONTACT, E_ELOST, E_IMPULSE, E_INDEX, E_RESIDUAL, E_S, E_SD_A, E_SD_B, E_STOP, E_T,
+    E_VA, E_VB, E_X, E_XD_A, E_XD_B, NE, NS, S_CONTACT, S_DAMP, S_ENERGY, S_FORCE, S_IMP,
+    S_MODE, S_S, S_SD, S_SDD, S_T, S_THETA, S_WORK, S_X, S_XD, S_XDD,
+)
 
 # The shortest flight the impact model resolves, as a fraction of the system's shortest
 # period T = 2 pi / max(lambda, Omega, omega) (see time_scale). A bounce that would be
@@ -114,36 +119,6 @@ W_YMAX = 39         # largest |y_i| so far of the 4 controlled components: the e
 W_LAST_IMPACT_T = 43     # time and stop of the last impact, to recognise a rattle
 W_LAST_IMPACT_STOP = 44
 W_SIZE = 45
-
-# Sample rows.
-S_T, S_X, S_XD, S_XDD, S_S, S_SD, S_SDD = 0, 1, 2, 3, 4, 5, 6
-S_FORCE = 7         # excitation + external force on the main mass [N]
-S_CONTACT = 8       # contact torque [N m] or force [N] of the stop in contact (0 in flight)
-S_THETA = 9         # excitation phase [rad]
-S_MODE = 10         # -1 in flight, stop index in contact
-S_ENERGY = 11       # kinetic + potential energy [J]
-S_WORK = 12         # input work since the start [J]
-S_DAMP = 13         # damping loss since the start [J]
-S_IMP = 14          # impact loss since the start [J]
-NS = 15
-
-# Event rows.
-E_T = 0             # impact time [s]
-E_STOP = 1          # stop label: -1 lower/left, +1 upper/right, 0 the single stop
-E_VB = 2            # normal relative velocity at the contact point before [m/s] (< 0)
-E_VA = 3            # and after [m/s] (= -r E_VB, or 0 when contact begins)
-E_IMPULSE = 4       # impulse at the contact point [N s]
-E_ELOST = 5         # kinetic energy lost [J]
-E_X = 6             # main-mass displacement [m]
-E_S = 7             # absorber coordinate [rad or m]
-E_RESIDUAL = 8      # gap g on the continuous extension at E_T, before projection
-E_CONTACT = 9       # 1 when the impact ends an accumulation and contact begins
-E_INDEX = 10        # stop index j
-E_XD_B = 11         # main-mass velocity before and after [m/s]
-E_XD_A = 12
-E_SD_B = 13         # absorber rate before and after [rad/s or m/s]
-E_SD_A = 14
-NE = 15
 
 # Status codes returned by the kernels.
 DONE = 0

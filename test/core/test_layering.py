@@ -1,0 +1,108 @@
+"""What each folder of the package may import, checked by importing it with the rest blocked."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from pathlib import Path
+import subprocess
+import sys
+
+from helpers.files import REPO
+from pendimpact_ros.core import records
+import pytest
+
+# A Python that cannot import the named top-level packages, then imports every module
+# given on its command line, and fails if any of them was loaded all the same (an
+# optional import such as numba's fails quietly, so being blocked is not enough).
+BLOCKING_IMPORTER = """
+import importlib, importlib.abc, sys
+blocked = set(sys.argv[1].split(','))
+class Block(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        if name.split('.')[0] in blocked:
+            raise ImportError(f'{name} is blocked for this check')
+        return None
+sys.meta_path.insert(0, Block())
+for module in sys.argv[2:]:
+    importlib.import_module(module)
+"""
+WATCHING_IMPORTER = """
+import importlib, sys
+for module in sys.argv[2:]:
+    importlib.import_module(module)
+loaded = sorted(set(sys.argv[1].split(',')) & {n.split('.')[0] for n in sys.modules})
+if loaded:
+    sys.exit(f'loaded: {loaded}')
+"""
+
+
+def modules(folder: str) -> list[str]:
+    """Return the dotted names of every module under pendimpact_ros/``folder``."""
+    root = REPO / 'pendimpact_ros'
+    found = []
+    for path in sorted((root / folder).rglob('*.py')):
+        parts = path.relative_to(root.parent).with_suffix('').parts
+        found.append('.'.join(parts[:-1] if parts[-1] == '__init__' else parts))
+    return found
+
+
+def import_with(script: str, packages: tuple[str, ...],
+                names: list[str]) -> subprocess.CompletedProcess[str]:
+    env = dict(os.environ, PYTHONSAFEPATH='1')
+    return subprocess.run([sys.executable, '-P', '-c', script, ','.join(packages), *names],
+                          capture_output=True, text=True, env=env, check=False)
+
+
+def test_core_imports_no_ros_rerun_mcap_or_rosbags() -> None:
+    names = modules('core')
+    assert 'pendimpact_ros.core.simulator' in names and len(names) >= 10
+    result = import_with(BLOCKING_IMPORTER, ('rclpy', 'rerun', 'mcap', 'mcap_ros2', 'rosbags',
+                                             'matplotlib', 'std_msgs', 'sensor_msgs',
+                                             'builtin_interfaces'), names)
+    assert result.returncode == 0, result.stderr
+
+
+@pytest.mark.parametrize('folder', ['recording', 'viz', 'sinks'])
+def test_readers_of_records_load_without_numba(folder: str) -> None:
+    names = modules(folder)
+    assert names
+    result = import_with(WATCHING_IMPORTER, ('numba', 'rclpy'), names)
+    assert result.returncode == 0, result.stderr
+
+
+def test_the_checks_can_fail() -> None:
+    # The checks above are worth something only if they catch an import.
+    blocked = import_with(BLOCKING_IMPORTER, ('numpy',), ['pendimpact_ros.core.records'])
+    assert blocked.returncode != 0 and 'numpy is blocked' in blocked.stderr
+    watched = import_with(WATCHING_IMPORTER, ('numba',), ['pendimpact_ros.core.simulator'])
+    assert watched.returncode != 0 and "loaded: ['numba']" in watched.stderr
+
+
+def test_sample_fields_name_every_column_and_accessor() -> None:
+    assert len(records.SAMPLE_FIELDS) == records.NS
+    samples = records.Samples(records.np.arange(2.0 * records.NS).reshape(2, records.NS))
+    for index, field in enumerate(records.SAMPLE_FIELDS):
+        assert list(getattr(samples, field.name)) == [index, records.NS + index], field
+
+
+def test_impact_fields_are_the_event_attributes_in_order() -> None:
+    names = [f.name for f in dataclasses.fields(records.ImpactEvent)]
+    assert names == [f.name for f in records.IMPACT_FIELDS]
+    assert len(records.IMPACT_FIELDS) == records.NE
+    assert records.ImpactEvent.FIELDS == tuple(
+        (f.name, f.unit) for f in records.IMPACT_FIELDS[:records.MESSAGE_FIELDS])
+
+
+def test_stamps_round_alike_for_one_time_and_many() -> None:
+    t = records.np.arange(0, 1000) / 300.0
+    assert [records.to_nanoseconds(v) for v in t] == list(records.to_nanoseconds_array(t))
+
+
+def test_no_module_outside_core_indexes_the_kernel(repo_root: Path) -> None:
+    # The buffer layout belongs to records; adapters reach the kernel only through
+    # the simulator.
+    package = repo_root / 'pendimpact_ros'
+    offenders = [str(p.relative_to(repo_root)) for p in package.rglob('*.py')
+                 if 'core' not in p.parts and 'integrator import kernel' in p.read_text()]
+    assert offenders == []
