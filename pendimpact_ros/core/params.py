@@ -242,6 +242,15 @@ SPECS: tuple[ParamSpec, ...] = (
 
 SPEC_BY_NAME: dict[str, ParamSpec] = {spec.name: spec for spec in SPECS}
 
+#: Sections of the program that runs the simulation rather than of the mechanism: an
+#: offline run ignores them, a live sweep cannot set them, so a sweep file may not either.
+NODE_ONLY_PREFIXES = ('sim.', 'record.', 'rerun.', 'external_force.')
+
+#: Parameters a running simulation cannot change because they decide what is simulated:
+#: the read-only parameters of the mechanism (``absorber.type``, ``model.*``).
+STRUCTURAL = tuple(spec.name for spec in SPECS
+                   if spec.read_only and not spec.name.startswith(NODE_ONLY_PREFIXES))
+
 
 def spec(name: str) -> ParamSpec:
     """Return the declaration of parameter ``name``, or raise ConfigError."""

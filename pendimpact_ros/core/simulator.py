@@ -27,7 +27,7 @@ from pendimpact_ros.core import records
 from pendimpact_ros.core.errors import ConfigError, IntegrationError
 from pendimpact_ros.core.integrator import kernel as K
 from pendimpact_ros.core.metrics import compute_metrics, Metrics, RunExtrema
-from pendimpact_ros.core.params import Params
+from pendimpact_ros.core.params import Params, STRUCTURAL
 from pendimpact_ros.core.records import ImpactEvents, Output, Samples
 
 FloatArray = npt.NDArray[np.float64]
@@ -84,10 +84,6 @@ class RunResult:
     contact_phases: int
     wall_time: float
 
-
-#: Parameters a running simulator cannot change: they decide what is being simulated.
-STRUCTURAL = ('absorber.type', 'model.gravity', 'model.formulation', 'model.integrator',
-              'model.rtol', 'model.atol', 'model.euler_step')
 
 _EMPTY_S = np.empty((0, records.NS))
 _EMPTY_E = np.empty((0, records.NE))

@@ -86,7 +86,7 @@ from pendimpact_ros.core.errors import ConfigError, IntegrationError, Pendimpact
 from pendimpact_ros.core.geometry import robot_description
 from pendimpact_ros.core.params import (
     NODE_NAME, Params, ParamSpec, read_param_file, SPEC_BY_NAME, SPECS, unknown_name_message)
-from pendimpact_ros.core.records import Output
+from pendimpact_ros.core.records import NS_PER_S, Output
 from pendimpact_ros.core.simulator import Simulator, Status
 from pendimpact_ros.node import messages as rm
 from pendimpact_ros.node import qos
@@ -104,7 +104,6 @@ from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
 
 TWO_PI = 2.0 * math.pi
-NS_PER_S = 1_000_000_000
 #: Shortest timer period [s]. Faster rates publish several samples per tick.
 MIN_TICK = 1e-3
 #: Wall time one tick may spend advancing and publishing before it yields to the

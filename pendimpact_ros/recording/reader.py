@@ -30,7 +30,6 @@ from pendimpact_ros.recording.recorder import METADATA_NAME, resolve
 
 FloatArray = npt.NDArray[np.float64]
 
-_NS_PER_S = 1_000_000_000
 _COMMANDS = ('excitation', 'external_force')
 
 
@@ -114,7 +113,7 @@ def read(path: str | os.PathLike[str]) -> Run:
                 elif name == 'impacts':
                     impacts.append(list(decoded.data))
                 else:
-                    commands.append((message.log_time / _NS_PER_S, name, decoded))
+                    commands.append((message.log_time / R.NS_PER_S, name, decoded))
         except (McapError, OSError, ValueError, KeyError) as exc:
             raise RecorderError(f'cannot read {path}: {type(exc).__name__}: {exc} (a log cut '
                                 'short by a crash: try mcap-recover)') from None
@@ -135,7 +134,7 @@ def read(path: str | os.PathLike[str]) -> Run:
 
 
 def _joint_row(msg: Any) -> list[float]:
-    t = msg.header.stamp.sec + msg.header.stamp.nanosec / _NS_PER_S
+    t = msg.header.stamp.sec + msg.header.stamp.nanosec / R.NS_PER_S
     position, velocity, effort = list(msg.position), list(msg.velocity), list(msg.effort)
 
     def second(values: list[float]) -> float:

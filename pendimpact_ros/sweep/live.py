@@ -32,7 +32,8 @@ from typing import Any, Callable, Iterator, Sequence
 import numpy as np
 from pendimpact_ros.core.errors import ConfigError, PendimpactError
 from pendimpact_ros.core.metrics import compute_metrics, SeriesExtrema
-from pendimpact_ros.core.params import Params, SPEC_BY_NAME, SPECS
+from pendimpact_ros.core.params import NODE_ONLY_PREFIXES, Params, SPEC_BY_NAME, SPECS
+from pendimpact_ros.core.params import STRUCTURAL
 from pendimpact_ros.sweep import sweep as sw
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.srv import GetParameters, SetParametersAtomically
@@ -49,10 +50,9 @@ from std_srvs.srv import SetBool, Trigger
 
 #: Parameters a run sets on the node: the physical ones it accepts while running.
 SETTABLE = tuple(spec.name for spec in SPECS
-                 if not spec.read_only and not spec.name.startswith(sw.NODE_ONLY_PREFIXES))
+                 if not spec.read_only and not spec.name.startswith(NODE_ONLY_PREFIXES))
 #: Parameters a run needs the node to have already (it cannot change them).
-FIXED = tuple(spec.name for spec in SPECS
-              if spec.read_only and not spec.name.startswith(sw.NODE_ONLY_PREFIXES))
+FIXED = STRUCTURAL
 
 # Fields of the impacts message (DESIGN.md section 4).
 _IMPACT_T, _IMPACT_VB, _IMPACT_LOST = 0, 2, 5

@@ -56,8 +56,8 @@ import numpy as np
 from pendimpact_ros import __version__
 from pendimpact_ros.core.errors import ConfigError, PendimpactError
 from pendimpact_ros.core.metrics import METRIC_NAMES
-from pendimpact_ros.core.params import flatten, Params, read_param_file, spec
-from pendimpact_ros.core.params import read_yaml_file, SPEC_BY_NAME, unknown_name_message
+from pendimpact_ros.core.params import flatten, NODE_ONLY_PREFIXES, Params, read_param_file
+from pendimpact_ros.core.params import read_yaml_file, spec, SPEC_BY_NAME, unknown_name_message
 
 #: Keys a sweep file may have.
 SWEEP_KEYS = ('base', 'title', 'set', 'duration', 'steady_periods', 'vary', 'sets',
@@ -69,10 +69,6 @@ SPACINGS = ('linear', 'log')
 
 DEFAULT_DURATION = 300.0
 DEFAULT_STEADY_PERIODS = 20
-
-#: Parameters of the node alone: an offline run ignores them, a live sweep cannot set
-#: them (they are read-only or belong to the node), so a sweep file may not set them.
-NODE_ONLY_PREFIXES = ('sim.', 'record.', 'rerun.', 'external_force.')
 
 #: File names in the output folder.
 RESULTS_FILE = 'results.csv'

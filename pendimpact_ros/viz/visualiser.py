@@ -44,7 +44,7 @@ from pendimpact_ros.core import geometry as urdf
 from pendimpact_ros.core import records as R
 from pendimpact_ros.core.errors import ConfigError, RecorderError
 from pendimpact_ros.core.metrics import bare_amplitude
-from pendimpact_ros.core.params import Params
+from pendimpact_ros.core.params import Params, RERUN_MODES
 from pendimpact_ros.core.records import ImpactEvents, Output, Samples
 import rerun as rr
 import rerun.blueprint as rrb
@@ -63,9 +63,9 @@ SEND_SAMPLES = 50_000
 PHASE_PERIODS = 10
 #: Default port of ``serve``: Rerun's own.
 SERVE_PORT = 9876
-MODES = ('spawn', 'connect', 'serve', 'save')
+#: The modes that open a view: every ``rerun.mode`` but ``off``.
+MODES = tuple(mode for mode in RERUN_MODES if mode != 'off')
 
-_NS_PER_S = 1_000_000_000
 _BLUE = (31, 119, 180)
 _ORANGE = (255, 127, 14)
 _GREEN = (44, 160, 44)
@@ -331,7 +331,7 @@ class Visualiser:
                  spawn_port: int = 9876) -> None:
         if mode not in MODES:
             raise ConfigError(f'rerun.mode = {mode!r} is invalid: allowed is one of '
-                              + ', '.join(repr(m) for m in ('off',) + MODES))
+                              + ', '.join(repr(m) for m in RERUN_MODES))
         self.params = params
         self.mode = mode
         self.uri: str | None = None
@@ -424,7 +424,7 @@ class Visualiser:
         """Write one line in the event log at simulated time ``t`` [s]."""
         if self._closed:
             return
-        self._rec.set_time(TIMELINE, duration=np.timedelta64(round(t * _NS_PER_S), 'ns'))
+        self._rec.set_time(TIMELINE, duration=np.timedelta64(round(t * R.NS_PER_S), 'ns'))
         self._rec.log('/events', rr.TextLog(text, level=level))
 
     def flush(self) -> None:
@@ -614,7 +614,7 @@ def describe(message: Any) -> str:
 
 
 def _ns(seconds: FloatArray) -> npt.NDArray[np.timedelta64]:
-    return np.rint(np.asarray(seconds) * _NS_PER_S).astype(np.int64).astype('timedelta64[ns]')
+    return np.rint(np.asarray(seconds) * R.NS_PER_S).astype(np.int64).astype('timedelta64[ns]')
 
 
 def from_params(params: Params, *, overwrite: bool = False) -> Visualiser | None:
