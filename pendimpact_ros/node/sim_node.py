@@ -27,16 +27,12 @@ The commands
     on unchanged.
 
 The parameters
-    Every parameter of :data:`~pendimpact_ros.core.params.SPECS` is declared in
-    :meth:`SimNode._declare_parameters` with a descriptor (description with unit and
-    range, ``floating_point_range``, ``read_only`` for structural ones). A set is checked
-    by building the candidate :class:`~pendimpact_ros.core.params.Params` and asking the
-    simulator whether it can take it now (``Simulator.check_params``); if not it is
-    refused with the reason and nothing changes. An accepted set is queued and applied at
-    the next tick. Integers are accepted for float parameters (converted before rclpy's
-    type check). The ``excitation`` topic sets the ``excitation.*`` parameters, so
-    ``ros2 param get`` always tells what is in force. A parameter file's
-    ``pendimpact_sim:`` section applies in any namespace (see ``_declare_parameters``).
+    Declared, validated and committed by :mod:`pendimpact_ros.node.parameters`: a set
+    is checked by building the candidate :class:`~pendimpact_ros.core.params.Params` and
+    asking the simulator whether it can take it now (``Simulator.check_params``); if not
+    it is refused with the reason and nothing changes. An accepted set is queued and
+    applied at the next tick. The ``excitation`` topic sets the ``excitation.*``
+    parameters, so ``ros2 param get`` always tells what is in force.
 
 The excitation phase
     ``excitation`` takes [amplitude N, frequency rad/s] or [amplitude, frequency,
@@ -84,20 +80,19 @@ from geometry_msgs.msg import WrenchStamped
 from pendimpact_ros.cli.common import EXIT_OK, program_name, run_main
 from pendimpact_ros.core.errors import ConfigError, IntegrationError, PendimpactError
 from pendimpact_ros.core.geometry import robot_description
-from pendimpact_ros.core.params import (
-    NODE_NAME, Params, ParamSpec, read_param_file, SPEC_BY_NAME, SPECS, unknown_name_message)
+from pendimpact_ros.core.params import NODE_NAME, Params, SPEC_BY_NAME
 from pendimpact_ros.core.records import NS_PER_S, Output
 from pendimpact_ros.core.simulator import Simulator, Status
 from pendimpact_ros.node import messages as rm
 from pendimpact_ros.node import qos
+from pendimpact_ros.node.parameters import (
+    declare_parameters, excitation_parameters, parameter_files, ParameterGate)
 from pendimpact_ros.sinks.factory import open_sinks
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray, String
@@ -121,9 +116,6 @@ DIAGNOSTICS_PERIOD = 1.0
 WARNING_PERIOD = 1.0
 #: Largest external force accepted [N]: the bound of excitation.amplitude.
 MAX_FORCE = float(SPEC_BY_NAME['excitation.amplitude'].high or math.inf)
-
-#: Parameters rclpy declares on every node, which a parameter file may set as well.
-ROS_NODE_PARAMETERS = ('use_sim_time', 'start_type_description_service')
 
 
 class Sink(Protocol):
@@ -162,86 +154,6 @@ class Sink(Protocol):
     # the node publishes besides the core output (/diagnostics), e.g. to record it.
 
 
-def parameter_descriptor(spec: ParamSpec) -> ParameterDescriptor:
-    """Return the ROS descriptor of one parameter: description, unit, range, read-only."""
-    allowed = spec.allowed()
-    descriptor = ParameterDescriptor(
-        description=f'{spec.description} [{spec.unit}]; allowed: {allowed}',
-        additional_constraints=allowed, read_only=spec.read_only)
-    if spec.kind == 'float' and (spec.low is not None or spec.high is not None):
-        # ROS ranges are closed; an open end (mass > 0) is refused by the validation.
-        descriptor.floating_point_range = [FloatingPointRange(
-            from_value=-math.inf if spec.low is None else float(spec.low),
-            to_value=math.inf if spec.high is None else float(spec.high), step=0.0)]
-    return descriptor
-
-
-def ros_value(spec: ParamSpec, value: Any) -> Any:
-    """Return a parameter value in the Python type rclpy declares it with."""
-    if spec.kind == 'float[]':
-        return [float(v) for v in value]
-    if spec.kind == 'float':
-        return float(value)
-    return value
-
-
-def python_value(value: Any) -> Any:
-    """Return an rclpy parameter value as plain Python (arrays as lists)."""
-    if isinstance(value, (str, bytes)) or not hasattr(value, '__len__'):
-        return value
-    return list(value)
-
-
-def as_declared_type(parameter: Parameter) -> Parameter:
-    """Turn an integer (array) given for a float (array) parameter into a float one."""
-    spec = SPEC_BY_NAME.get(parameter.name)
-    if spec is None:
-        return parameter
-    if spec.kind == 'float' and parameter.type_ == Parameter.Type.INTEGER:
-        return Parameter(parameter.name, Parameter.Type.DOUBLE, float(parameter.value))
-    if spec.kind == 'float[]' and parameter.type_ == Parameter.Type.INTEGER_ARRAY:
-        return Parameter(parameter.name, Parameter.Type.DOUBLE_ARRAY,
-                         [float(v) for v in parameter.value])
-    return parameter
-
-
-def parameter_files(args: Sequence[str]) -> list[str]:
-    """Return the ``--params-file`` paths among the ROS arguments of a command line."""
-    files: list[str] = []
-    inside = expect = False
-    for arg in args:
-        if expect:
-            files.append(arg)
-            expect = False
-        elif arg == '--ros-args':
-            inside = True
-        elif arg == '--':
-            inside = False
-        elif inside and arg == '--params-file':
-            expect = True
-    return files
-
-
-def own_section(path: str) -> tuple[dict[str, Any], list[str]]:
-    """
-    Read the ``pendimpact_sim:`` sections of a ROS 2 parameter file.
-
-    Returns the values of the parameters of SPECS, by dotted name, each checked and
-    converted by its spec (ConfigError if one is invalid), and the other names found
-    there (except the ones rclpy declares on every node). Other sections, the ``/**``
-    wildcard included, are for ROS to apply.
-    """
-    unknown: list[str] = []
-    raw = read_param_file(path, wildcard=False, unknown=unknown)
-    values: dict[str, Any] = {}
-    for name, value in raw.items():
-        try:
-            values[name] = SPEC_BY_NAME[name].check(value)
-        except ConfigError as exc:
-            raise ConfigError(f'{path}: {exc}') from None
-    return values, [name for name in unknown if name not in ROS_NODE_PARAMETERS]
-
-
 def excitation_error(values: Sequence[float]) -> str | None:
     """Say what is wrong with an ``excitation`` command's data, or None."""
     if len(values) not in (2, 3):
@@ -250,12 +162,6 @@ def excitation_error(values: Sequence[float]) -> str | None:
     if not all(math.isfinite(v) for v in values):
         return f'every value must be finite, got {list(values)}'
     return None
-
-
-def _excitation_parameters(amplitude: float, frequency: float) -> list[Parameter]:
-    """Return the parameter set of an excitation: amplitude [N], frequency [rad/s]."""
-    return [Parameter('excitation.amplitude', Parameter.Type.DOUBLE, amplitude),
-            Parameter('excitation.frequency', Parameter.Type.DOUBLE, frequency)]
 
 
 class _Throttle:
@@ -288,9 +194,8 @@ class SimNode(Node):
 
     def __init__(self, *, param_files: Sequence[str] = (), **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        self._params = self._declare_parameters(
-            [*param_files, *parameter_files(kwargs.get('cli_args') or ())])
-        params = self._params
+        params = declare_parameters(
+            self, [*param_files, *parameter_files(kwargs.get('cli_args') or ())])
         self._rate = float(params['sim.publish_rate'])
         # Compile (or load from numba's cache) the engine before the first tick, so that
         # the first ticks are not late.
@@ -320,7 +225,6 @@ class SimNode(Node):
         self._slips = 0
         self._impacts = 0
         self._rejected_commands = 0
-        self._refused_sets = 0
         self._force_timeouts = 0
         self._tick_late_max = 0
         self._diag_wall = time.monotonic()
@@ -362,78 +266,12 @@ class SimNode(Node):
         self._pub_fields.publish(rm.impact_fields_message())
         self._pub_urdf.publish(String(data=self._description))
 
-        self.add_pre_set_parameters_callback(self._coerce_parameters)
-        self.add_on_set_parameters_callback(self._check_parameters)
-        self.add_post_set_parameters_callback(self._queue_parameters)
+        self._gate = ParameterGate(self, params, check=self._sim.check_params,
+                                   commit=lambda p: self._queue.append(('params', p)))
 
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._timer = self.create_timer(self._tick_period(), self._tick, clock=self._steady)
         self._log_start()
-
-    # -- parameters ---------------------------------------------------------------
-
-    def _declare_parameters(self, param_files: Sequence[str]) -> Params:
-        """
-        Declare every parameter of SPECS with its descriptor; return them validated.
-
-        rclpy refuses a parameter file's ``mass: 1`` for a float parameter (its type
-        check happens at declaration, before any callback). So each parameter is first
-        declared without a type, only to read what the file and ``-p`` gave, then
-        declared for good with the validated value in its declared type.
-
-        ROS applies a file's ``pendimpact_sim:`` section only to the node
-        /pendimpact_sim, so in a namespace (``-r __ns:=/rig1``) the shipped files would
-        silently not apply. The node reads that section of the ``param_files`` itself,
-        as the programs without ROS do, and takes it as the defaults: whatever ROS
-        applies (a section for the full name or a wildcard, ``-p``) still wins.
-        """
-        defaults: dict[str, Any] = {}
-        for path in param_files:
-            values, unknown = own_section(path)
-            defaults.update(values)
-            for name in unknown:
-                self.get_logger().warning(unknown_name_message(name, f'{path}: ') + '; ignored')
-            if values and self.get_namespace() != '/':
-                self.get_logger().debug(
-                    f'{path}: its {NODE_NAME} section applies in namespace '
-                    f'{self.get_namespace()} too')
-        given: dict[str, Any] = {}
-        for spec in SPECS:
-            default = defaults.get(spec.name, spec.default)
-            declared = self.declare_parameter(spec.name, ros_value(spec, default),
-                                              ParameterDescriptor(dynamic_typing=True))
-            given[spec.name] = python_value(declared.value)
-            self.undeclare_parameter(spec.name)
-        params = Params(given)
-        for spec in SPECS:
-            self.declare_parameter(spec.name, ros_value(spec, params[spec.name]),
-                                   parameter_descriptor(spec), ignore_override=True)
-        return params
-
-    def _coerce_parameters(self, parameters: list[Parameter]) -> list[Parameter]:
-        # Pre-set: runs before rclpy's type check, which would refuse `2` for a double.
-        return [as_declared_type(p) for p in parameters]
-
-    def _candidate(self, parameters: Sequence[Parameter]) -> Params:
-        changes = {p.name: python_value(p.value) for p in parameters
-                   if p.name in SPEC_BY_NAME}
-        candidate = self._params.with_overrides(changes)
-        self._sim.check_params(candidate)
-        return candidate
-
-    def _check_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
-        # On-set: validation only; nothing changes here.
-        try:
-            self._candidate(parameters)
-        except ConfigError as exc:
-            self._refused_sets += 1
-            return SetParametersResult(successful=False, reason=str(exc))
-        return SetParametersResult(successful=True)
-
-    def _queue_parameters(self, parameters: list[Parameter]) -> None:
-        # Post-set: the set is accepted (and `ros2 param get` shows it); the tick applies it.
-        self._params = self._candidate(parameters)
-        self._queue.append(('params', self._params))
 
     # -- callbacks: check and queue -----------------------------------------------
 
@@ -442,13 +280,13 @@ class SimNode(Node):
         values = list(msg.data)
         error = excitation_error(values)
         if error is None and len(values) == 2:
-            result = self.set_parameters_atomically(_excitation_parameters(values[0], values[1]))
+            result = self.set_parameters_atomically(excitation_parameters(values[0], values[1]))
             error = None if result.successful else result.reason
             if error is None:
                 self._queue.append(('switch', None))
         elif error is None:
             try:
-                self._candidate(_excitation_parameters(values[0], values[1]))
+                self._gate.candidate(excitation_parameters(values[0], values[1]))
             except ConfigError as exc:
                 error = str(exc)
             else:
@@ -460,7 +298,7 @@ class SimNode(Node):
         self._notify('external_force', msg)
         force = msg.wrench.force.x
         now = self._sim.t
-        timeout = float(self._params['external_force.timeout'])
+        timeout = float(self._gate.accepted['external_force.timeout'])
         stamp = rm.stamp_seconds(msg.header.stamp)
         if stamp == 0.0:
             stamp = now
@@ -635,10 +473,7 @@ class SimNode(Node):
             # Checked when the set arrived, against the same state; only a reset queued
             # before it can make it fail here. Put back what is in force.
             self.get_logger().error(f'could not apply the parameters set: {exc}')
-            changed = [s for s in SPECS if params[s.name] != old[s.name]]
-            self._params = old
-            self.set_parameters([Parameter(s.name, value=ros_value(s, old[s.name]))
-                                 for s in changed])
+            self._gate.put_back(old)
             return
         if params['sim.real_time_factor'] != old['sim.real_time_factor']:
             self._timer.timer_period_ns = round(self._tick_period() * NS_PER_S)
@@ -692,7 +527,7 @@ class SimNode(Node):
         assert self._switch is not None
         amplitude, frequency, _ = self._switch
         self._switch = None
-        result = self.set_parameters_atomically(_excitation_parameters(amplitude, frequency))
+        result = self.set_parameters_atomically(excitation_parameters(amplitude, frequency))
         if result.successful:
             # The post-set callback queued it; apply it here, at the phase asked for.
             self._apply_queue()
@@ -783,7 +618,7 @@ class SimNode(Node):
             'impacts': str(self._impacts),
             'impacts_episode': str(self._sim.impacts),
             'rejected_commands': str(self._rejected_commands),
-            'refused_parameter_sets': str(self._refused_sets),
+            'refused_parameter_sets': str(self._gate.refused),
             'external_force': f'{self._sim.external_force:g}',
             'external_force_timeouts': str(self._force_timeouts),
             'excitation_amplitude': f'{amplitude:g}',
@@ -833,7 +668,7 @@ class SimNode(Node):
             'slips': self._slips,
             'impacts': self._impacts,
             'rejected_commands': self._rejected_commands,
-            'refused_parameter_sets': self._refused_sets,
+            'refused_parameter_sets': self._gate.refused,
             'external_force_timeouts': self._force_timeouts,
         }
 
