@@ -19,7 +19,8 @@ How time goes
     ``sim.real_time_factor = 0`` runs as fast as possible, chunk after chunk.
 
 The commands
-    Subscription and service callbacks only check their input and queue it; the tick
+    Subscription and service callbacks only check their input and queue it, as one of
+    the typed commands of :mod:`pendimpact_ros.node.commands`; the tick
     applies the queue, in arrival order, at a step boundary before it advances, so all
     mutation of the simulation happens in one place and at the simulated time at which
     the command arrived (simulated time does not move between ticks). Bad input is
@@ -80,11 +81,14 @@ from geometry_msgs.msg import WrenchStamped
 from pendimpact_ros.cli.common import EXIT_OK, program_name, run_main
 from pendimpact_ros.core.errors import ConfigError, IntegrationError, PendimpactError
 from pendimpact_ros.core.geometry import robot_description
-from pendimpact_ros.core.params import NODE_NAME, Params, SPEC_BY_NAME
+from pendimpact_ros.core.params import NODE_NAME, Params
 from pendimpact_ros.core.records import NS_PER_S, Output
 from pendimpact_ros.core.simulator import Simulator, Status
 from pendimpact_ros.node import messages as rm
 from pendimpact_ros.node import qos
+from pendimpact_ros.node.commands import (
+    CommandQueue, Excitation, excitation_error, external_force_error, ExternalForce, Pause,
+    Reset, SetParams, Step, TWO_PI)
 from pendimpact_ros.node.parameters import (
     declare_parameters, excitation_parameters, parameter_files, ParameterGate)
 from pendimpact_ros.sinks.factory import open_sinks
@@ -98,7 +102,6 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
 
-TWO_PI = 2.0 * math.pi
 #: Shortest timer period [s]. Faster rates publish several samples per tick.
 MIN_TICK = 1e-3
 #: Wall time one tick may spend advancing and publishing before it yields to the
@@ -114,8 +117,6 @@ MAX_BACKLOG = 1.0
 DIAGNOSTICS_PERIOD = 1.0
 #: At most one warning a second per kind of refused input.
 WARNING_PERIOD = 1.0
-#: Largest external force accepted [N]: the bound of excitation.amplitude.
-MAX_FORCE = float(SPEC_BY_NAME['excitation.amplitude'].high or math.inf)
 
 
 class Sink(Protocol):
@@ -152,16 +153,6 @@ class Sink(Protocol):
 
     # A sink may also have on_published(topic, message, sim_time): it then receives what
     # the node publishes besides the core output (/diagnostics), e.g. to record it.
-
-
-def excitation_error(values: Sequence[float]) -> str | None:
-    """Say what is wrong with an ``excitation`` command's data, or None."""
-    if len(values) not in (2, 3):
-        return (f'expected [amplitude N, frequency rad/s] or [amplitude, frequency, '
-                f'phase rad], got {len(values)} values')
-    if not all(math.isfinite(v) for v in values):
-        return f'every value must be finite, got {list(values)}'
-    return None
 
 
 class _Throttle:
@@ -204,8 +195,7 @@ class SimNode(Node):
         self._sinks: list[Sink] = []
         self._closed = False
 
-        # Queued commands, applied by the tick in arrival order: (kind, value).
-        self._queue: list[tuple[str, Any]] = []
+        self._queue = CommandQueue()
         self._paused = bool(params['sim.start_paused'])
         self._fresh_state = True            # the state at the current time is unpublished
         self._k = 0                         # sample index of the simulated time now
@@ -214,7 +204,7 @@ class SimNode(Node):
         self._previous_slot: int | None = None
         self._force_stamp = 0.0             # simulated time the held force counts from
         self._force_held = False
-        self._switch: tuple[float, float, float] | None = None  # amplitude, freq., phase
+        self._switch: Excitation | None = None  # waiting for its phase
         self._failure: str | None = None
         self._description = robot_description(params)
 
@@ -267,7 +257,7 @@ class SimNode(Node):
         self._pub_urdf.publish(String(data=self._description))
 
         self._gate = ParameterGate(self, params, check=self._sim.check_params,
-                                   commit=lambda p: self._queue.append(('params', p)))
+                                   commit=lambda p: self._queue.put(SetParams(p)))
 
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._timer = self.create_timer(self._tick_period(), self._tick, clock=self._steady)
@@ -283,14 +273,14 @@ class SimNode(Node):
             result = self.set_parameters_atomically(excitation_parameters(values[0], values[1]))
             error = None if result.successful else result.reason
             if error is None:
-                self._queue.append(('switch', None))
+                self._queue.put(Excitation(values[0], values[1]))
         elif error is None:
             try:
                 self._gate.candidate(excitation_parameters(values[0], values[1]))
             except ConfigError as exc:
                 error = str(exc)
             else:
-                self._queue.append(('switch', (values[0], values[1], values[2] % TWO_PI)))
+                self._queue.put(Excitation(values[0], values[1], values[2] % TWO_PI))
         if error is not None:
             self._reject('excitation', error)
 
@@ -302,26 +292,17 @@ class SimNode(Node):
         stamp = rm.stamp_seconds(msg.header.stamp)
         if stamp == 0.0:
             stamp = now
-        error = None
-        if not math.isfinite(force) or abs(force) > MAX_FORCE:
-            error = f'force.x = {force!r} is invalid: allowed is a finite number of N in ' \
-                    f'[-{MAX_FORCE:g}, {MAX_FORCE:g}]'
-        elif timeout > 0.0 and stamp + timeout < now:
-            error = (f'the message is stamped {stamp:.6f} s, older than '
-                     f'external_force.timeout = {timeout:g} s at simulated time {now:.6f} s')
-        elif stamp > now + 1.0 / self._rate:
-            error = (f'the message is stamped {stamp:.6f} s, ahead of simulated time '
-                     f'{now:.6f} s: stamp with simulated time (use_sim_time:=true) or '
-                     'leave the stamp 0')
+        error = external_force_error(force, stamp, now=now, timeout=timeout,
+                                     period=1.0 / self._rate)
         if error is not None:
             self._reject('external_force', error)
             return
-        self._queue.append(('force', (force, stamp)))
+        self._queue.put(ExternalForce(force, stamp))
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:
         self._notify('~/reset', request)
-        self._queue.append(('reset', None))
+        self._queue.put(Reset())
         response.success = True
         response.message = (f'episode {self._sim.episode + 1} starts from initial.state '
                             f'at t = {self._sim.t:.9g} s')
@@ -331,7 +312,7 @@ class SimNode(Node):
                   ) -> SetBool.Response:
         self._notify('~/pause', request)
         pause = bool(request.data)
-        self._queue.append(('pause', pause))
+        self._queue.put(Pause(pause))
         response.success = True
         response.message = (f'{"paused" if pause else "running"} from t = '
                             f'{self._sim.t:.9g} s')
@@ -340,25 +321,18 @@ class SimNode(Node):
     def _on_step(self, request: Trigger.Request, response: Trigger.Response
                  ) -> Trigger.Response:
         self._notify('~/step', request)
-        steps = sum(1 for kind, _ in self._queue if kind == 'step')
-        if not self._will_be_paused():
+        steps = self._queue.count(Step)
+        if not self._queue.paused_after(self._paused):
             response.success = False
             response.message = 'not paused: call ~/pause with data: true first'
-        elif self._failure is not None and not any(k == 'reset' for k, _ in self._queue):
+        elif self._failure is not None and not self._queue.count(Reset):
             response.success = False
             response.message = f'the simulation failed ({self._failure}): call ~/reset'
         else:
-            self._queue.append(('step', None))
+            self._queue.put(Step())
             response.success = True
             response.message = f'stepping to t = {(self._k + steps + 1) / self._rate:.9g} s'
         return response
-
-    def _will_be_paused(self) -> bool:
-        paused = self._paused
-        for kind, value in self._queue:
-            if kind == 'pause':
-                paused = value
-        return paused
 
     def _reject(self, topic: str, reason: str) -> None:
         self._rejected_commands += 1
@@ -443,27 +417,26 @@ class SimNode(Node):
             self._k = k
 
     def _apply_queue(self) -> None:
-        queue, self._queue = self._queue, []
-        for kind, value in queue:
-            if kind == 'params':
-                self._apply_params(value)
-            elif kind == 'reset':
-                self._apply_reset()
-            elif kind == 'pause':
-                if self._paused and not value:
-                    self._anchor = None
-                self._paused = value
-                self._diag_interrupted = True
-            elif kind == 'step':
-                if self._paused and self._failure is None:
-                    self._advance_to_sample(self._k + 1)
-            elif kind == 'force':
-                force, stamp = value
-                self._sim.set_external_force(force)
-                self._force_stamp = stamp
-                self._force_held = True
-            elif kind == 'switch':
-                self._switch = value
+        for command in self._queue.take():
+            match command:
+                case SetParams(params=params):
+                    self._apply_params(params)
+                case Reset():
+                    self._apply_reset()
+                case Pause(paused=paused):
+                    if self._paused and not paused:
+                        self._anchor = None
+                    self._paused = paused
+                    self._diag_interrupted = True
+                case Step():
+                    if self._paused and self._failure is None:
+                        self._advance_to_sample(self._k + 1)
+                case ExternalForce(force=force, stamp=stamp):
+                    self._sim.set_external_force(force)
+                    self._force_stamp = stamp
+                    self._force_held = True
+                case Excitation(phase=phase):
+                    self._switch = command if phase is not None else None
 
     def _apply_params(self, params: Params) -> None:
         old = self._sim.params
@@ -503,7 +476,9 @@ class SimNode(Node):
         t_switch = math.inf
         if self._switch is not None:
             omega = self._sim.excitation[1]
-            t_switch = self._sim.t + (self._switch[2] - self._sim.phase) % TWO_PI / omega
+            phase = self._switch.phase
+            assert phase is not None
+            t_switch = self._sim.t + (phase - self._sim.phase) % TWO_PI / omega
         if t_switch <= t_force:
             return t_switch, 'switch'
         return t_force, 'force'
@@ -525,9 +500,9 @@ class SimNode(Node):
 
     def _do_switch(self) -> None:
         assert self._switch is not None
-        amplitude, frequency, _ = self._switch
-        self._switch = None
-        result = self.set_parameters_atomically(excitation_parameters(amplitude, frequency))
+        switch, self._switch = self._switch, None
+        result = self.set_parameters_atomically(
+            excitation_parameters(switch.amplitude, switch.frequency))
         if result.successful:
             # The post-set callback queued it; apply it here, at the phase asked for.
             self._apply_queue()

@@ -1,0 +1,136 @@
+"""
+The commands the node takes, as typed values: the callbacks queue them, the tick applies.
+
+Subscription and service callbacks only check their input and put a command in the
+:class:`CommandQueue`; the node's tick takes the queue, in arrival order, and applies it
+at a step boundary before it advances, so that all mutation of the simulation happens in
+one place and at the simulated time at which the command arrived (simulated time does
+not move between ticks). The checks of the topics' data are here too, so that they can
+be tested without ROS. No rclpy.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Sequence
+
+from pendimpact_ros.core.params import Params, SPEC_BY_NAME
+
+TWO_PI = 2.0 * math.pi
+#: Largest external force accepted [N]: the bound of excitation.amplitude.
+MAX_FORCE = float(SPEC_BY_NAME['excitation.amplitude'].high or math.inf)
+
+
+@dataclasses.dataclass(frozen=True)
+class SetParams:
+    """An accepted parameter set: the complete parameters from now on."""
+
+    params: Params
+
+
+@dataclasses.dataclass(frozen=True)
+class Excitation:
+    """
+    An ``excitation`` command: amplitude [N] and frequency [rad/s].
+
+    With a ``phase`` [rad, in [0, 2 pi)] they take effect when the excitation's phase
+    next reaches it; applying the command makes it the waiting switch, replacing any
+    other. Without one they take effect at once: they were set as parameters when the
+    command arrived (a :class:`SetParams` queued before it), so applying it only drops a
+    waiting switch.
+    """
+
+    amplitude: float
+    frequency: float
+    phase: float | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class ExternalForce:
+    """An ``external_force`` command: force [N] on the main mass, held from ``stamp`` [s]."""
+
+    force: float
+    stamp: float
+
+
+@dataclasses.dataclass(frozen=True)
+class Reset:
+    """``~/reset``: the mechanism back to ``initial.state``, excitation phase 0."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Pause:
+    """``~/pause``: pause (True) or resume (False)."""
+
+    paused: bool
+
+
+@dataclasses.dataclass(frozen=True)
+class Step:
+    """``~/step``: while paused, advance one sample period."""
+
+
+Command = SetParams | Excitation | ExternalForce | Reset | Pause | Step
+
+
+class CommandQueue:
+    """The commands received since the last tick, in arrival order."""
+
+    def __init__(self) -> None:
+        self._commands: list[Command] = []
+
+    def put(self, command: Command) -> None:
+        """Queue ``command`` for the next tick."""
+        self._commands.append(command)
+
+    def take(self) -> list[Command]:
+        """Return every queued command, oldest first, and empty the queue."""
+        commands, self._commands = self._commands, []
+        return commands
+
+    def count(self, kind: type) -> int:
+        """Return how many commands of ``kind`` are queued."""
+        return sum(1 for command in self._commands if isinstance(command, kind))
+
+    def paused_after(self, paused: bool) -> bool:
+        """Return whether the node will be paused once the queue is applied."""
+        for command in self._commands:
+            if isinstance(command, Pause):
+                paused = command.paused
+        return paused
+
+    def __len__(self) -> int:
+        return len(self._commands)
+
+
+def excitation_error(values: Sequence[float]) -> str | None:
+    """Say what is wrong with an ``excitation`` command's data, or None."""
+    if len(values) not in (2, 3):
+        return (f'expected [amplitude N, frequency rad/s] or [amplitude, frequency, '
+                f'phase rad], got {len(values)} values')
+    if not all(math.isfinite(v) for v in values):
+        return f'every value must be finite, got {list(values)}'
+    return None
+
+
+def external_force_error(force: float, stamp: float, *, now: float, timeout: float,
+                         period: float) -> str | None:
+    """
+    Say what is wrong with an ``external_force`` command, or None.
+
+    ``force`` [N]; ``stamp``, ``now`` [s of simulated time]; ``timeout`` [s]: how long
+    a force holds (0: for ever); ``period`` [s]: one sample period, how far ahead of
+    simulated time a stamp may be.
+    """
+    if not math.isfinite(force) or abs(force) > MAX_FORCE:
+        return (f'force.x = {force!r} is invalid: allowed is a finite number of N in '
+                f'[-{MAX_FORCE:g}, {MAX_FORCE:g}]')
+    if timeout > 0.0 and stamp + timeout < now:
+        return (f'the message is stamped {stamp:.6f} s, older than '
+                f'external_force.timeout = {timeout:g} s at simulated time {now:.6f} s')
+    if stamp > now + period:
+        return (f'the message is stamped {stamp:.6f} s, ahead of simulated time '
+                f'{now:.6f} s: stamp with simulated time (use_sim_time:=true) or '
+                'leave the stamp 0')
+    return None
