@@ -6,17 +6,14 @@ node ``pendimpact_sim`` with the interface of DESIGN.md section 4 (topics, servi
 parameters, QoS from :mod:`pendimpact_ros.node.qos`).
 
 How time goes
-    One timer on the steady clock. Each tick works out the simulated time due from the
-    wall time elapsed since an anchor times ``sim.real_time_factor``, advances the
-    :class:`~pendimpact_ros.core.simulator.Simulator` to the last sample time k /
-    ``sim.publish_rate`` due, and publishes every sample and every impact it produced,
-    each stamped with its own simulated time. Simulated time therefore always rests on
-    the sample grid between ticks. A tick that comes late publishes the samples of the
-    slots it missed (they are counted as overruns); work is cut into chunks bounded by a
-    wall-time budget, so that services and parameter sets stay responsive, and a
-    backlog of more than ``MAX_BACKLOG`` wall seconds is dropped by moving the anchor (a
-    "slip", counted and reported in diagnostics) rather than carried on for ever.
-    ``sim.real_time_factor = 0`` runs as fast as possible, chunk after chunk.
+    One timer on the steady clock. At each tick a
+    :class:`~pendimpact_ros.node.pacing.Pacer` works out, from the timer slot the tick
+    stands for and ``sim.real_time_factor``, the sample times k / ``sim.publish_rate``
+    due; the node advances the :class:`~pendimpact_ros.core.simulator.Simulator` to
+    them and publishes every sample and every impact it produced, each stamped with its
+    own simulated time. Simulated time therefore always rests on the sample grid between
+    ticks. Overruns, catching up within a wall-time budget, slips and free running are
+    described in :mod:`pendimpact_ros.node.pacing`.
 
 The commands
     Subscription and service callbacks only check their input and queue it, as one of
@@ -89,6 +86,7 @@ from pendimpact_ros.node import qos
 from pendimpact_ros.node.commands import (
     CommandQueue, Excitation, excitation_error, external_force_error, ExternalForce, Pause,
     Reset, SetParams, Step, TWO_PI)
+from pendimpact_ros.node.pacing import Pacer
 from pendimpact_ros.node.parameters import (
     declare_parameters, excitation_parameters, parameter_files, ParameterGate)
 from pendimpact_ros.sinks.factory import open_sinks
@@ -102,17 +100,6 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
 
-#: Shortest timer period [s]. Faster rates publish several samples per tick.
-MIN_TICK = 1e-3
-#: Wall time one tick may spend advancing and publishing before it yields to the
-#: executor, so that services and parameter sets are served in between [s].
-TICK_BUDGET = 0.01
-#: Simulated time advanced by one call to the simulator when catching up or running
-#: free [s]; short enough to check the budget often, long enough to amortise the call.
-CHUNK = 0.1
-#: A backlog larger than this much wall time is dropped (a slip) rather than caught up
-#: [s]: after a stall of the process, the rig resumes at real time.
-MAX_BACKLOG = 1.0
 #: Diagnostics period [s of wall time].
 DIAGNOSTICS_PERIOD = 1.0
 #: At most one warning a second per kind of refused input.
@@ -196,12 +183,9 @@ class SimNode(Node):
         self._closed = False
 
         self._queue = CommandQueue()
-        self._paused = bool(params['sim.start_paused'])
+        self._pacer = Pacer(self._rate, float(params['sim.real_time_factor']),
+                            paused=bool(params['sim.start_paused']))
         self._fresh_state = True            # the state at the current time is unpublished
-        self._k = 0                         # sample index of the simulated time now
-        self._chunk = max(1, round(CHUNK * self._rate))
-        self._anchor: tuple[int, int] | None = None   # (wall slot [ns], sample index)
-        self._previous_slot: int | None = None
         self._force_stamp = 0.0             # simulated time the held force counts from
         self._force_held = False
         self._switch: Excitation | None = None  # waiting for its phase
@@ -209,14 +193,9 @@ class SimNode(Node):
         self._description = robot_description(params)
 
         # Counters for diagnostics.
-        self._ticks = 0
-        self._overruns = 0
-        self._backlog_ticks = 0
-        self._slips = 0
         self._impacts = 0
         self._rejected_commands = 0
         self._force_timeouts = 0
-        self._tick_late_max = 0
         self._diag_wall = time.monotonic()
         self._diag_sim = 0.0
         self._diag_interrupted = False      # paused, reset or failed since the last one
@@ -260,7 +239,8 @@ class SimNode(Node):
                                    commit=lambda p: self._queue.put(SetParams(p)))
 
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._timer = self.create_timer(self._tick_period(), self._tick, clock=self._steady)
+        self._timer = self.create_timer(self._pacer.period_ns / NS_PER_S, self._tick,
+                                        clock=self._steady)
         self._log_start()
 
     # -- callbacks: check and queue -----------------------------------------------
@@ -331,7 +311,8 @@ class SimNode(Node):
         else:
             self._queue.put(Step())
             response.success = True
-            response.message = f'stepping to t = {(self._k + steps + 1) / self._rate:.9g} s'
+            t = (self._pacer.k + steps + 1) / self._rate
+            response.message = f'stepping to t = {t:.9g} s'
         return response
 
     def _reject(self, topic: str, reason: str) -> None:
@@ -347,12 +328,6 @@ class SimNode(Node):
 
     # -- the tick: apply, advance, publish ----------------------------------------
 
-    def _tick_period(self) -> float:
-        rtf = float(self._sim.params['sim.real_time_factor'])
-        if rtf == 0.0:
-            return MIN_TICK
-        return max(MIN_TICK, 1.0 / (self._rate * rtf))
-
     def _slot(self, now: int) -> int:
         """Return the steady time [ns] of the timer slot this tick stands for."""
         until = self._timer.time_until_next_call()
@@ -362,59 +337,26 @@ class SimNode(Node):
 
     def _tick(self) -> None:
         now = time.monotonic_ns()
-        slot = self._slot(now)
-        self._ticks += 1
-        running = self._failure is None and not self._paused
-        if running and self._previous_slot is not None and self._sim.params[
-                'sim.real_time_factor'] > 0.0:
-            # rcl skips the slots a late timer missed and keeps its grid: a gap of more
-            # than one period is that many slots without a tick of their own.
-            skipped = round((slot - self._previous_slot) / self._timer.timer_period_ns) - 1
-            if skipped > 0:
-                self._overruns += skipped
-        self._previous_slot = slot
-        self._tick_late_max = max(self._tick_late_max, now - slot)
+        pacer = self._pacer
+        pacer.start_tick(self._slot(now), now)
         self._apply_queue()
-        deadline = now + int(TICK_BUDGET * NS_PER_S)
-        if self._fresh_state and self._failure is None:
+        if self._fresh_state and not pacer.halted:
             self._fresh_state = False
             self._run_to(self._sim.t)
-        if self._failure is None and not self._paused:
-            self._advance_due(slot, deadline)
+        behind = pacer.plan()
+        if behind is not None:
+            self._warn('slip', f'{behind:.3f} s behind real time: dropped the backlog '
+                       f'(real-time factor {pacer.real_time_factor:g} is more than this '
+                       'machine can hold)')
+        while (k := pacer.next_sample(time.monotonic_ns())) is not None:
+            self._advance_to_sample(k)
         self._publish_clock()
         if time.monotonic() - self._diag_wall >= DIAGNOSTICS_PERIOD:
             self._publish_diagnostics()
 
-    def _advance_due(self, slot: int, deadline: int) -> None:
-        rtf = float(self._sim.params['sim.real_time_factor'])
-        if rtf == 0.0:
-            while self._failure is None and time.monotonic_ns() < deadline:
-                self._advance_to_sample(self._k + self._chunk)
-            return
-        if self._anchor is None:
-            self._anchor = (slot, self._k)
-        anchor_slot, anchor_k = self._anchor
-        samples_per_ns = self._rate * rtf / NS_PER_S
-        # 1e-6 of a sample absorbs the round-off of slot * rate, so that a slot that is
-        # exactly a sample time counts that sample as due.
-        target = anchor_k + math.floor((slot - anchor_slot) * samples_per_ns + 1e-6)
-        if target - self._k > MAX_BACKLOG * NS_PER_S * samples_per_ns:
-            self._slips += 1
-            self._warn('slip', f'{(target - self._k) / (self._rate * rtf):.3f} s behind '
-                       'real time: dropped the backlog (real-time factor '
-                       f'{rtf:g} is more than this machine can hold)')
-            self._anchor = (slot, self._k)
-            return
-        while self._failure is None and self._k < target:
-            self._advance_to_sample(min(target, self._k + self._chunk))
-            if time.monotonic_ns() >= deadline:
-                break
-        if self._k < target:
-            self._backlog_ticks += 1
-
     def _advance_to_sample(self, k: int) -> None:
         if self._run_to(k / self._rate):
-            self._k = k
+            self._pacer.reached(k)
 
     def _apply_queue(self) -> None:
         for command in self._queue.take():
@@ -424,13 +366,12 @@ class SimNode(Node):
                 case Reset():
                     self._apply_reset()
                 case Pause(paused=paused):
-                    if self._paused and not paused:
-                        self._anchor = None
-                    self._paused = paused
+                    self._pacer.pause(paused)
                     self._diag_interrupted = True
                 case Step():
-                    if self._paused and self._failure is None:
-                        self._advance_to_sample(self._k + 1)
+                    k = self._pacer.step()
+                    if k is not None:
+                        self._advance_to_sample(k)
                 case ExternalForce(force=force, stamp=stamp):
                     self._sim.set_external_force(force)
                     self._force_stamp = stamp
@@ -449,10 +390,9 @@ class SimNode(Node):
             self._gate.put_back(old)
             return
         if params['sim.real_time_factor'] != old['sim.real_time_factor']:
-            self._timer.timer_period_ns = round(self._tick_period() * NS_PER_S)
+            self._pacer.set_real_time_factor(float(params['sim.real_time_factor']))
+            self._timer.timer_period_ns = self._pacer.period_ns
             self._timer.reset()
-            self._anchor = None
-            self._previous_slot = None
             self._diag_interrupted = True
         description = robot_description(params)
         if description != self._description:
@@ -464,8 +404,7 @@ class SimNode(Node):
         self._sim.reset()
         self._failure = None
         self._fresh_state = True
-        self._anchor = None
-        self._k = math.floor(self._sim.t * self._rate + 1e-9)
+        self._pacer.reset(self._sim.t)
 
     def _next_event(self) -> tuple[float, str]:
         """Return the simulated time and kind of the next switch or force timeout."""
@@ -523,7 +462,7 @@ class SimNode(Node):
 
     def _fail(self, reason: str) -> None:
         self._failure = reason
-        self._k = math.floor(self._sim.t * self._rate + 1e-9)
+        self._pacer.halt(self._sim.t)
         self.get_logger().error(f'simulation stopped: {reason}; call ~/reset to go on')
         self._publish_diagnostics()
 
@@ -585,11 +524,11 @@ class SimNode(Node):
             'real_time_factor_target': f'{target:g}',
             'real_time_factor_measured': f'{measured:.6g}',
             'publish_rate': f'{self._rate:g}',
-            'ticks': str(self._ticks),
-            'overruns': str(self._overruns),
-            'backlog_ticks': str(self._backlog_ticks),
-            'slips': str(self._slips),
-            'tick_lateness_max_ms': f'{self._tick_late_max / 1e6:.3f}',
+            'ticks': str(self._pacer.ticks),
+            'overruns': str(self._pacer.overruns),
+            'backlog_ticks': str(self._pacer.backlog_ticks),
+            'slips': str(self._pacer.slips),
+            'tick_lateness_max_ms': f'{self._pacer.take_lateness_max_ns() / 1e6:.3f}',
             'impacts': str(self._impacts),
             'impacts_episode': str(self._sim.impacts),
             'rejected_commands': str(self._rejected_commands),
@@ -600,7 +539,6 @@ class SimNode(Node):
             'excitation_frequency': f'{frequency:g}',
             'failure': self._failure or '',
         }
-        self._tick_late_max = 0
         self._diag_interrupted = self._paused or self._failure is not None
         status = DiagnosticStatus(
             level=level, name=f'{self.get_fully_qualified_name()}: simulation',
@@ -631,21 +569,27 @@ class SimNode(Node):
         ticks: timer callbacks; overruns: timer slots that passed without a tick of their
         own (the tick before ran long, or the process was held up), whose samples the
         next tick published; backlog_ticks: ticks that used up their wall-time budget
-        before publishing all that was due; slips: backlogs over MAX_BACKLOG dropped;
+        before publishing all that was due; slips: backlogs over pacing.MAX_BACKLOG
+        dropped;
         impacts; rejected_commands: refused excitation and external_force messages;
         refused_parameter_sets: sets refused by validation (the excitation topic's too);
         external_force_timeouts: holds ended by the watchdog.
         """
         return {
-            'ticks': self._ticks,
-            'overruns': self._overruns,
-            'backlog_ticks': self._backlog_ticks,
-            'slips': self._slips,
+            'ticks': self._pacer.ticks,
+            'overruns': self._pacer.overruns,
+            'backlog_ticks': self._pacer.backlog_ticks,
+            'slips': self._pacer.slips,
             'impacts': self._impacts,
             'rejected_commands': self._rejected_commands,
             'refused_parameter_sets': self._gate.refused,
             'external_force_timeouts': self._force_timeouts,
         }
+
+    @property
+    def _paused(self) -> bool:
+        # Kept by the pacer, which decides what is due.
+        return self._pacer.paused
 
     @property
     def status(self) -> Status:
