@@ -73,7 +73,7 @@ import sys
 import time
 from typing import Any, Callable, Protocol, Sequence
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from pendimpact_ros.cli.common import EXIT_OK, program_name, run_main
 from pendimpact_ros.core.errors import ConfigError, IntegrationError, PendimpactError
@@ -86,6 +86,7 @@ from pendimpact_ros.node import qos
 from pendimpact_ros.node.commands import (
     CommandQueue, Excitation, excitation_error, external_force_error, ExternalForce, Pause,
     Reset, SetParams, Step, TWO_PI)
+from pendimpact_ros.node.diagnostics import DIAGNOSTICS_PERIOD, SimulationDiagnostics
 from pendimpact_ros.node.pacing import Pacer
 from pendimpact_ros.node.parameters import (
     declare_parameters, excitation_parameters, parameter_files, ParameterGate)
@@ -100,8 +101,6 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
 
-#: Diagnostics period [s of wall time].
-DIAGNOSTICS_PERIOD = 1.0
 #: At most one warning a second per kind of refused input.
 WARNING_PERIOD = 1.0
 
@@ -196,9 +195,8 @@ class SimNode(Node):
         self._impacts = 0
         self._rejected_commands = 0
         self._force_timeouts = 0
-        self._diag_wall = time.monotonic()
-        self._diag_sim = 0.0
-        self._diag_interrupted = False      # paused, reset or failed since the last one
+        self._diagnostics = SimulationDiagnostics(self.get_fully_qualified_name(),
+                                                  wall=time.monotonic())
 
         self._warn = _Throttle(self.get_logger().warning, WARNING_PERIOD)
         self._state = rm.StateMessages(self._sim.params.absorber_type)
@@ -351,7 +349,7 @@ class SimNode(Node):
         while (k := pacer.next_sample(time.monotonic_ns())) is not None:
             self._advance_to_sample(k)
         self._publish_clock()
-        if time.monotonic() - self._diag_wall >= DIAGNOSTICS_PERIOD:
+        if self._diagnostics.due(time.monotonic()):
             self._publish_diagnostics()
 
     def _advance_to_sample(self, k: int) -> None:
@@ -367,7 +365,7 @@ class SimNode(Node):
                     self._apply_reset()
                 case Pause(paused=paused):
                     self._pacer.pause(paused)
-                    self._diag_interrupted = True
+                    self._diagnostics.interrupt()
                 case Step():
                     k = self._pacer.step()
                     if k is not None:
@@ -393,14 +391,14 @@ class SimNode(Node):
             self._pacer.set_real_time_factor(float(params['sim.real_time_factor']))
             self._timer.timer_period_ns = self._pacer.period_ns
             self._timer.reset()
-            self._diag_interrupted = True
+            self._diagnostics.interrupt()
         description = robot_description(params)
         if description != self._description:
             self._description = description
             self._pub_urdf.publish(String(data=description))
 
     def _apply_reset(self) -> None:
-        self._diag_interrupted = True
+        self._diagnostics.interrupt()
         self._sim.reset()
         self._failure = None
         self._fresh_state = True
@@ -502,50 +500,8 @@ class SimNode(Node):
     # -- diagnostics --------------------------------------------------------------
 
     def _publish_diagnostics(self) -> None:
-        wall = time.monotonic()
-        elapsed = wall - self._diag_wall
-        measured = (self._sim.t - self._diag_sim) / elapsed if elapsed > 0.0 else 0.0
-        self._diag_wall = wall
-        self._diag_sim = self._sim.t
-        target = float(self._sim.params['sim.real_time_factor'])
-        level, message = DiagnosticStatus.OK, 'running'
-        if self._failure is not None:
-            level, message = DiagnosticStatus.ERROR, f'failed: {self._failure}'
-        elif self._paused:
-            message = 'paused'
-        elif target > 0.0 and measured < 0.95 * target and not self._diag_interrupted:
-            level = DiagnosticStatus.WARN
-            message = f'behind real time: real-time factor {measured:.3g} of {target:g}'
-        amplitude, frequency = self._sim.excitation
-        values = {
-            'sim_time': f'{self._sim.t:.9g}',
-            'episode': str(self._sim.episode),
-            'state': 'failed' if self._failure else 'paused' if self._paused else 'running',
-            'real_time_factor_target': f'{target:g}',
-            'real_time_factor_measured': f'{measured:.6g}',
-            'publish_rate': f'{self._rate:g}',
-            'ticks': str(self._pacer.ticks),
-            'overruns': str(self._pacer.overruns),
-            'backlog_ticks': str(self._pacer.backlog_ticks),
-            'slips': str(self._pacer.slips),
-            'tick_lateness_max_ms': f'{self._pacer.take_lateness_max_ns() / 1e6:.3f}',
-            'impacts': str(self._impacts),
-            'impacts_episode': str(self._sim.impacts),
-            'rejected_commands': str(self._rejected_commands),
-            'refused_parameter_sets': str(self._gate.refused),
-            'external_force': f'{self._sim.external_force:g}',
-            'external_force_timeouts': str(self._force_timeouts),
-            'excitation_amplitude': f'{amplitude:g}',
-            'excitation_frequency': f'{frequency:g}',
-            'failure': self._failure or '',
-        }
-        self._diag_interrupted = self._paused or self._failure is not None
-        status = DiagnosticStatus(
-            level=level, name=f'{self.get_fully_qualified_name()}: simulation',
-            message=message, hardware_id=self.get_fully_qualified_name(),
-            values=[KeyValue(key=k, value=v) for k, v in values.items()])
-        array = DiagnosticArray(status=[status])
-        rm.set_stamp(array.header.stamp, self._sim.t)
+        array = self._diagnostics.build(time.monotonic(), sim=self._sim, pacer=self._pacer,
+                                        failure=self._failure, counters=self.counters)
         self._pub_diag.publish(array)
         self._share('/diagnostics', array)
 

@@ -1,0 +1,108 @@
+"""
+The node's ``/diagnostics``: one status a second, ``<node>: simulation``.
+
+Its level is OK while the simulation runs (or is paused), WARN when the real-time
+factor measured since the last status fell below ``BEHIND_SHARE`` of the target (unless
+the simulation was paused, reset or its factor changed in between, which says nothing
+about the machine), and ERROR after a failure, with the reason. Its values are the
+counters of the node (see ``SimNode.counters``) and what is in force; the names are
+part of the node's interface (DESIGN.md section 4, docs/node.md).
+"""
+
+from __future__ import annotations
+
+from typing import Mapping
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from pendimpact_ros.core.simulator import Simulator
+from pendimpact_ros.node import messages as rm
+from pendimpact_ros.node.pacing import Pacer
+
+#: Diagnostics period [s of wall time].
+DIAGNOSTICS_PERIOD = 1.0
+#: A measured real-time factor below this share of the target is a WARN.
+BEHIND_SHARE = 0.95
+
+
+class SimulationDiagnostics:
+    """
+    Builds the status of one node, measuring the real-time factor between two.
+
+    Parameters
+    ----------
+    node_name
+        Fully qualified name of the node: the status's ``hardware_id``.
+    wall
+        Steady wall time now [s].
+    sim_time
+        Simulated time now [s].
+
+    """
+
+    def __init__(self, node_name: str, *, wall: float, sim_time: float = 0.0) -> None:
+        self.node_name = node_name
+        self._wall = wall
+        self._sim_time = sim_time
+        self._interrupted = False    # paused, reset or failed since the last status
+
+    def interrupt(self) -> None:
+        """Take note of a pause, reset or change of factor: no WARN for this period."""
+        self._interrupted = True
+
+    def due(self, wall: float) -> bool:
+        """Return True when a status is due at steady wall time ``wall`` [s]."""
+        return wall - self._wall >= DIAGNOSTICS_PERIOD
+
+    def build(self, wall: float, *, sim: Simulator, pacer: Pacer, failure: str | None,
+              counters: Mapping[str, int]) -> DiagnosticArray:
+        """
+        Return the status at steady wall time ``wall`` [s], stamped with simulated time.
+
+        ``failure`` is the reason the simulation stopped, or None; ``counters`` are the
+        node's. The measurement of the real-time factor starts again from here, and so
+        does the tick lateness the pacer reports.
+        """
+        elapsed = wall - self._wall
+        measured = (sim.t - self._sim_time) / elapsed if elapsed > 0.0 else 0.0
+        self._wall = wall
+        self._sim_time = sim.t
+        target = pacer.real_time_factor
+        state = 'failed' if failure is not None else 'paused' if pacer.paused else 'running'
+        level, message = DiagnosticStatus.OK, state
+        if failure is not None:
+            level, message = DiagnosticStatus.ERROR, f'failed: {failure}'
+        elif (state == 'running' and target > 0.0 and measured < BEHIND_SHARE * target
+              and not self._interrupted):
+            level = DiagnosticStatus.WARN
+            message = f'behind real time: real-time factor {measured:.3g} of {target:g}'
+        self._interrupted = state != 'running'
+        amplitude, frequency = sim.excitation
+        values = {
+            'sim_time': f'{sim.t:.9g}',
+            'episode': str(sim.episode),
+            'state': state,
+            'real_time_factor_target': f'{target:g}',
+            'real_time_factor_measured': f'{measured:.6g}',
+            'publish_rate': f'{pacer.rate:g}',
+            'ticks': str(counters['ticks']),
+            'overruns': str(counters['overruns']),
+            'backlog_ticks': str(counters['backlog_ticks']),
+            'slips': str(counters['slips']),
+            'tick_lateness_max_ms': f'{pacer.take_lateness_max_ns() / 1e6:.3f}',
+            'impacts': str(counters['impacts']),
+            'impacts_episode': str(sim.impacts),
+            'rejected_commands': str(counters['rejected_commands']),
+            'refused_parameter_sets': str(counters['refused_parameter_sets']),
+            'external_force': f'{sim.external_force:g}',
+            'external_force_timeouts': str(counters['external_force_timeouts']),
+            'excitation_amplitude': f'{amplitude:g}',
+            'excitation_frequency': f'{frequency:g}',
+            'failure': failure or '',
+        }
+        status = DiagnosticStatus(
+            level=level, name=f'{self.node_name}: simulation', message=message,
+            hardware_id=self.node_name,
+            values=[KeyValue(key=k, value=v) for k, v in values.items()])
+        array = DiagnosticArray(status=[status])
+        rm.set_stamp(array.header.stamp, sim.t)
+        return array
