@@ -62,8 +62,9 @@ A failure
 
 The sinks
     Whatever else consumes the run (an MCAP recorder, a live view) plugs in as a
-    :class:`Sink` with :meth:`SimNode.add_sink`: it receives every core ``Output`` with
-    the parameters in force and every command received.
+    :class:`~pendimpact_ros.sinks.fanout.Sink` with :meth:`SimNode.add_sink`: it
+    receives every core ``Output`` with the parameters in force and every command
+    received.
 """
 
 from __future__ import annotations
@@ -71,7 +72,7 @@ from __future__ import annotations
 import math
 import sys
 import time
-from typing import Any, Callable, Protocol, Sequence
+from typing import Any, Callable, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
@@ -91,6 +92,7 @@ from pendimpact_ros.node.pacing import Pacer
 from pendimpact_ros.node.parameters import (
     declare_parameters, excitation_parameters, parameter_files, ParameterGate)
 from pendimpact_ros.sinks.factory import open_sinks
+from pendimpact_ros.sinks.fanout import Sink, SinkFanout
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks
@@ -103,42 +105,6 @@ from std_srvs.srv import SetBool, Trigger
 
 #: At most one warning a second per kind of refused input.
 WARNING_PERIOD = 1.0
-
-
-class Sink(Protocol):
-    """
-    Something that consumes the run as it happens: a recorder, a live view.
-
-    The node calls a sink from its tick, so a sink must not block (buffer and write
-    elsewhere if writing is slow). Add sinks with :meth:`SimNode.add_sink` before the
-    node spins to receive everything from t = 0. A sink that raises is logged and
-    dropped; the simulation goes on.
-    """
-
-    def on_output(self, output: Output, params: Params, episode: int) -> None:
-        """
-        Take one core output: samples at k / ``sim.publish_rate`` and impacts.
-
-        ``params`` were in force for the whole of it; ``episode`` counts resets.
-        Outputs arrive in simulated-time order and do not overlap, across resets too.
-        """
-
-    def on_command(self, topic: str, message: Any, sim_time: float) -> None:
-        """
-        Take one command as received, valid or not, before it is checked.
-
-        ``topic`` is the name in DESIGN.md section 4 (``excitation``,
-        ``external_force``, ``~/reset``, ``~/pause``, ``~/step``), ``message`` the
-        message or service request, ``sim_time`` [s] the simulated time it arrived at,
-        which is also the time it takes effect if valid (``excitation`` with a phase:
-        when the phase is reached).
-        """
-
-    def close(self) -> None:
-        """Finish; the node calls it once, when it shuts down."""
-
-    # A sink may also have on_published(topic, message, sim_time): it then receives what
-    # the node publishes besides the core output (/diagnostics), e.g. to record it.
 
 
 class _Throttle:
@@ -178,8 +144,7 @@ class SimNode(Node):
         # the first ticks are not late.
         Simulator(params, sample_rate=self._rate).advance_to(2.0 / self._rate)
         self._sim = Simulator(params, sample_rate=self._rate)
-        self._sinks: list[Sink] = []
-        self._closed = False
+        self._sinks = SinkFanout(self.get_logger().error)
 
         self._queue = CommandQueue()
         self._pacer = Pacer(self._rate, float(params['sim.real_time_factor']),
@@ -244,7 +209,7 @@ class SimNode(Node):
     # -- callbacks: check and queue -----------------------------------------------
 
     def _on_excitation(self, msg: Float64MultiArray) -> None:
-        self._notify('excitation', msg)
+        self._sinks.command('excitation', msg, self._sim.t)
         values = list(msg.data)
         error = excitation_error(values)
         if error is None and len(values) == 2:
@@ -263,7 +228,7 @@ class SimNode(Node):
             self._reject('excitation', error)
 
     def _on_force(self, msg: WrenchStamped) -> None:
-        self._notify('external_force', msg)
+        self._sinks.command('external_force', msg, self._sim.t)
         force = msg.wrench.force.x
         now = self._sim.t
         timeout = float(self._gate.accepted['external_force.timeout'])
@@ -279,7 +244,7 @@ class SimNode(Node):
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:
-        self._notify('~/reset', request)
+        self._sinks.command('~/reset', request, self._sim.t)
         self._queue.put(Reset())
         response.success = True
         response.message = (f'episode {self._sim.episode + 1} starts from initial.state '
@@ -288,7 +253,7 @@ class SimNode(Node):
 
     def _on_pause(self, request: SetBool.Request, response: SetBool.Response
                   ) -> SetBool.Response:
-        self._notify('~/pause', request)
+        self._sinks.command('~/pause', request, self._sim.t)
         pause = bool(request.data)
         self._queue.put(Pause(pause))
         response.success = True
@@ -298,7 +263,7 @@ class SimNode(Node):
 
     def _on_step(self, request: Trigger.Request, response: Trigger.Response
                  ) -> Trigger.Response:
-        self._notify('~/step', request)
+        self._sinks.command('~/step', request, self._sim.t)
         steps = self._queue.count(Step)
         if not self._queue.paused_after(self._paused):
             response.success = False
@@ -316,13 +281,6 @@ class SimNode(Node):
     def _reject(self, topic: str, reason: str) -> None:
         self._rejected_commands += 1
         self._warn(topic, f'{topic}: refused: {reason}')
-
-    def _notify(self, topic: str, message: Any) -> None:
-        for sink in list(self._sinks):
-            try:
-                sink.on_command(topic, message, self._sim.t)
-            except Exception as exc:  # noqa: B902 - a broken sink must not stop the rig
-                self._drop_sink(sink, exc)
 
     # -- the tick: apply, advance, publish ----------------------------------------
 
@@ -478,11 +436,7 @@ class SimNode(Node):
             self._impacts += len(output.impacts)
             for event in output.impacts:
                 self._pub_impacts.publish(rm.impact_message(event))
-        for sink in list(self._sinks):
-            try:
-                sink.on_output(output, self._sim.params, self._sim.episode)
-            except Exception as exc:  # noqa: B902 - a broken sink must not stop the rig
-                self._drop_sink(sink, exc)
+        self._sinks.output(output, self._sim.params, self._sim.episode)
 
     def _publish_clock(self) -> None:
         if not self._sim.params['sim.publish_clock']:
@@ -503,7 +457,7 @@ class SimNode(Node):
         array = self._diagnostics.build(time.monotonic(), sim=self._sim, pacer=self._pacer,
                                         failure=self._failure, counters=self.counters)
         self._pub_diag.publish(array)
-        self._share('/diagnostics', array)
+        self._sinks.published('/diagnostics', array, self._sim.t)
 
     # -- sinks and lifetime -------------------------------------------------------
 
@@ -554,32 +508,11 @@ class SimNode(Node):
 
     def add_sink(self, sink: Sink) -> None:
         """Send every output and command from now on to ``sink`` as well."""
-        self._sinks.append(sink)
-
-    def _drop_sink(self, sink: Sink, exc: Exception) -> None:
-        self.get_logger().error(f'{type(sink).__name__} failed and was removed: {exc}')
-        self._sinks.remove(sink)
-
-    def _share(self, topic: str, message: Any) -> None:
-        for sink in list(self._sinks):
-            take = getattr(sink, 'on_published', None)
-            if take is not None:
-                try:
-                    take(topic, message, self._sim.t)
-                except Exception as exc:  # noqa: B902 - a broken sink must not stop the rig
-                    self._drop_sink(sink, exc)
+        self._sinks.add(sink)
 
     def close(self) -> None:
         """Close every sink; safe to call more than once."""
-        if self._closed:
-            return
-        self._closed = True
-        for sink in self._sinks:
-            try:
-                sink.close()
-            except Exception as exc:  # noqa: B902 - close the others all the same
-                self.get_logger().error(f'{type(sink).__name__} failed to close: {exc}')
-        self._sinks.clear()
+        self._sinks.close()
 
     def _log_start(self) -> None:
         p = self._sim.params

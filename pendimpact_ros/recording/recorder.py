@@ -926,7 +926,7 @@ class Recorder:
             return
         self._handover.put(('parameters', params.to_flat(), to_nanoseconds(t)))
 
-    # -- the node's sink interface (pendimpact_ros.node.sim_node.Sink) --------------------------
+    # -- the node's sink interface (pendimpact_ros.sinks.fanout.Sink) -------------------------
 
     def on_output(self, output: Output, params: Params, episode: int) -> None:
         """Record one core output; a new parameter set in force is noted first."""

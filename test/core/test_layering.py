@@ -71,6 +71,16 @@ def test_readers_of_records_load_without_numba(folder: str) -> None:
     assert result.returncode == 0, result.stderr
 
 
+def test_the_node_pacing_and_commands_load_without_ros() -> None:
+    # They live in node/ but are pure, so that they are tested without DDS (and can
+    # run in a timing thread of the node's own).
+    names = ['pendimpact_ros.node.pacing', 'pendimpact_ros.node.commands']
+    result = import_with(BLOCKING_IMPORTER, ('rclpy', 'rcl_interfaces', 'std_msgs', 'std_srvs',
+                                             'sensor_msgs', 'geometry_msgs', 'diagnostic_msgs',
+                                             'builtin_interfaces', 'rosgraph_msgs'), names)
+    assert result.returncode == 0, result.stderr
+
+
 def test_the_checks_can_fail() -> None:
     # The checks above are worth something only if they catch an import.
     blocked = import_with(BLOCKING_IMPORTER, ('numpy',), ['pendimpact_ros.core.records'])
