@@ -227,25 +227,29 @@ class Simulator:
         model.set_external_force(self._P, float(force))
         self._W[K.W_FSAL] = 0.0
 
-    def check_params(self, params: Params) -> None:
+    def check_params(self, params: Params, *,
+                     state: Sequence[float] | None = None) -> None:
         """
         Raise ConfigError if ``params`` cannot replace the current ones now.
 
         Structural parameters (``absorber.type``, ``model.*``) cannot change on a running
-        simulator, and new stops must leave the absorber where it is inside them.
+        simulator, and new stops must leave the absorber where it is inside them: at
+        the present state, or at ``state`` (x, dx/dt, s, ds/dt) if given, the state the
+        parameters will meet (the caller's reset before them, say).
         """
         for name in STRUCTURAL:
             if params[name] != self.params[name]:
                 raise ConfigError(
                     f'{name} cannot change while the simulation runs (it is '
                     f'{self.params[name]!r}); start a new simulation instead')
-        x, xd, s, sd = self.state
+        x, xd, s, sd = self.state if state is None else state
         try:
             params.with_overrides({'initial.state': [x, xd, s, sd]})
         except ConfigError as exc:
+            advice = 'reset first' if state is None else 'the state they would apply to'
             raise ConfigError(
                 f'the new stops would leave the absorber outside them at s = {s:.6g}: '
-                f'reset first ({exc})') from None
+                f'{advice} ({exc})') from None
 
     def set_params(self, params: Params) -> None:
         """

@@ -6,14 +6,17 @@ Subscription and service callbacks only check their input and put a command in t
 at a step boundary before it advances, so that all mutation of the simulation happens in
 one place and at the simulated time at which the command arrived (simulated time does
 not move between ticks). The checks of the topics' data are here too, so that they can
-be tested without ROS. No rclpy.
+be tested without ROS, and the replies of the services: JSON objects whose fields carry
+the data, so that a client reads fields rather than parsing prose (docs/node.md). No
+rclpy.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
-from typing import Sequence
+from typing import Any, Sequence
 
 from pendimpact_ros.core.params import Params, SPEC_BY_NAME
 
@@ -56,7 +59,14 @@ class ExternalForce:
 
 @dataclasses.dataclass(frozen=True)
 class Reset:
-    """``~/reset``: the mechanism back to ``initial.state``, excitation phase 0."""
+    """
+    ``~/reset``: the mechanism back to ``initial.state``, excitation phase 0.
+
+    ``state`` is that initial state (x, dx/dt, s, ds/dt), as accepted when the reset
+    was asked for: what a parameter set queued after it will meet.
+    """
+
+    state: tuple[float, ...]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -92,6 +102,13 @@ class CommandQueue:
     def count(self, kind: type) -> int:
         """Return how many commands of ``kind`` are queued."""
         return sum(1 for command in self._commands if isinstance(command, kind))
+
+    def last_reset(self) -> Reset | None:
+        """Return the last reset queued, or None."""
+        for command in reversed(self._commands):
+            if isinstance(command, Reset):
+                return command
+        return None
 
     def paused_after(self, paused: bool) -> bool:
         """Return whether the node will be paused once the queue is applied."""
@@ -134,3 +151,37 @@ def external_force_error(force: float, stamp: float, *, now: float, timeout: flo
                 f'{now:.6f} s: stamp with simulated time (use_sim_time:=true) or '
                 'leave the stamp 0')
     return None
+
+
+# -- the replies of the services ----------------------------------------------------------
+
+def reply(text: str, **fields: Any) -> str:
+    """
+    Return a service reply's message: a JSON object of ``fields`` and ``text``.
+
+    std_srvs' Trigger and SetBool have only ``success`` and ``message``, so the message
+    carries the data, each item under its name; ``text`` says it in words, for a person
+    reading ``ros2 service call``.
+    """
+    return json.dumps({**fields, 'text': text})
+
+
+def reset_reply(episode: int, t: float) -> str:
+    """Return the reply of ``~/reset``: the episode it starts, at simulated time ``t`` [s]."""
+    return reply(f'episode {episode} starts from initial.state at t = {t:.9g} s',
+                 episode=episode, t=t)
+
+
+def pause_reply(paused: bool, t: float) -> str:
+    """Return the reply of ``~/pause``: paused or running from simulated time ``t`` [s]."""
+    return reply(f'{"paused" if paused else "running"} from t = {t:.9g} s', paused=paused, t=t)
+
+
+def step_reply(t: float) -> str:
+    """Return the reply of ``~/step``: the simulated time [s] it steps to."""
+    return reply(f'stepping to t = {t:.9g} s', t=t)
+
+
+def refusal(refused: str, text: str, **fields: Any) -> str:
+    """Return the reply of a refused call: why, as a word (``refused``) and in words."""
+    return reply(text, refused=refused, **fields)

@@ -22,15 +22,17 @@ The commands
     mutation of the simulation happens in one place and at the simulated time at which
     the command arrived (simulated time does not move between ticks). Bad input is
     refused with a throttled warning and counted in diagnostics; the simulation goes
-    on unchanged.
+    on unchanged. The services answer at once, their ``message`` a JSON object with
+    the reply's data by name (docs/node.md).
 
 The parameters
     Declared, validated and committed by :mod:`pendimpact_ros.node.parameters`: a set
     is checked by building the candidate :class:`~pendimpact_ros.core.params.Params` and
-    asking the simulator whether it can take it now (``Simulator.check_params``); if not
-    it is refused with the reason and nothing changes. An accepted set is queued and
-    applied at the next tick. The ``excitation`` topic sets the ``excitation.*``
-    parameters, so ``ros2 param get`` always tells what is in force.
+    asking the simulator whether it can take it (``Simulator.check_params``) in the
+    state it will meet: the present one, or the initial state if a reset is queued
+    before it. If not it is refused with the reason and nothing changes. An accepted
+    set is queued and applied at the next tick. The ``excitation`` topic sets the
+    ``excitation.*`` parameters, so ``ros2 param get`` always tells what is in force.
 
 The excitation phase
     ``excitation`` takes [amplitude N, frequency rad/s] or [amplitude, frequency,
@@ -86,7 +88,7 @@ from pendimpact_ros.node import messages as rm
 from pendimpact_ros.node import qos
 from pendimpact_ros.node.commands import (
     CommandQueue, Excitation, excitation_error, external_force_error, ExternalForce, Pause,
-    Reset, SetParams, Step, TWO_PI)
+    pause_reply, refusal, Reset, reset_reply, SetParams, Step, step_reply, TWO_PI)
 from pendimpact_ros.node.diagnostics import DIAGNOSTICS_PERIOD, SimulationDiagnostics
 from pendimpact_ros.node.pacing import Pacer
 from pendimpact_ros.node.parameters import (
@@ -198,7 +200,7 @@ class SimNode(Node):
         self._pub_fields.publish(rm.impact_fields_message())
         self._pub_urdf.publish(String(data=self._description))
 
-        self._gate = ParameterGate(self, params, check=self._sim.check_params,
+        self._gate = ParameterGate(self, params, check=self._check_params,
                                    commit=lambda p: self._queue.put(SetParams(p)))
 
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -245,10 +247,11 @@ class SimNode(Node):
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:
         self._sinks.command('~/reset', request, self._sim.t)
-        self._queue.put(Reset())
+        # Each reset queued starts an episode of its own.
+        episode = self._sim.episode + self._queue.count(Reset) + 1
+        self._queue.put(Reset(tuple(self._gate.accepted['initial.state'])))
         response.success = True
-        response.message = (f'episode {self._sim.episode + 1} starts from initial.state '
-                            f'at t = {self._sim.t:.9g} s')
+        response.message = reset_reply(episode, self._sim.t)
         return response
 
     def _on_pause(self, request: SetBool.Request, response: SetBool.Response
@@ -257,8 +260,7 @@ class SimNode(Node):
         pause = bool(request.data)
         self._queue.put(Pause(pause))
         response.success = True
-        response.message = (f'{"paused" if pause else "running"} from t = '
-                            f'{self._sim.t:.9g} s')
+        response.message = pause_reply(pause, self._sim.t)
         return response
 
     def _on_step(self, request: Trigger.Request, response: Trigger.Response
@@ -267,16 +269,23 @@ class SimNode(Node):
         steps = self._queue.count(Step)
         if not self._queue.paused_after(self._paused):
             response.success = False
-            response.message = 'not paused: call ~/pause with data: true first'
+            response.message = refusal('not_paused',
+                                       'not paused: call ~/pause with data: true first')
         elif self._failure is not None and not self._queue.count(Reset):
             response.success = False
-            response.message = f'the simulation failed ({self._failure}): call ~/reset'
+            response.message = refusal(
+                'failed', f'the simulation failed ({self._failure}): call ~/reset',
+                failure=self._failure)
         else:
             self._queue.put(Step())
             response.success = True
-            t = (self._pacer.k + steps + 1) / self._rate
-            response.message = f'stepping to t = {t:.9g} s'
+            response.message = step_reply((self._pacer.k + steps + 1) / self._rate)
         return response
+
+    def _check_params(self, params: Params) -> None:
+        # A set applies after what is queued before it: after a reset, to its state.
+        reset = self._queue.last_reset()
+        self._sim.check_params(params, state=None if reset is None else reset.state)
 
     def _reject(self, topic: str, reason: str) -> None:
         self._rejected_commands += 1

@@ -4,9 +4,9 @@
 For each run the node is paused and reset (so that the new stops, if they moved, hold
 the absorber), given the run's parameters through its ``set_parameters_atomically``
 service, reset again and resumed; its ``joint_states`` and ``impacts`` are then read
-for ``duration`` seconds of simulated time, from the time its ``~/reset`` reports. The
-metrics come from those samples and impacts through
-:class:`~pendimpact_ros.core.metrics.SeriesExtrema` and
+for ``duration`` seconds of simulated time, from the time its ``~/reset`` reply gives
+(field ``t`` of its JSON message, docs/node.md). The metrics come from those samples and
+impacts through :class:`~pendimpact_ros.core.metrics.SeriesExtrema` and
 :func:`~pendimpact_ros.core.metrics.compute_metrics`, the code of the offline runs, and go
 into the same ``results.csv``. Nodes downstream (and a recorder on the node) see the
 whole sequence. The node is left running with the last set (and its own
@@ -24,8 +24,8 @@ node at a pace the sweep can follow for the duration of the sweep.
 
 from __future__ import annotations
 
+import json
 import math
-import re
 import time
 from typing import Any, Callable, Iterator, Sequence
 
@@ -61,8 +61,6 @@ _IMPACT_T, _IMPACT_VB, _IMPACT_LOST = 0, 2, 5
 _READER = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100_000,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.VOLATILE)
-
-_RESET_TIME = re.compile(r'at t = ([-+0-9.eE]+) s')
 
 
 def check_sweep(sweep: sw.Sweep) -> None:
@@ -256,21 +254,13 @@ class LiveBackend:
         # The first reset puts the absorber back inside the stops in force, so that new
         # stops hold it too; the set is checked against the state the node has then.
         self._call('reset', Trigger.Request(), deadline)
+        # The node checks the set against the state the queued reset puts it in.
         request = SetParametersAtomically.Request(parameters=[
             _parameter_message(name, params[name]) for name in SETTABLE])
-        while True:
-            result = self._call('set', request, deadline).result
-            if result.successful:
-                break
-            if 'reset first' not in result.reason or time.monotonic() > deadline:
-                raise PendimpactError(f'{self.target} refused the parameters: '
-                                      f'{result.reason}')
-            self._spin_until(lambda: False, time.monotonic() + 0.01)
-        reply = self._call('reset', Trigger.Request(), deadline)
-        found = _RESET_TIME.search(reply.message)
-        if not reply.success or found is None:
-            raise PendimpactError(f'{self.target}: ~/reset answered {reply.message!r}')
-        t0 = float(found.group(1))
+        result = self._call('set', request, deadline).result
+        if not result.successful:
+            raise PendimpactError(f'{self.target} refused the parameters: {result.reason}')
+        t0 = self._reset(deadline)
         t_end = t0 + task.duration
         # Samples from before the reset (still in flight) are dropped by their stamps.
         self._samples.clear()
@@ -285,6 +275,18 @@ class LiveBackend:
             raise PendimpactError(f'{self.target} stopped publishing {reached:.6g} s into '
                                   f'the run (did the simulation fail? see /diagnostics)')
         return self._metrics(params, t0, t_end, task.steady_periods)
+
+    def _reset(self, deadline: float) -> float:
+        """Reset the node; return the simulated time [s] its new episode starts at."""
+        reply = self._call('reset', Trigger.Request(), deadline)
+        try:
+            t0 = json.loads(reply.message)['t'] if reply.success else None
+        except (ValueError, TypeError, KeyError):
+            t0 = None
+        if not isinstance(t0, (int, float)) or isinstance(t0, bool):
+            raise PendimpactError(f'{self.target}: ~/reset answered {reply.message!r} '
+                                  '(expected a JSON object with the time "t")')
+        return float(t0)
 
     def _metrics(self, params: Params, t0: float, t_end: float,
                  steady_periods: int) -> tuple[tuple[float, ...], str]:

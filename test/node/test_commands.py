@@ -1,13 +1,14 @@
-"""The node's typed commands, their queue and the checks of the topics' data, without ROS."""
+"""The node's typed commands, their queue, the checks of the topics' data and the replies."""
 
 from __future__ import annotations
 
+import json
 import math
 
 from pendimpact_ros.core.params import Params
 from pendimpact_ros.node.commands import (
     Command, CommandQueue, Excitation, excitation_error, external_force_error, ExternalForce,
-    MAX_FORCE, Pause, Reset, SetParams, Step)
+    MAX_FORCE, Pause, pause_reply, refusal, Reset, reset_reply, SetParams, Step, step_reply)
 import pytest
 
 
@@ -15,7 +16,7 @@ def test_the_queue_gives_its_commands_in_arrival_order_once() -> None:
     queue = CommandQueue()
     commands: list[Command] = [Pause(True), SetParams(Params()), Step(),
                                ExternalForce(1.0, 2.0), Step(),
-                               Excitation(0.5, 1.0, 0.25), Reset()]
+                               Excitation(0.5, 1.0, 0.25), Reset((0.0,) * 4)]
     for command in commands:
         queue.put(command)
     assert len(queue) == len(commands)
@@ -29,7 +30,7 @@ def test_the_queue_gives_its_commands_in_arrival_order_once() -> None:
     (True, [], True),
     (False, [Pause(True)], True),
     (True, [Pause(False), Step(), Pause(True)], True),
-    (True, [Pause(True), Reset(), Pause(False)], False),
+    (True, [Pause(True), Reset((0.0,) * 4), Pause(False)], False),
 ])
 def test_paused_after_is_the_last_pause_queued(paused_now: bool, queued: list[Command],
                                                expected: bool) -> None:
@@ -66,3 +67,23 @@ def test_external_force_checks_its_value_and_its_stamp() -> None:
     assert 'older than' in str(error(2.0, now - timeout - 1e-6))
     assert error(2.0, now - 1e6, hold=0.0) is None, 'a zero timeout holds for ever'
     assert 'ahead of simulated time' in str(error(2.0, now + 2 * period))
+
+
+def test_the_last_reset_queued_is_the_one_a_later_set_meets() -> None:
+    queue = CommandQueue()
+    assert queue.last_reset() is None
+    for command in (Reset((0.0, 0.0, 0.1, 0.0)), Step(), Reset((0.0, 0.0, 0.2, 0.0)), Step()):
+        queue.put(command)
+    assert queue.last_reset() == Reset((0.0, 0.0, 0.2, 0.0))
+
+
+def test_the_replies_are_json_objects_with_their_data_and_a_text() -> None:
+    t = 0.1 + 0.2                       # not a short decimal: the field keeps every bit
+    assert json.loads(reset_reply(3, t)) == {
+        'episode': 3, 't': t, 'text': 'episode 3 starts from initial.state at t = 0.3 s'}
+    assert json.loads(pause_reply(True, t)) == {'paused': True, 't': t,
+                                                'text': 'paused from t = 0.3 s'}
+    assert json.loads(pause_reply(False, 2.0))['text'] == 'running from t = 2 s'
+    assert json.loads(step_reply(t)) == {'t': t, 'text': 'stepping to t = 0.3 s'}
+    assert json.loads(refusal('failed', 'it failed: "NaN"', failure='NaN')) == {
+        'refused': 'failed', 'failure': 'NaN', 'text': 'it failed: "NaN"'}

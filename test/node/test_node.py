@@ -10,6 +10,7 @@ test_node_process.py.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 from pathlib import Path
@@ -522,6 +523,53 @@ def test_pause_step_and_resume(make_rig) -> None:
     rig.spin_for(0.3)
     t = rig.sink.samples()[:, R.S_T]
     assert np.array_equal(np.round(t * 50.0), np.arange(len(t)))
+
+
+def test_the_service_replies_carry_their_data_as_json_fields(make_rig) -> None:
+    rig = make_rig(**{'sim.publish_rate': 50.0})
+    refused = json.loads(rig.call('step').message)
+    assert refused['refused'] == 'not_paused' and 'not paused' in refused['text']
+    response = rig.call('pause', True)
+    paused = json.loads(response.message)
+    assert response.success and paused['paused'] is True
+    rig.spin_until(lambda: rig.node._paused)
+    t0 = rig.node._sim.t
+    assert paused['t'] == t0, 'paused at the time its reply names'
+    steps = [json.loads(rig.call('step').message)['t'] for _ in range(3)]
+    assert steps == [(round(t0 * 50.0) + k) / 50.0 for k in (1, 2, 3)]
+    rig.spin_for(0.1)
+    assert rig.node._sim.t == steps[-1], 'each reply names the time its step reaches'
+    reset = json.loads(rig.call('reset').message)
+    assert reset['episode'] == 1 and reset['t'] == steps[-1]
+    assert reset['text'] == f'episode 1 starts from initial.state at t = {steps[-1]:.9g} s'
+
+
+def test_each_queued_reset_names_the_episode_it_starts(make_rig) -> None:
+    rig = make_rig()
+    rig.pause()
+    # Two resets before the tick applies either: two episodes, one after the other.
+    replies = [rig.node._on_reset(Trigger.Request(), Trigger.Response()) for _ in range(2)]
+    assert [json.loads(r.message)['episode'] for r in replies] == [1, 2]
+    rig.spin_until(lambda: rig.node._sim.episode == 2)
+
+
+def test_a_set_after_a_queued_reset_is_checked_in_the_state_the_reset_gives(
+        make_rig) -> None:
+    # As in the test above: the pendulum swings out past 0.9 phi, then new stops at
+    # 0.9 phi would not hold it, but they hold the initial state a reset puts it in.
+    rig = make_rig(**{'absorber.type': 'double', 'absorber.clearance_angle': 0.1,
+                      'initial.state': [0.0, 0.0, 0.0, 0.5]})
+    rig.spin_until(lambda: rig.node._sim.state[2] > 0.04)
+    rig.pause()
+    narrow = [Parameter('absorber.clearance_angle', value=0.9 * rig.node._sim.state[2])]
+    (result,) = rig.node.set_parameters(narrow)
+    assert not result.successful and 'reset first' in result.reason
+    # The reset queued, not yet applied (no tick in between): the set is accepted.
+    rig.node._on_reset(Trigger.Request(), Trigger.Response())
+    (result,) = rig.node.set_parameters(narrow)
+    assert result.successful, result.reason
+    rig.spin_until(lambda: rig.node.params['absorber.clearance_angle'] == narrow[0].value)
+    assert rig.node._sim.episode == 1 and rig.node._sim.state == (0.0, 0.0, 0.0, 0.5)
 
 
 def test_reset_restarts_the_mechanism_and_keeps_time(make_rig) -> None:

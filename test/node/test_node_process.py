@@ -304,7 +304,7 @@ def test_pause_step_resume_and_reset(rig: Rig) -> None:
     requested = time.monotonic_ns()
     assert rig.diagnostic(after_ns=requested + 100_000_000)['episode'] == '1'
     # The new episode starts from rest at the vertical: its first sample has barely moved.
-    reset_at = round(float(response.message.rsplit('t = ', 1)[1].split()[0]) * 1e9)
+    reset_at = round(json.loads(response.message)['t'] * 1e9)
     first = [m for _, m in rig.joints if stamp_ns(m.header.stamp) > reset_at][0]
     assert stamp_ns(first.header.stamp) == reset_at + PERIOD_NS
     assert abs(first.position[0]) < 1e-5 and abs(first.position[1]) < 1e-5
