@@ -349,8 +349,8 @@ class SimNode(Node):
         try:
             self._sim.set_params(params)
         except ConfigError as exc:
-            # Checked when the set arrived, against the same state; only a reset queued
-            # before it can make it fail here. Put back what is in force.
+            # Checked when the set arrived against the state it would meet; a step queued
+            # before it may have moved the absorber since. Put back what is in force.
             self.get_logger().error(f'could not apply the parameters set: {exc}')
             self._gate.put_back(old)
             return
@@ -489,10 +489,9 @@ class SimNode(Node):
         own (the tick before ran long, or the process was held up), whose samples the
         next tick published; backlog_ticks: ticks that used up their wall-time budget
         before publishing all that was due; slips: backlogs over pacing.MAX_BACKLOG
-        dropped;
-        impacts; rejected_commands: refused excitation and external_force messages;
-        refused_parameter_sets: sets refused by validation (the excitation topic's too);
-        external_force_timeouts: holds ended by the watchdog.
+        dropped; impacts; rejected_commands: refused excitation and external_force
+        messages; refused_parameter_sets: sets refused by validation (the excitation
+        topic's too); external_force_timeouts: holds ended by the watchdog.
         """
         return {
             'ticks': self._pacer.ticks,
