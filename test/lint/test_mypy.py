@@ -14,13 +14,16 @@ import pytest
 
 # The modules that import rclpy: everything in node/, and the live sweep's client.
 RCLPY_ADAPTERS = ('pendimpact_ros/node/', 'pendimpact_ros/sweep/live.py')
+# The modules of node/ that import no rclpy (test_layering checks that): strict too.
+RCLPY_FREE_IN_NODE = ('pendimpact_ros/node/pacing.py', 'pendimpact_ros/node/commands.py')
 
 
 def modules(repo_root: Path) -> tuple[list[str], list[str]]:
     """Return the package's modules: those checked strictly, and the rclpy adapters."""
     package = repo_root / 'pendimpact_ros'
     found = sorted(str(p.relative_to(repo_root)) for p in package.rglob('*.py'))
-    adapters = [m for m in found if m.startswith(RCLPY_ADAPTERS)]
+    adapters = [m for m in found
+                if m.startswith(RCLPY_ADAPTERS) and m not in RCLPY_FREE_IN_NODE]
     return [m for m in found if m not in adapters], adapters
 
 
@@ -33,6 +36,7 @@ def test_the_adapters_exist(repo_root: Path) -> None:
     strict, adapters = modules(repo_root)
     assert 'pendimpact_ros/core/simulator.py' in strict
     assert 'pendimpact_ros/node/sim_node.py' in adapters
+    assert all(m in strict for m in RCLPY_FREE_IN_NODE)
     assert 'pendimpact_ros/sweep/live.py' in adapters
 
 
