@@ -97,6 +97,8 @@ class Pacer:
             raise ValueError(f'the publish rate must be a positive number, got {rate!r}')
         self.rate = float(rate)
         self._factor = 0.0
+        self._period_ns = 0
+        self._budget_ns = round(TICK_BUDGET * NS_PER_S)
         self.set_real_time_factor(real_time_factor)
         self._paused = paused
         self._halted = False
@@ -124,9 +126,7 @@ class Pacer:
     @property
     def period_ns(self) -> int:
         """Return the period the ticks should come at [ns]: one sample, or ``MIN_TICK``."""
-        if self._factor == 0.0:
-            return round(MIN_TICK * NS_PER_S)
-        return round(max(MIN_TICK, 1.0 / (self.rate * self._factor)) * NS_PER_S)
+        return self._period_ns
 
     @property
     def paused(self) -> bool:
@@ -154,6 +154,8 @@ class Pacer:
         if not factor >= 0.0 or not math.isfinite(factor):
             raise ValueError(f'the real-time factor must be a number >= 0, got {factor!r}')
         self._factor = float(factor)
+        period = MIN_TICK if factor == 0.0 else max(MIN_TICK, 1.0 / (self.rate * factor))
+        self._period_ns = round(period * NS_PER_S)
         self._anchor = None
         self._previous_slot = None
 
@@ -191,16 +193,17 @@ class Pacer:
         commands, then :meth:`plan`.
         """
         self.ticks += 1
-        if self.running and self._previous_slot is not None and self._factor > 0.0:
+        if (not self._paused and not self._halted and self._previous_slot is not None
+                and self._factor > 0.0):
             # A late timer skips the slots it missed and keeps its grid: a gap of more
             # than one period is that many slots without a tick of their own.
-            skipped = round((slot_ns - self._previous_slot) / self.period_ns) - 1
+            skipped = round((slot_ns - self._previous_slot) / self._period_ns) - 1
             if skipped > 0:
                 self.overruns += skipped
         self._previous_slot = slot_ns
         self.lateness_max_ns = max(self.lateness_max_ns, now_ns - slot_ns)
         self._slot = slot_ns
-        self._deadline = now_ns + round(TICK_BUDGET * NS_PER_S)
+        self._deadline = now_ns + self._budget_ns
         self._advanced = False
 
     def plan(self) -> float | None:
@@ -235,7 +238,7 @@ class Pacer:
         ``now_ns`` [ns] is the wall time now: once the budget is used (and something
         was done), the tick is over.
         """
-        if not self.running:
+        if self._paused or self._halted:
             return None
         out_of_time = self._advanced and now_ns >= self._deadline
         if self._factor == 0.0:
