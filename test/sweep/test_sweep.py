@@ -7,7 +7,6 @@ import io
 import math
 import os
 from pathlib import Path
-import re
 import signal
 import sys
 import textwrap
@@ -493,19 +492,9 @@ def test_fig7_file_as_shipped() -> None:
 SHIPPED = sorted(p.name for p in (REPO / 'config' / 'sweeps').glob('*.yaml'))
 
 
-def readme_runs() -> dict[str, int]:
-    """Return the runs of each sweep file as the README's table of figures gives them."""
-    section = (REPO / 'README.md').read_text(encoding='utf-8').split('### The figures')[1]
-    return {m.group(1): int(m.group(2)) for m in re.finditer(
-        r'^\| `([\w.]+\.yaml)` \|.*\| (\d+) \|$', section, re.M)}
-
-
-def test_the_readme_lists_every_shipped_sweep_file() -> None:
-    assert sorted(readme_runs()) == SHIPPED
-
-
 @pytest.mark.parametrize('name', SHIPPED)
 def test_shipped_sweep_files_are_valid(name: str) -> None:
+    # Their run counts are checked against docs/sweeps.md in test/docs/test_sweeps_doc.py.
     sweep = sw.load_sweep(REPO / 'config' / 'sweeps' / name)
     assert sweep.title
-    assert len(sweep) == readme_runs().get(name), 'the README gives another number of runs'
+    assert len(sweep) > 0
