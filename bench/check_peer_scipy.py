@@ -27,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from peer_scipy import IMPACT_FIELDS, simulate_peer  # noqa: E402  (the path above)
 
-# The paper's parameters (DESIGN section 1).
+# The paper's parameters (docs/physics.md).
 LAM, B, P0, OM, MU, W_P, G = 1.5, 0.1, 0.5, 1.5, 0.04, 0.75, 9.81
 ARM = G / W_P ** 2
 COL = {name: j for j, name in enumerate(IMPACT_FIELDS)}

@@ -1,5 +1,5 @@
 """
-Independent scipy peer of the impact vibration absorber model (DESIGN section 1).
+Independent scipy peer of the impact vibration absorber model (docs/physics.md).
 
 This is a second implementation of the project's physics, written apart from the
 package's own engine and sharing no code with it. It has two jobs: a speed peer for

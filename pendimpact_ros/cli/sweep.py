@@ -20,7 +20,7 @@ from pendimpact_ros.core.errors import ConfigError
 from pendimpact_ros.sweep import sweep as sw
 
 DESCRIPTION = """\
-Run every parameter set of a sweep file (DESIGN.md section 4) and write DIR/results.csv:
+Run every parameter set of a sweep file (docs/sweeps.md) and write DIR/results.csv:
 one row per run with the varied parameters, the metrics of `simulate` and a status
 (ok, or the error of a run that failed; the sweep goes on). Rows are appended as runs
 finish; run the same command again to resume an interrupted sweep. Beside the table go

@@ -1,5 +1,5 @@
 """
-The quantities that say how well an absorber works (DESIGN.md section 1).
+The quantities that say how well an absorber works (docs/physics.md, Metrics).
 
 The definitions live here once. Offline runs fill :class:`RunExtrema` exactly inside
 the compiled kernel (extrema located on the continuous extension); a consumer that only

@@ -2,7 +2,7 @@
 The parameters of a run: one frozen, typed, validated object.
 
 Every program (the node, ``simulate``, ``sweep``, ``review``) reads the same names, the
-ones of DESIGN.md section 1, from the same ROS 2 parameter file format::
+ones of docs/parameters.md, from the same ROS 2 parameter file format::
 
     pendimpact_sim:
       ros__parameters:
@@ -57,7 +57,7 @@ class ParamSpec:
     unit
         SI unit, or ``'-'`` for dimensionless and flags.
     description
-        One line for ``--help``, parameter descriptors and the README.
+        One line for ``--help``, parameter descriptors and docs/parameters.md.
     low, high
         Bounds for numbers (None: unbounded on that side).
     low_open, high_open
@@ -160,7 +160,7 @@ def _as_float(value: Any) -> float | None:
 
 _HALF_PI = math.pi / 2
 
-#: Every parameter, in the order of the sections of DESIGN.md.
+#: Every parameter, in the order of docs/parameters.md (which is printed from this table).
 SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('structure.mass', 'float', 1.0, 'kg',
               'main mass m1; the equations are per unit m1', low=0.0, low_open=True,

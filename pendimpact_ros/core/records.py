@@ -89,7 +89,7 @@ E_SD_A = 14
 NE = 15
 
 #: The columns of an impact row, in order (index = ``E_*``). The first eight are the
-#: ``impacts`` message (DESIGN.md section 4); the rest are the engine's own, and a log
+#: ``impacts`` message (docs/node.md); the rest are the engine's own, and a log
 #: read back has NaN in them.
 IMPACT_FIELDS = (
     Field('t', 's', 'impact time'),
@@ -226,7 +226,7 @@ class ImpactEvent:
     FIELDS = tuple((f.name, f.unit) for f in IMPACT_FIELDS[:MESSAGE_FIELDS])
 
     def message_values(self) -> list[float]:
-        """Return the eight values of the ``impacts`` message (DESIGN.md section 4)."""
+        """Return the eight values of the ``impacts`` message (docs/node.md)."""
         return [self.t, float(self.stop), self.v_before, self.v_after, self.impulse,
                 self.energy_lost, self.x, self.s]
 

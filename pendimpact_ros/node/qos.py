@@ -1,5 +1,5 @@
 """
-The QoS profiles of the node's topics (DESIGN.md section 4), in one place.
+The QoS profiles of the node's topics (docs/node.md), in one place.
 
 The node, the tests and anything that records or replays the topics (the MCAP
 recorder writes the profiles into its channel metadata) take them from here, so a
@@ -39,7 +39,7 @@ DIAGNOSTICS = reliable(10)
 #: excitation and external_force, the commands the node receives.
 COMMANDS = reliable(10)
 
-#: Every topic of DESIGN.md section 4 and its profile.
+#: Every topic of docs/node.md and its profile.
 PROFILES: dict[str, QoSProfile] = {
     'joint_states': STATE,
     'main_mass/accel': STATE,

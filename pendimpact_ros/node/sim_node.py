@@ -2,7 +2,7 @@
 The ``sim`` node: the engine in real time, as a ROS 2 virtual test rig.
 
 ``ros2 run pendimpact_ros sim --ros-args --params-file config/paper_single.yaml`` starts
-node ``pendimpact_sim`` with the interface of DESIGN.md section 4 (topics, services,
+node ``pendimpact_sim`` with the interface of docs/node.md (topics, services,
 parameters, QoS from :mod:`pendimpact_ros.node.qos`).
 
 How time goes
@@ -149,7 +149,7 @@ class Sink(Protocol):
         """
         Take one command as received, valid or not, before it is checked.
 
-        ``topic`` is the name in DESIGN.md section 4 (``excitation``,
+        ``topic`` is the name in docs/node.md (``excitation``,
         ``external_force``, ``~/reset``, ``~/pause``, ``~/step``), ``message`` the
         message or service request, ``sim_time`` [s] the simulated time it arrived at,
         which is also the time it takes effect if valid (``excitation`` with a phase:

@@ -9,7 +9,7 @@ elements, a fixed array has no count. Nothing is padded after the last field.
 
 rclpy's ``serialize_message`` is not used: on the Jazzy wheels it leaves 4 or 8 bytes
 of padding after a message whose last ``float64[]`` is empty, which ``rosbags`` rejects
-(DESIGN.md section 3), it writes uninitialised bytes into alignment gaps, and it would
+(docs/recording.md), it writes uninitialised bytes into alignment gaps, and it would
 make every log need rclpy. These encoders write the bytes ``rosbags`` writes.
 
 The encoders are duck-typed: they read fields by their ROS names, so they accept rclpy

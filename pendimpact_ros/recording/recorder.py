@@ -1,7 +1,7 @@
 """
 The MCAP recorder: the node's topics, as rosbag2 would record them, in one bare file.
 
-Layout (DESIGN.md section 4): profile ``ros2``; one ``ros2msg`` schema per type with the
+Layout (docs/recording.md): profile ``ros2``; one ``ros2msg`` schema per type with the
 texts of its dependencies (:mod:`pendimpact_ros.recording.msgdefs`); ``cdr`` payloads
 (:mod:`pendimpact_ros.recording.cdr`); per channel the offered QoS profile and the type hash in the
 metadata, as rosbag2 Jazzy writes them; zstd chunks. Log and publish time are the
@@ -107,7 +107,7 @@ class Topic:
 
 
 #: Every topic a log may hold, by the name the node uses (relative names resolve in the
-#: node's namespace). The QoS is that of DESIGN.md section 4 and pendimpact_ros.node.qos, which
+#: node's namespace). The QoS is that of docs/node.md and pendimpact_ros.node.qos, which
 #: needs rclpy; the tests check that the two agree.
 TOPICS: dict[str, Topic] = {
     'joint_states': Topic('sensor_msgs/msg/JointState', 10),

@@ -54,7 +54,7 @@ SETTABLE = tuple(spec.name for spec in SPECS
 FIXED = tuple(spec.name for spec in SPECS
               if spec.read_only and not spec.name.startswith(sw.NODE_ONLY_PREFIXES))
 
-# Fields of the impacts message (DESIGN.md section 4).
+# Fields of the impacts message (core/records.py, docs/node.md).
 _IMPACT_T, _IMPACT_VB, _IMPACT_LOST = 0, 2, 5
 
 # The reader keeps everything until the run is taken from it.

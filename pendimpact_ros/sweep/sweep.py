@@ -1,7 +1,7 @@
 """
 Parameter sweeps: a sweep file becomes a list of runs, run offline, kept in a table.
 
-A sweep file (DESIGN.md section 4) names a parameter file, overrides, and what varies::
+A sweep file (docs/sweeps.md) names a parameter file, overrides, and what varies::
 
     base: ../paper_single.yaml       # relative to this file; default: built-in values
     title: Fig. 7                    # optional, for the plots

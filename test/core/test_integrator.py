@@ -1,5 +1,5 @@
 """
-The event-driven integrator against closed forms and invariants (DESIGN.md section 1).
+The event-driven integrator against closed forms and invariants (docs/engine.md).
 
 No expected number here comes from an earlier run of this code: each is a closed form,
 a conservation law, or a limit the physics must reach.

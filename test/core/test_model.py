@@ -17,7 +17,7 @@ def _packed(**values: object) -> np.ndarray:
 
 
 def _mass_matrix(P: np.ndarray, s: float, exact: bool) -> np.ndarray:
-    """Write the mass matrix out from DESIGN.md, independently of model.mass_entries."""
+    """Write the mass matrix out from docs/physics.md, independently of model.mass_entries."""
     mu = P[model.P_MU]
     if P[model.P_KIND] == model.KIND_PENDULUM:
         ln = P[model.P_L]

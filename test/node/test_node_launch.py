@@ -1,7 +1,7 @@
 """
 launch/sim.launch.py, as installed: what it starts.
 
-launch and launch_ros are not installable here (DESIGN.md section 3), so the launch file
+launch and launch_ros are not installable here (docs/node.md), so the launch file
 cannot be run by the tests; it is read as Python source instead, and what it starts is
 checked against the installed program and parameter file. On a ROS 2 installation
 ``ros2 launch pendimpact_ros sim.launch.py`` runs it.

@@ -1,7 +1,7 @@
 """
 Core output as ROS messages (pendimpact_ros.node.messages) and the QoS table (qos).
 
-The expected layout is written out from DESIGN.md section 4 here, so that a change of
+The expected layout is written out from docs/node.md here, so that a change of
 either module that breaks the interface fails.
 """
 

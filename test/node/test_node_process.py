@@ -5,7 +5,7 @@ One node process at real-time factor 1 (config/paper_single.yaml as installed) s
 the tests of this module in order; the last one stops it with SIGINT. The observer
 lives in a private rclpy Context on a domain of this module's own, and the node in a
 namespace of its own, so that parallel test runs do not hear each other. The
-expected names, types and QoS are written out here from DESIGN.md section 4, not
+expected names, types and QoS are written out here from docs/node.md, not
 taken from the package, so that a change of the interface fails a test.
 """
 
@@ -39,7 +39,7 @@ NAMESPACE = f'/test_node_process_{os.getpid()}'
 RATE = 100.0                 # sim.publish_rate of config/paper_single.yaml
 PERIOD_NS = 10_000_000
 
-# DESIGN.md section 4: published topics, their types and durability (all reliable).
+# docs/node.md: published topics, their types and durability (all reliable).
 PUBLISHED = {
     f'{NAMESPACE}/joint_states': ('sensor_msgs/msg/JointState', 'volatile'),
     f'{NAMESPACE}/main_mass/accel': ('sensor_msgs/msg/Imu', 'volatile'),
