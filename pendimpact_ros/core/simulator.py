@@ -25,7 +25,7 @@ import numpy.typing as npt
 from pendimpact_ros.core import model
 from pendimpact_ros.core import records
 from pendimpact_ros.core.errors import ConfigError, IntegrationError
-from pendimpact_ros.core.integrator import kernel as K
+from pendimpact_ros.core.integrator import event_driven as K
 from pendimpact_ros.core.metrics import compute_metrics, Metrics, RunExtrema
 from pendimpact_ros.core.params import Params
 from pendimpact_ros.core.records import ImpactEvents, Output, Samples

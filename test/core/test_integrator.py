@@ -17,7 +17,7 @@ import sys
 import numpy as np
 from pendimpact_ros.core import model
 from pendimpact_ros.core.errors import ConfigError, IntegrationError
-from pendimpact_ros.core.integrator import kernel
+from pendimpact_ros.core.integrator import event_driven as kernel
 from pendimpact_ros.core.integrator import tableau
 from pendimpact_ros.core.metrics import bare_amplitude
 from pendimpact_ros.core.params import Params

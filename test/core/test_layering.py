@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import os
 from pathlib import Path
+import re
 import subprocess
 import sys
 
@@ -35,6 +36,8 @@ loaded = sorted(set(sys.argv[1].split(',')) & {n.split('.')[0] for n in sys.modu
 if loaded:
     sys.exit(f'loaded: {loaded}')
 """
+# An import of the integrator's modules, in either spelling.
+INTEGRATOR_IMPORT = r'core\.integrator\b|core import .*\bintegrator\b'
 
 
 def modules(folder: str) -> list[str]:
@@ -100,9 +103,12 @@ def test_stamps_round_alike_for_one_time_and_many() -> None:
 
 
 def test_no_module_outside_core_indexes_the_kernel(repo_root: Path) -> None:
-    # The buffer layout belongs to records; adapters reach the kernel only through
-    # the simulator.
+    # The buffer layout belongs to records; adapters reach the integrator's modules only
+    # through the simulator.
     package = repo_root / 'pendimpact_ros'
     offenders = [str(p.relative_to(repo_root)) for p in package.rglob('*.py')
-                 if 'core' not in p.parts and 'integrator import kernel' in p.read_text()]
+                 if 'core' not in p.parts and re.search(INTEGRATOR_IMPORT, p.read_text())]
     assert offenders == []
+    # The pattern catches both spellings of an import of the integrator.
+    assert re.search(INTEGRATOR_IMPORT, 'from pendimpact_ros.core.integrator import roots')
+    assert re.search(INTEGRATOR_IMPORT, 'from pendimpact_ros.core import integrator')
