@@ -26,6 +26,7 @@ from pendimpact_ros.core import model
 from pendimpact_ros.core import records
 from pendimpact_ros.core.errors import ConfigError, IntegrationError
 from pendimpact_ros.core.integrator import event_driven as K
+from pendimpact_ros.core.integrator import layout as L
 from pendimpact_ros.core.metrics import compute_metrics, Metrics, RunExtrema
 from pendimpact_ros.core.params import Params
 from pendimpact_ros.core.records import ImpactEvents, Output, Samples
@@ -33,9 +34,9 @@ from pendimpact_ros.core.records import ImpactEvents, Output, Samples
 FloatArray = npt.NDArray[np.float64]
 
 _FAILURES = {
-    K.FAIL_NONFINITE: 'the state became non-finite',
-    K.FAIL_STEP_UNDERFLOW: 'the step size fell below round-off (the tolerances cannot be met)',
-    K.FAIL_EVENT_CASCADE: 'more than %d events at one instant (an impact cascade the '
+    L.FAIL_NONFINITE: 'the state became non-finite',
+    L.FAIL_STEP_UNDERFLOW: 'the step size fell below round-off (the tolerances cannot be met)',
+    L.FAIL_EVENT_CASCADE: 'more than %d events at one instant (an impact cascade the '
                           'contact model cannot resolve)' % K.MAX_EVENTS_AT_ONE_TIME,
 }
 
@@ -119,14 +120,14 @@ class Simulator:
         self.params = params
         self._P = model.pack(params)
         self._euler = params['model.integrator'] == 'euler'
-        self._y = np.zeros(K.NY)
-        self._K = np.zeros((K.NK, K.NY))
-        self._W = K.new_workspace(float(sample_rate))
+        self._y = np.zeros(L.NY)
+        self._K = np.zeros((K.NK, L.NY))
+        self._W = L.new_workspace(float(sample_rate))
         if fixed_step is not None:
             if not (math.isfinite(fixed_step) and fixed_step > 0.0):
                 raise ConfigError(f'fixed_step = {fixed_step!r} is invalid: allowed is a '
                                   'finite number > 0 [s]')
-            self._W[K.W_FIXED_H] = fixed_step
+            self._W[L.W_FIXED_H] = fixed_step
         self._t = 0.0
         self._failure: str | None = None
         self._initial_energy = 0.0
@@ -150,12 +151,12 @@ class Simulator:
     @property
     def phase(self) -> float:
         """Excitation phase theta in [0, 2 pi) [rad]."""
-        return float(self._W[K.W_THETA])
+        return float(self._W[L.W_THETA])
 
     @property
     def in_contact(self) -> int | None:
         """Index of the stop the absorber rests on, or None in flight."""
-        mode = int(self._W[K.W_MODE])
+        mode = int(self._W[L.W_MODE])
         return None if mode < 0 else mode
 
     @property
@@ -182,7 +183,7 @@ class Simulator:
     @property
     def impacts(self) -> int:
         """Impacts since the last :meth:`run` or :meth:`reset`."""
-        return int(self._W[K.W_IMPACTS])
+        return int(self._W[L.W_IMPACTS])
 
     def energy(self) -> EnergyBudget:
         """Return the energy account since the start (or the last reset) [J]."""
@@ -192,9 +193,9 @@ class Simulator:
             kinetic=float(model.kinetic_energy(self._P, xd, s, sd)) * m1,
             potential=float(model.potential_energy(self._P, x, s)) * m1,
             initial=self._initial_energy,
-            work_in=float(self._y[K.Y_WORK]) * m1,
-            loss_damping=float(self._y[K.Y_DAMP]) * m1,
-            loss_impact=float(self._W[K.W_LOSS_IMPACT]) * m1)
+            work_in=float(self._y[L.Y_WORK]) * m1,
+            loss_damping=float(self._y[L.Y_DAMP]) * m1,
+            loss_impact=float(self._W[L.W_LOSS_IMPACT]) * m1)
 
     # -- commands -----------------------------------------------------------------
 
@@ -221,7 +222,7 @@ class Simulator:
             raise ConfigError(f'excitation frequency {freq!r} is invalid: allowed is a '
                               'finite number > 0')
         model.set_excitation(self._P, amp, freq)
-        self._W[K.W_FSAL] = 0.0
+        self._W[L.W_FSAL] = 0.0
 
     def set_external_force(self, force: float) -> None:
         """Set the external force on the main mass from now on [N]."""
@@ -229,7 +230,7 @@ class Simulator:
             raise ConfigError(f'external force {force!r} is invalid: allowed is a finite '
                               'number')
         model.set_external_force(self._P, float(force))
-        self._W[K.W_FSAL] = 0.0
+        self._W[L.W_FSAL] = 0.0
 
     def check_params(self, params: Params) -> None:
         """
@@ -263,8 +264,8 @@ class Simulator:
         self.params = params
         self._P = model.pack(params)
         model.set_external_force(self._P, force)
-        self._W[K.W_FSAL] = 0.0
-        if self.in_contact is None or K.gap(self._P, self._y[K.Y_S], self.in_contact) != 0.0:
+        self._W[L.W_FSAL] = 0.0
+        if self.in_contact is None or K.gap(self._P, self._y[L.Y_S], self.in_contact) != 0.0:
             # The stops may have moved: decide afresh whether the absorber rests on one.
             K.init_mode(self._P, self._y, self._W)
 
@@ -286,25 +287,25 @@ class Simulator:
         self._y[:] = 0.0
         self._y[:4] = state
         W = self._W
-        W[K.W_T] = self._t
-        W[K.W_THETA] = 0.0
-        W[K.W_LOSS_IMPACT] = 0.0
-        W[K.W_H] = 0.0
-        W[K.W_ERR_OLD] = 0.0
-        W[K.W_YMAX:K.W_YMAX + 4] = np.abs(self._y[:4])
-        W[K.W_SAME_TIME] = 0.0
-        W[K.W_LAST_EVENT_T] = -np.inf
-        W[K.W_EULER_T0] = self._t
-        W[K.W_EULER_N] = 0.0
+        W[L.W_T] = self._t
+        W[L.W_THETA] = 0.0
+        W[L.W_LOSS_IMPACT] = 0.0
+        W[L.W_H] = 0.0
+        W[L.W_ERR_OLD] = 0.0
+        W[L.W_YMAX:L.W_YMAX + 4] = np.abs(self._y[:4])
+        W[L.W_SAME_TIME] = 0.0
+        W[L.W_LAST_EVENT_T] = -np.inf
+        W[L.W_EULER_T0] = self._t
+        W[L.W_EULER_N] = 0.0
         xdd, sdd = model.accel_free(self._P, state[0], state[1], state[2], state[3], 0.0)
-        W[K.W_EULER_XDD] = xdd
-        W[K.W_EULER_SDD] = sdd
-        W[K.W_LAST_IMPACT_STOP] = -1.0
-        if W[K.W_SAMPLE_RATE] > 0.0:
+        W[L.W_EULER_XDD] = xdd
+        W[L.W_EULER_SDD] = sdd
+        W[L.W_LAST_IMPACT_STOP] = -1.0
+        if W[L.W_SAMPLE_RATE] > 0.0:
             # The next sample is the first grid time at or after now that has not been
             # given out yet: after a reset the grid goes on, no time is sampled twice.
-            W[K.W_NEXT_SAMPLE] = max(W[K.W_NEXT_SAMPLE],
-                                     math.ceil(self._t * W[K.W_SAMPLE_RATE] - 1e-9))
+            W[L.W_NEXT_SAMPLE] = max(W[L.W_NEXT_SAMPLE],
+                                     math.ceil(self._t * W[L.W_SAMPLE_RATE] - 1e-9))
         K.init_mode(self._P, self._y, W)
         K.reset_accumulators(W, self._y, np.inf)
         x, xd, s, sd = self.state
@@ -333,7 +334,7 @@ class Simulator:
             raise ConfigError(f'advance_to({t!r}): the time must be finite')
         if t < self._t:
             raise ConfigError(f'advance_to({t!r}): time cannot go back from {self._t!r}')
-        rate = self._W[K.W_SAMPLE_RATE]
+        rate = self._W[L.W_SAMPLE_RATE]
         n_expected = int((t - self._t) * rate) + 2 if rate > 0.0 else 0
         S = np.empty((min(max(n_expected, 2), 1 << 16), records.NS))
         E = np.empty((self._event_capacity, records.NE))
@@ -349,13 +350,13 @@ class Simulator:
                 sample_chunks.append(S[:ns].copy())
             if ne:
                 event_chunks.append(E[:ne].copy())
-            if status == K.DONE:
+            if status == L.DONE:
                 break
-            if status == K.EVENTS_FULL and self._event_capacity < (1 << 16):
+            if status == L.EVENTS_FULL and self._event_capacity < (1 << 16):
                 self._event_capacity *= 4
                 E = np.empty((self._event_capacity, records.NE))
             if status < 0:
-                self._t = float(self._W[K.W_T])
+                self._t = float(self._W[L.W_T])
                 self._failure = f'{_FAILURES[status]} at t = {self._t:.9g} s'
                 output = _output(sample_chunks, event_chunks)
                 error = IntegrationError(f'integration failed: {self._failure}')
@@ -384,31 +385,31 @@ class Simulator:
         period = 2.0 * math.pi / float(self._P[model.P_OMEGA])
         window_start = max(t_start, t_end - steady_periods * period)
         K.reset_accumulators(self._W, self._y, window_start)
-        steps0 = self._W[K.W_STEPS]
-        rejected0 = self._W[K.W_REJECTED]
-        rhs0 = self._W[K.W_RHS]
+        steps0 = self._W[L.W_STEPS]
+        rejected0 = self._W[L.W_REJECTED]
+        rhs0 = self._W[L.W_RHS]
         wall0 = time.perf_counter()
         output = self.advance_to(t_end)
         wall = time.perf_counter() - wall0
         W = self._W
         m1 = float(self._P[model.P_M1])
         extrema = RunExtrema(
-            x_abs_max=float(W[K.W_XABS_MAX]),
-            window_x_min=float(W[K.W_WIN_XMIN]),
-            window_x_max=float(W[K.W_WIN_XMAX]),
-            window_impacts=int(W[K.W_WIN_IMPACTS]),
+            x_abs_max=float(W[L.W_XABS_MAX]),
+            window_x_min=float(W[L.W_WIN_XMIN]),
+            window_x_max=float(W[L.W_WIN_XMAX]),
+            window_impacts=int(W[L.W_WIN_IMPACTS]),
             window_periods=(t_end - window_start) / period,
-            impact_speed_max=float(W[K.W_VIMP_MAX]),
-            window_damping_loss=(float(self._y[K.Y_DAMP]) - float(W[K.W_WIN_DAMP])) * m1,
-            window_impact_loss=(float(W[K.W_LOSS_IMPACT]) - float(W[K.W_WIN_IMP])) * m1,
+            impact_speed_max=float(W[L.W_VIMP_MAX]),
+            window_damping_loss=(float(self._y[L.Y_DAMP]) - float(W[L.W_WIN_DAMP])) * m1,
+            window_impact_loss=(float(W[L.W_LOSS_IMPACT]) - float(W[L.W_WIN_IMP])) * m1,
         )
         return RunResult(
             metrics=compute_metrics(extrema, self.params.with_overrides(
                 {'excitation.amplitude': self.excitation[0],
                  'excitation.frequency': self.excitation[1]})),
-            extrema=extrema, output=output, impacts=int(W[K.W_IMPACTS]),
-            steps=int(W[K.W_STEPS] - steps0), rejected_steps=int(W[K.W_REJECTED] - rejected0),
-            rhs_evaluations=int(W[K.W_RHS] - rhs0), contact_phases=int(W[K.W_CONTACTS]),
+            extrema=extrema, output=output, impacts=int(W[L.W_IMPACTS]),
+            steps=int(W[L.W_STEPS] - steps0), rejected_steps=int(W[L.W_REJECTED] - rejected0),
+            rhs_evaluations=int(W[L.W_RHS] - rhs0), contact_phases=int(W[L.W_CONTACTS]),
             wall_time=wall)
 
 

@@ -35,6 +35,19 @@ import numpy as np
 
 from pendimpact_ros.core._jit import njit
 from pendimpact_ros.core.integrator import tableau
+from pendimpact_ros.core.integrator.layout import (
+    DONE, EVENTS_FULL, FAIL_EVENT_CASCADE, FAIL_NONFINITE, FAIL_STEP_UNDERFLOW, NERR, NY,
+    SAMPLES_FULL, W_CONTACTS, W_DEP_ORDER, W_DEP_STOP, W_ERR_OLD, W_EULER_N,
+    W_EULER_PREV, W_EULER_SDD, W_EULER_T0, W_EULER_XDD, W_FIXED_H, W_FSAL, W_H,
+    W_IMPACTS, W_LAST_EVENT_T, W_LAST_IMPACT_STOP, W_LAST_IMPACT_T, W_LOSS_IMPACT,
+    W_MODE, W_NEXT_SAMPLE, W_REJECTED, W_RHS, W_SAME_TIME, W_SAMPLE_RATE, W_STEPS, W_T,
+    W_THETA, W_VIMP_MAX, W_WIN_ACTIVE, W_WIN_DAMP, W_WIN_IMP, W_WIN_IMPACTS,
+    W_WIN_START, W_WIN_XMAX, W_WIN_XMIN, W_XABS_MAX, W_YMAX, Y_DAMP, Y_S, Y_SD, Y_WORK,
+    Y_X, Y_XD,
+)
+from pendimpact_ros.core.integrator.roots import (
+    falsi_point, first_descent_root, illinois, sign_change_root,
+)
 from pendimpact_ros.core.model import (
     accel_contact, accel_free, applied_force, contact_force, contact_lever,
     impact_velocities, KIND_CLASSICAL, KIND_PENDULUM, kinetic_energy, normal_accel_free,
@@ -76,69 +89,6 @@ DENSE_BASIS = tableau.DENSE_BASIS
 NDENSE = tableau.DENSE_DEGREE       # the extension has the powers theta^1 .. theta^7
 NK = tableau.N_STAGES_DENSE         # rows of the stage array K
 ERROR_EXPONENT = 1.0 / 8.0          # the error estimate is of order 7
-
-NY = 6          # x, xd, s, sd, work_in, loss_damping
-NERR = 4        # components under error control
-Y_X, Y_XD, Y_S, Y_SD, Y_WORK, Y_DAMP = 0, 1, 2, 3, 4, 5
-
-# Workspace W: the integrator's persistent state between calls.
-W_T = 0             # current time [s]
-W_H = 1             # proposed step [s]
-W_MODE = 2          # -1 free flight, j >= 0 in contact with stop j
-W_DEP_STOP = 3      # stop the absorber has just left (-1: none)
-W_DEP_ORDER = 4     # k in g / theta^k for that stop during the next step
-W_THETA = 5         # excitation phase at W_T [rad], kept in [0, 2 pi)
-W_FSAL = 6          # 1 when K[0] holds f at the current state
-W_NEXT_SAMPLE = 7   # index k of the next sample time k / W_SAMPLE_RATE
-W_SAMPLE_RATE = 8   # samples per simulated second (0: none)
-W_STEPS = 9         # accepted steps
-W_REJECTED = 10     # rejected steps
-W_RHS = 11          # right-hand side evaluations
-W_SAME_TIME = 12    # events at the current instant, to stop a runaway cascade
-W_LAST_EVENT_T = 13
-W_IMPACTS = 14      # impacts since the accumulators were reset
-W_LOSS_IMPACT = 15  # impact loss per unit mass [J/kg], cumulative
-W_XABS_MAX = 16     # max |x| since the accumulators were reset [m]
-W_WIN_START = 17    # start of the steady window [s] (inf: no window)
-W_WIN_ACTIVE = 18
-W_WIN_XMIN = 19
-W_WIN_XMAX = 20
-W_WIN_IMPACTS = 21
-W_WIN_DAMP = 23     # damping loss and impact loss at the window start
-W_WIN_IMP = 24
-W_VIMP_MAX = 25     # largest contact-point speed before an impact [m/s]
-W_CONTACTS = 26     # contact phases entered
-W_EULER_XDD = 27    # euler: accelerations lagged by one step, as in the paper's eq. (7)
-W_EULER_SDD = 28
-W_EULER_N = 29      # euler: steps taken since W_EULER_T0
-W_EULER_T0 = 30
-W_EULER_PREV = 31   # euler: the state at the previous grid point (6 values)
-W_ERR_OLD = 37      # error norm of the last accepted step, for the PI controller
-W_FIXED_H = 38      # > 0: take steps of exactly this size, without error control (tests)
-W_YMAX = 39         # largest |y_i| so far of the 4 controlled components: the error scale
-W_LAST_IMPACT_T = 43     # time and stop of the last impact, to recognise a rattle
-W_LAST_IMPACT_STOP = 44
-W_SIZE = 45
-
-# Status codes returned by the kernels.
-DONE = 0
-SAMPLES_FULL = 1
-EVENTS_FULL = 2
-FAIL_NONFINITE = -1
-FAIL_STEP_UNDERFLOW = -2
-FAIL_EVENT_CASCADE = -3
-
-
-def new_workspace(sample_rate: float) -> np.ndarray:
-    """Return a fresh workspace for a run starting at t = 0."""
-    W = np.zeros(W_SIZE)
-    W[W_MODE] = -1.0
-    W[W_DEP_STOP] = -1.0
-    W[W_LAST_IMPACT_STOP] = -1.0
-    W[W_SAMPLE_RATE] = sample_rate
-    W[W_LAST_EVENT_T] = -np.inf
-    W[W_WIN_START] = np.inf
-    return W
 
 
 @njit
@@ -238,146 +188,6 @@ def _dense1(y0: np.ndarray, C: np.ndarray, theta: float, i: int) -> float:
     for k in range(NDENSE - 2, -1, -1):
         v = v * theta + C[k, i]
     return float(y0[i] + theta * v)
-
-
-# -- polynomial roots on [0, 1] ---------------------------------------------------------
-
-
-@njit
-def _poly(c: np.ndarray, n: int, x: float) -> float:
-    v = float(c[n])
-    for i in range(n - 1, -1, -1):
-        v = v * x + c[i]
-    return v
-
-
-@njit
-def _falsi_point(a: float, b: float, fa: float, fb: float) -> float:
-    """Next point of regula falsi in [a, b]; the midpoint if round-off puts it outside."""
-    x = (a * fb - b * fa) / (fb - fa)
-    return x if a < x < b else 0.5 * (a + b)
-
-
-@njit
-def _illinois(a: float, fa: float, b: float, fb: float, x: float, fx: float,
-              x_on_a_side: bool, side: int) -> tuple[float, float, float, float, int]:
-    """
-    Replace one end of the bracket by x; return (a, fa, b, fb, side).
-
-    The Illinois modification halves the value kept at the end that stays twice in a
-    row, so that the bracket shrinks from both sides instead of creeping from one.
-    """
-    if x_on_a_side:
-        if side == -1:
-            fb *= 0.5
-        return x, fx, b, fb, -1
-    if side == 1:
-        fa *= 0.5
-    return a, fa, x, fx, 1
-
-
-@njit
-def _monotone_root(c: np.ndarray, n: int, a: float, b: float, fa: float,
-                   fb: float) -> float:
-    """
-    Root of the degree-n polynomial c on [a, b], where it is monotone, fa > 0 >= fb.
-
-    Regula falsi with the Illinois modification, falling back to bisection when the
-    bracket stops shrinking; returns the end of the final bracket where c <= 0, so the
-    located event never precedes the crossing.
-    """
-    side = 0
-    for _ in range(200):
-        if b - a <= 2e-16 * max(1.0, abs(b)):
-            break
-        x = _falsi_point(a, b, fa, fb)
-        fx = _poly(c, n, x)
-        a, fa, b, fb, side = _illinois(a, fa, b, fb, x, fx, fx > 0.0, side)
-    return b
-
-
-@njit
-def _sign_change_root(c: np.ndarray, n: int, a: float, b: float, fa: float,
-                      fb: float) -> float:
-    # As _monotone_root for either direction of the sign change.
-    if fa > 0.0:
-        return _monotone_root(c, n, a, b, fa, fb)
-    neg = -c[:n + 1]
-    return _monotone_root(neg, n, a, b, -fa, -fb)
-
-
-@njit
-def roots_in_unit(c: np.ndarray, n: int, out: np.ndarray) -> int:
-    """
-    Write the real roots in (0, 1) of the polynomial c of degree n, increasing.
-
-    Each derivative is monotone between the roots of the next one, so the roots are
-    isolated from the (linear) (n-1)-th derivative down to c itself, with one bracketed
-    root finding per monotone interval. Returns how many were written (a root of even
-    multiplicity that never changes sign is only found if it falls on a breakpoint).
-    """
-    der = np.zeros((n + 1, n + 1))
-    for i in range(n + 1):
-        der[0, i] = c[i]
-    for k in range(1, n + 1):
-        for i in range(n + 1 - k):
-            der[k, i] = (i + 1) * der[k - 1, i + 1]
-    roots = np.zeros(n + 1)
-    found = np.zeros(n + 1)
-    nr = 0
-    for k in range(n - 1, -1, -1):
-        deg = n - k
-        nf = 0
-        a = 0.0
-        fa = _poly(der[k], deg, a)
-        for m in range(nr + 1):
-            b = roots[m] if m < nr else 1.0
-            fb = _poly(der[k], deg, b)
-            if fa == 0.0 and a > 0.0:
-                found[nf] = a
-                nf += 1
-            elif (fa > 0.0 and fb < 0.0) or (fa < 0.0 and fb > 0.0):
-                found[nf] = _sign_change_root(der[k], deg, a, b, fa, fb)
-                nf += 1
-            a, fa = b, fb
-        for m in range(nf):
-            roots[m] = found[m]
-        nr = nf
-    for m in range(nr):
-        out[m] = roots[m]
-    return nr
-
-
-@njit
-def first_descent_root(c: np.ndarray, n: int) -> float:
-    """
-    First theta in [0, 1] where the polynomial c (c[0] > 0 unless 0) reaches <= 0.
-
-    Returns -1 when it stays positive on [0, 1]. Checking the values at the critical
-    points catches a dip below zero between the two ends (grazing).
-    """
-    if c[0] <= 0.0:
-        return 0.0
-    bound = c[0]
-    for i in range(1, n + 1):
-        if c[i] < 0.0:
-            bound += c[i]
-    if bound > 0.0:
-        return -1.0       # positive on [0, 1] whatever theta is: the usual case
-    d = np.zeros(max(n, 1))
-    for i in range(1, n + 1):
-        d[i - 1] = i * c[i]
-    crit = np.zeros(max(n, 1))
-    nc = roots_in_unit(d, n - 1, crit) if n >= 2 else 0
-    a = 0.0
-    fa = c[0]
-    for k in range(nc + 1):
-        b = crit[k] if k < nc else 1.0
-        fb = _poly(c, n, b)
-        if fb <= 0.0:
-            return _monotone_root(c, n, a, b, fa, fb)
-        a, fa = b, fb
-    return -1.0
 
 
 # -- the Runge-Kutta step -----------------------------------------------------------
@@ -557,10 +367,10 @@ def _liftoff(P: np.ndarray, y: np.ndarray, C: np.ndarray, h: float, theta0: floa
             for _ in range(200):
                 if b - a <= 2e-16:
                     break
-                x = _falsi_point(a, b, fa, fb)
+                x = falsi_point(a, b, fa, fb)
                 _dense(y, C, x, ys)
                 fx = contact_force(P, ys[Y_X], ys[Y_XD], j, theta0 + om * x * h)
-                a, fa, b, fb, side = _illinois(a, fa, b, fb, x, fx, fx >= 0.0, side)
+                a, fa, b, fb, side = illinois(a, fa, b, fb, x, fx, fx >= 0.0, side)
             return b
         a, fa = b, fb
     return -1.0
@@ -578,7 +388,7 @@ def _x_extremum(C: np.ndarray, a: float, b: float) -> float:
         c = np.empty(NDENSE)
         for k in range(NDENSE):
             c[k] = (k + 1) * C[k, Y_X]
-        return _sign_change_root(c, NDENSE - 1, a, b, fa, fb)
+        return sign_change_root(c, NDENSE - 1, a, b, fa, fb)
     return -1.0
 
 
