@@ -25,6 +25,7 @@ import numpy.typing as npt
 from pendimpact_ros.core import model
 from pendimpact_ros.core import records
 from pendimpact_ros.core.errors import ConfigError, IntegrationError
+from pendimpact_ros.core.integrator import dop853
 from pendimpact_ros.core.integrator import event_driven as K
 from pendimpact_ros.core.integrator import layout as L
 from pendimpact_ros.core.metrics import compute_metrics, Metrics, RunExtrema
@@ -121,7 +122,7 @@ class Simulator:
         self._P = model.pack(params)
         self._euler = params['model.integrator'] == 'euler'
         self._y = np.zeros(L.NY)
-        self._K = np.zeros((K.NK, L.NY))
+        self._K = np.zeros((dop853.NK, L.NY))
         self._W = L.new_workspace(float(sample_rate))
         if fixed_step is not None:
             if not (math.isfinite(fixed_step) and fixed_step > 0.0):

@@ -34,30 +34,30 @@ import math
 import numpy as np
 
 from pendimpact_ros.core._jit import njit
-from pendimpact_ros.core.integrator import tableau
+from pendimpact_ros.core.integrator.dop853 import (
+    control_step, dense, dense1, dense_prepare, NDENSE, try_step,
+)
 from pendimpact_ros.core.integrator.layout import (
-    DONE, EVENTS_FULL, FAIL_EVENT_CASCADE, FAIL_NONFINITE, FAIL_STEP_UNDERFLOW, NERR, NY,
-    SAMPLES_FULL, W_CONTACTS, W_DEP_ORDER, W_DEP_STOP, W_ERR_OLD, W_EULER_N,
-    W_EULER_PREV, W_EULER_SDD, W_EULER_T0, W_EULER_XDD, W_FIXED_H, W_FSAL, W_H,
-    W_IMPACTS, W_LAST_EVENT_T, W_LAST_IMPACT_STOP, W_LAST_IMPACT_T, W_LOSS_IMPACT,
-    W_MODE, W_NEXT_SAMPLE, W_REJECTED, W_RHS, W_SAME_TIME, W_SAMPLE_RATE, W_STEPS, W_T,
-    W_THETA, W_VIMP_MAX, W_WIN_ACTIVE, W_WIN_DAMP, W_WIN_IMP, W_WIN_IMPACTS,
-    W_WIN_START, W_WIN_XMAX, W_WIN_XMIN, W_XABS_MAX, W_YMAX, Y_DAMP, Y_S, Y_SD, Y_WORK,
-    Y_X, Y_XD,
+    DONE, EVENTS_FULL, FAIL_EVENT_CASCADE, FAIL_NONFINITE, FAIL_STEP_UNDERFLOW, NY, SAMPLES_FULL,
+    W_CONTACTS, W_DEP_ORDER, W_DEP_STOP, W_EULER_N, W_EULER_PREV, W_EULER_SDD, W_EULER_T0,
+    W_EULER_XDD, W_FIXED_H, W_FSAL, W_H, W_IMPACTS, W_LAST_EVENT_T, W_LAST_IMPACT_STOP,
+    W_LAST_IMPACT_T, W_LOSS_IMPACT, W_MODE, W_NEXT_SAMPLE, W_RHS, W_SAME_TIME, W_SAMPLE_RATE,
+    W_STEPS, W_T, W_THETA, W_VIMP_MAX, W_WIN_ACTIVE, W_WIN_DAMP, W_WIN_IMP, W_WIN_IMPACTS,
+    W_WIN_START, W_WIN_XMAX, W_WIN_XMIN, W_XABS_MAX, Y_DAMP, Y_S, Y_SD, Y_WORK, Y_X, Y_XD,
 )
 from pendimpact_ros.core.integrator.roots import (
     falsi_point, first_descent_root, illinois, sign_change_root,
 )
+from pendimpact_ros.core.integrator.vector_field import rhs, TWO_PI, wrap_phase
 from pendimpact_ros.core.model import (
-    accel_contact, accel_free, applied_force, contact_force, contact_lever,
-    impact_velocities, KIND_CLASSICAL, KIND_PENDULUM, kinetic_energy, normal_accel_free,
-    P_ATOL, P_B, P_EULER_DT, P_G, P_KIND, P_L, P_LAM2, P_M1, P_M11, P_MU, P_NSTOPS,
-    P_OMEGA, P_R, P_RTOL, P_STOP_LABEL, P_STOP_POS, P_STOP_SIGN, potential_energy,
+    applied_force, contact_force, contact_lever, impact_velocities, KIND_CLASSICAL, KIND_PENDULUM,
+    kinetic_energy, normal_accel_free, P_B, P_EULER_DT, P_G, P_KIND, P_L, P_LAM2, P_M1, P_M11,
+    P_MU, P_NSTOPS, P_OMEGA, P_R, P_STOP_LABEL, P_STOP_POS, P_STOP_SIGN, potential_energy,
 )
-from pendimpact_ros.core.records import (  # noqa: F401 (the rows the kernels write)
-    E_CONTACT, E_ELOST, E_IMPULSE, E_INDEX, E_RESIDUAL, E_S, E_SD_A, E_SD_B, E_STOP, E_T,
-    E_VA, E_VB, E_X, E_XD_A, E_XD_B, NE, NS, S_CONTACT, S_DAMP, S_ENERGY, S_FORCE, S_IMP,
-    S_MODE, S_S, S_SD, S_SDD, S_T, S_THETA, S_WORK, S_X, S_XD, S_XDD,
+from pendimpact_ros.core.records import (
+    E_CONTACT, E_ELOST, E_IMPULSE, E_INDEX, E_RESIDUAL, E_S, E_SD_A, E_SD_B, E_STOP, E_T, E_VA,
+    E_VB, E_X, E_XD_A, E_XD_B, S_CONTACT, S_DAMP, S_ENERGY, S_FORCE, S_IMP, S_MODE, S_S, S_SD,
+    S_SDD, S_T, S_THETA, S_WORK, S_X, S_XD, S_XDD,
 )
 
 # The shortest flight the impact model resolves, as a fraction of the system's shortest
@@ -71,24 +71,6 @@ from pendimpact_ros.core.records import (  # noqa: F401 (the rows the kernels wr
 MIN_FLIGHT_FRACTION = 1e-5
 # Events at one instant beyond this count mean the model cannot decide what to do.
 MAX_EVENTS_AT_ONE_TIME = 64
-# Weight of the previous error in the PI step-size controller.
-PI_BETA = 0.04
-# Bounds of the step-size change per step (those of DOP853).
-STEP_SHRINK_MAX = 1.0 / 3.0
-STEP_GROWTH_MAX = 6.0
-TWO_PI = 2.0 * math.pi
-
-# The DOP853 tableau (core/integrator/tableau.py); numba freezes these arrays into the code.
-RK_C = tableau.C
-RK_A = tableau.A
-RK_B = tableau.B
-RK_E3 = tableau.E3
-RK_E5 = tableau.E5
-RK_D = tableau.D
-DENSE_BASIS = tableau.DENSE_BASIS
-NDENSE = tableau.DENSE_DEGREE       # the extension has the powers theta^1 .. theta^7
-NK = tableau.N_STAGES_DENSE         # rows of the stage array K
-ERROR_EXPONENT = 1.0 / 8.0          # the error estimate is of order 7
 
 
 @njit
@@ -153,128 +135,6 @@ def init_mode(P: np.ndarray, y: np.ndarray, W: np.ndarray) -> None:
                 W[W_DEP_STOP] = j
                 W[W_DEP_ORDER] = 2.0
         # vn < 0: moving into the stop at t0; the first step finds the impact at t0.
-
-
-@njit
-def _rhs(P: np.ndarray, mode: int, y: np.ndarray, theta: float, out: np.ndarray) -> None:
-    xd = y[Y_XD]
-    if mode < 0:
-        xdd, sdd = accel_free(P, y[Y_X], xd, y[Y_S], y[Y_SD], theta)
-        out[Y_S] = y[Y_SD]
-    else:
-        xdd = accel_contact(P, y[Y_X], xd, theta)
-        sdd = 0.0
-        out[Y_S] = 0.0
-    out[Y_X] = xd
-    out[Y_XD] = xdd
-    out[Y_SD] = sdd
-    out[Y_WORK] = applied_force(P, theta) * xd
-    out[Y_DAMP] = P[P_B] * xd * xd
-
-
-@njit
-def _dense(y0: np.ndarray, C: np.ndarray, theta: float, out: np.ndarray) -> None:
-    """Evaluate the extension y0 + sum_k C[k] theta^(k+1) at theta in [0, 1]."""
-    for i in range(NY):
-        v = C[NDENSE - 1, i]
-        for k in range(NDENSE - 2, -1, -1):
-            v = v * theta + C[k, i]
-        out[i] = y0[i] + theta * v
-
-
-@njit
-def _dense1(y0: np.ndarray, C: np.ndarray, theta: float, i: int) -> float:
-    v = C[NDENSE - 1, i]
-    for k in range(NDENSE - 2, -1, -1):
-        v = v * theta + C[k, i]
-    return float(y0[i] + theta * v)
-
-
-# -- the Runge-Kutta step -----------------------------------------------------------
-
-
-@njit
-def _try_step(P: np.ndarray, mode: int, y: np.ndarray, theta0: float, h: float,
-              K: np.ndarray, W: np.ndarray, ys: np.ndarray, y1: np.ndarray) -> float:
-    """One DOP853 step from y; fills K[1..12] and y1, returns the error norm."""
-    om = P[P_OMEGA]
-    if W[W_FSAL] == 0.0:
-        _rhs(P, mode, y, theta0, K[0])
-        W[W_RHS] += 1.0
-        W[W_FSAL] = 1.0
-    for s in range(1, 12):
-        for i in range(NY):
-            acc = 0.0
-            for j in range(s):
-                acc += RK_A[s, j] * K[j, i]
-            ys[i] = y[i] + h * acc
-        _rhs(P, mode, ys, theta0 + om * RK_C[s] * h, K[s])
-    for i in range(NY):
-        acc = 0.0
-        for j in range(12):
-            acc += RK_B[j] * K[j, i]
-        y1[i] = y[i] + h * acc
-    _rhs(P, mode, y1, theta0 + om * h, K[12])
-    W[W_RHS] += 12.0
-    rtol = P[P_RTOL]
-    atol = P[P_ATOL]
-    err5 = 0.0
-    err3 = 0.0
-    for i in range(NERR):
-        e5 = 0.0
-        e3 = 0.0
-        for j in range(13):
-            e5 += RK_E5[j] * K[j, i]
-            e3 += RK_E3[j] * K[j, i]
-        # Relative to the component's amplitude so far, not to its value now: each
-        # coordinate of an oscillation crosses zero twice a period, where a scale of
-        # |y| would collapse to atol and force a burst of tiny (and rejected) steps.
-        sc = atol + rtol * max(W[W_YMAX + i], abs(y1[i]))
-        err5 += (e5 / sc) ** 2
-        err3 += (e3 / sc) ** 2
-    if err5 == 0.0 and err3 == 0.0:
-        return 0.0
-    # DOP853's estimate: the 5th-order one, damped where the 3rd-order one is larger.
-    return abs(h) * err5 / math.sqrt((err5 + 0.01 * err3) * NERR)
-
-
-@njit
-def _dense_prepare(P: np.ndarray, mode: int, y: np.ndarray, y1: np.ndarray,
-                   K: np.ndarray, h: float, theta0: float, W: np.ndarray, ys: np.ndarray,
-                   C: np.ndarray) -> None:
-    """Compute the three extra stages and the powers of theta of the extension."""
-    om = P[P_OMEGA]
-    for s in range(13, NK):
-        for i in range(NY):
-            acc = 0.0
-            for j in range(s):
-                acc += RK_A[s, j] * K[j, i]
-            ys[i] = y[i] + h * acc
-        _rhs(P, mode, ys, theta0 + om * RK_C[s] * h, K[s])
-    W[W_RHS] += 3.0
-    for i in range(NY):
-        dy = y1[i] - y[i]
-        f0 = dy
-        f1 = h * K[0, i] - dy
-        f2 = 2.0 * dy - h * (K[12, i] + K[0, i])
-        f3 = 0.0
-        f4 = 0.0
-        f5 = 0.0
-        f6 = 0.0
-        for j in range(NK):
-            f3 += RK_D[0, j] * K[j, i]
-            f4 += RK_D[1, j] * K[j, i]
-            f5 += RK_D[2, j] * K[j, i]
-            f6 += RK_D[3, j] * K[j, i]
-        f3 *= h
-        f4 *= h
-        f5 *= h
-        f6 *= h
-        for k in range(NDENSE):
-            C[k, i] = (f0 * DENSE_BASIS[0, k] + f1 * DENSE_BASIS[1, k]
-                       + f2 * DENSE_BASIS[2, k] + f3 * DENSE_BASIS[3, k]
-                       + f4 * DENSE_BASIS[4, k] + f5 * DENSE_BASIS[5, k]
-                       + f6 * DENSE_BASIS[6, k])
 
 
 @njit
@@ -358,7 +218,7 @@ def _liftoff(P: np.ndarray, y: np.ndarray, C: np.ndarray, h: float, theta0: floa
     a = 0.0
     for k in range(1, 5):
         b = 0.25 * k
-        _dense(y, C, b, ys)
+        dense(y, C, b, ys)
         fb = contact_force(P, ys[Y_X], ys[Y_XD], j, theta0 + om * b * h)
         if fb < 0.0:
             if fa == 0.0:
@@ -368,7 +228,7 @@ def _liftoff(P: np.ndarray, y: np.ndarray, C: np.ndarray, h: float, theta0: floa
                 if b - a <= 2e-16:
                     break
                 x = falsi_point(a, b, fa, fb)
-                _dense(y, C, x, ys)
+                dense(y, C, x, ys)
                 fx = contact_force(P, ys[Y_X], ys[Y_XD], j, theta0 + om * x * h)
                 a, fa, b, fb, side = illinois(a, fa, b, fb, x, fx, fx >= 0.0, side)
             return b
@@ -407,13 +267,13 @@ def _track(y: np.ndarray, C: np.ndarray, have_dense: bool, t0: float, h: float,
     elif have_dense and W[W_WIN_START] <= t0 + th_end * h:
         th_win = max(0.0, (W[W_WIN_START] - t0) / h) if h > 0.0 else 0.0
         th_win = min(th_win, th_end)
-        _dense(y, C, th_win, ys)
+        dense(y, C, th_win, ys)
         _open_window(W, ys)
     _note_x(W, x_end, True)
     if have_dense:
         th = _x_extremum(C, 0.0, th_end)
         if th >= 0.0:
-            _note_x(W, _dense1(y, C, th, Y_X), th >= th_win)
+            _note_x(W, dense1(y, C, th, Y_X), th >= th_win)
 
 
 @njit
@@ -430,7 +290,7 @@ def _note_x(W: np.ndarray, x: float, in_window: bool) -> None:
 @njit
 def _write_sample(P: np.ndarray, mode: int, t: float, yv: np.ndarray, theta: float,
                   W: np.ndarray, S: np.ndarray, row: int, dy: np.ndarray) -> None:
-    _rhs(P, mode, yv, theta, dy)
+    rhs(P, mode, yv, theta, dy)
     m1 = P[P_M1]
     S[row, S_T] = t
     S[row, S_X] = yv[Y_X]
@@ -468,7 +328,7 @@ def _emit_samples(P: np.ndarray, mode: int, y: np.ndarray, C: np.ndarray, t0: fl
             break
         th = (tk - t0) / h if h > 0.0 else 0.0
         th = min(max(th, 0.0), 1.0)
-        _dense(y, C, th, ys)
+        dense(y, C, th, ys)
         _write_sample(P, mode, tk, ys, theta0 + om * (tk - t0), W, S, ns, dy)
         ns += 1
         W[W_NEXT_SAMPLE] = k + 1.0
@@ -641,7 +501,7 @@ def advance_event(P: np.ndarray, y: np.ndarray, K: np.ndarray, W: np.ndarray,
             return FAIL_STEP_UNDERFLOW, ns, ne
         mode = int(W[W_MODE])
         theta0 = W[W_THETA]
-        err = _try_step(P, mode, y, theta0, h, K, W, ys, y1)
+        err = try_step(P, mode, y, theta0, h, K, W, ys, y1)
         if not math.isfinite(err) or not (math.isfinite(y1[Y_X]) and math.isfinite(y1[Y_S])):
             if not math.isfinite(y[Y_X]):
                 return FAIL_NONFINITE, ns, ne
@@ -649,24 +509,8 @@ def advance_event(P: np.ndarray, y: np.ndarray, K: np.ndarray, W: np.ndarray,
             err = 1e10
         if fixed:
             err = 0.0
-        if err > 1.0:
-            W[W_REJECTED] += 1.0
-            W[W_H] = h * max(0.2, 0.9 * err ** -ERROR_EXPONENT)
+        if not control_step(W, h, err, truncated, y1):
             continue
-        W[W_STEPS] += 1.0
-        for i in range(NERR):
-            if abs(y1[i]) > W[W_YMAX + i]:
-                W[W_YMAX + i] = abs(y1[i])
-        # PI step control (Gustafsson; the exponents Hairer uses for this pair): the
-        # memory of the last error damps the oscillation of a pure I controller and
-        # keeps rejected steps rare.
-        err_old = max(W[W_ERR_OLD], 1e-4)
-        e = max(err, 1e-10)
-        factor = 0.9 * e ** (-ERROR_EXPONENT + 0.75 * PI_BETA) * err_old ** -PI_BETA
-        factor = min(STEP_GROWTH_MAX, max(STEP_SHRINK_MAX, factor))
-        W[W_ERR_OLD] = e
-        h_next = h * factor
-        W[W_H] = max(W[W_H], h_next) if truncated else h_next
         # The extension costs three more evaluations: build it only when the step
         # needs it (a stop within reach, a contact force to watch, a sample time, an
         # extremum of x, the start of the steady window).
@@ -675,11 +519,11 @@ def advance_event(P: np.ndarray, y: np.ndarray, K: np.ndarray, W: np.ndarray,
         j_ev = -1
         if mode < 0:
             if not _stops_out_of_reach(P, y, y1, K, h, W):
-                _dense_prepare(P, mode, y, y1, K, h, theta0, W, ys, C)
+                dense_prepare(P, mode, y, y1, K, h, theta0, W, ys, C)
                 have_dense = True
                 th_ev, j_ev = _first_impact(P, y, C, W, gc)
         else:
-            _dense_prepare(P, mode, y, y1, K, h, theta0, W, ys, C)
+            dense_prepare(P, mode, y, y1, K, h, theta0, W, ys, C)
             have_dense = True
             th_ev = _liftoff(P, y, C, h, theta0, mode, ys)
             j_ev = mode
@@ -689,7 +533,7 @@ def advance_event(P: np.ndarray, y: np.ndarray, K: np.ndarray, W: np.ndarray,
                     (rate > 0.0 and W[W_NEXT_SAMPLE] / rate <= t1)
                     or (y[Y_XD] > 0.0) != (y1[Y_XD] > 0.0)
                     or (W[W_WIN_ACTIVE] == 0.0 and W[W_WIN_START] <= t1)):
-                _dense_prepare(P, mode, y, y1, K, h, theta0, W, ys, C)
+                dense_prepare(P, mode, y, y1, K, h, theta0, W, ys, C)
                 have_dense = True
             if have_dense:
                 ns = _emit_samples(P, mode, y, C, t0, h, t1, theta0, W, S, ns, ys, dy)
@@ -699,20 +543,20 @@ def advance_event(P: np.ndarray, y: np.ndarray, K: np.ndarray, W: np.ndarray,
             for i in range(NY):
                 K[0, i] = K[12, i]
             W[W_T] = t1
-            W[W_THETA] = _wrap(theta0 + om * h)
+            W[W_THETA] = wrap_phase(theta0 + om * h)
             W[W_DEP_STOP] = -1.0
             continue
         # An event at theta th_ev: finish the step there.
         t_ev = t0 + th_ev * h
         ns = _emit_samples(P, mode, y, C, t0, h, t_ev, theta0, W, S, ns, ys, dy)
-        _track(y, C, True, t0, h, th_ev, _dense1(y, C, th_ev, Y_X), W, ys)
-        _dense(y, C, th_ev, ys)
+        _track(y, C, True, t0, h, th_ev, dense1(y, C, th_ev, Y_X), W, ys)
+        dense(y, C, th_ev, ys)
         residual = gap(P, ys[Y_S], j_ev) if mode < 0 else 0.0
         for i in range(NY):
             y[i] = ys[i]
         theta_ev = theta0 + om * th_ev * h
         W[W_T] = t_ev
-        W[W_THETA] = _wrap(theta_ev)
+        W[W_THETA] = wrap_phase(theta_ev)
         W[W_FSAL] = 0.0
         if t_ev - W[W_LAST_EVENT_T] <= 1e-13 * max(1.0, abs(t_ev)):
             W[W_SAME_TIME] += 1.0
@@ -734,13 +578,6 @@ def advance_event(P: np.ndarray, y: np.ndarray, K: np.ndarray, W: np.ndarray,
             return FAIL_NONFINITE, ns, ne
     ns = _emit_samples_here(P, y, W, S, ns, dy)
     return DONE, ns, ne
-
-
-@njit
-def _wrap(theta: float) -> float:
-    if theta >= TWO_PI or theta < 0.0:
-        return theta - TWO_PI * math.floor(theta / TWO_PI)
-    return theta
 
 
 # -- the paper's explicit Euler scheme ----------------------------------------------
@@ -846,7 +683,7 @@ def advance_euler(P: np.ndarray, y: np.ndarray, W: np.ndarray, t_end: float,
         W[W_STEPS] += 1.0
         W[W_RHS] += 1.0
         t1 = W[W_EULER_T0] + W[W_EULER_N] * dt
-        W[W_THETA] = _wrap(theta0 + om * dt)
+        W[W_THETA] = wrap_phase(theta0 + om * dt)
         W[W_T] = t1
         for j in range(int(P[P_NSTOPS])):
             g = gap(P, y[Y_S], j)
