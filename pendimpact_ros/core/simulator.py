@@ -27,7 +27,9 @@ from pendimpact_ros.core import records
 from pendimpact_ros.core.errors import ConfigError, IntegrationError
 from pendimpact_ros.core.integrator import dop853
 from pendimpact_ros.core.integrator import event_driven as K
+from pendimpact_ros.core.integrator import events
 from pendimpact_ros.core.integrator import layout as L
+from pendimpact_ros.core.integrator import outputs
 from pendimpact_ros.core.metrics import compute_metrics, Metrics, RunExtrema
 from pendimpact_ros.core.params import Params
 from pendimpact_ros.core.records import ImpactEvents, Output, Samples
@@ -38,7 +40,7 @@ _FAILURES = {
     L.FAIL_NONFINITE: 'the state became non-finite',
     L.FAIL_STEP_UNDERFLOW: 'the step size fell below round-off (the tolerances cannot be met)',
     L.FAIL_EVENT_CASCADE: 'more than %d events at one instant (an impact cascade the '
-                          'contact model cannot resolve)' % K.MAX_EVENTS_AT_ONE_TIME,
+                          'contact model cannot resolve)' % events.MAX_EVENTS_AT_ONE_TIME,
 }
 
 
@@ -266,9 +268,9 @@ class Simulator:
         self._P = model.pack(params)
         model.set_external_force(self._P, force)
         self._W[L.W_FSAL] = 0.0
-        if self.in_contact is None or K.gap(self._P, self._y[L.Y_S], self.in_contact) != 0.0:
+        if self.in_contact is None or events.gap(self._P, self._y[L.Y_S], self.in_contact) != 0.0:
             # The stops may have moved: decide afresh whether the absorber rests on one.
-            K.init_mode(self._P, self._y, self._W)
+            events.init_mode(self._P, self._y, self._W)
 
     def reset(self, state: Sequence[float] | None = None) -> None:
         """
@@ -307,8 +309,8 @@ class Simulator:
             # given out yet: after a reset the grid goes on, no time is sampled twice.
             W[L.W_NEXT_SAMPLE] = max(W[L.W_NEXT_SAMPLE],
                                      math.ceil(self._t * W[L.W_SAMPLE_RATE] - 1e-9))
-        K.init_mode(self._P, self._y, W)
-        K.reset_accumulators(W, self._y, np.inf)
+        events.init_mode(self._P, self._y, W)
+        outputs.reset_accumulators(W, self._y, np.inf)
         x, xd, s, sd = self.state
         self._initial_energy = float(
             model.kinetic_energy(self._P, xd, s, sd)
@@ -385,7 +387,7 @@ class Simulator:
         t_end = t_start + duration
         period = 2.0 * math.pi / float(self._P[model.P_OMEGA])
         window_start = max(t_start, t_end - steady_periods * period)
-        K.reset_accumulators(self._W, self._y, window_start)
+        outputs.reset_accumulators(self._W, self._y, window_start)
         steps0 = self._W[L.W_STEPS]
         rejected0 = self._W[L.W_REJECTED]
         rhs0 = self._W[L.W_RHS]
@@ -414,9 +416,9 @@ class Simulator:
             wall_time=wall)
 
 
-def _output(samples: list[FloatArray], events: list[FloatArray]) -> Output:
+def _output(samples: list[FloatArray], impacts: list[FloatArray]) -> Output:
     s = np.concatenate(samples) if samples else _EMPTY_S
-    e = np.concatenate(events) if events else _EMPTY_E
+    e = np.concatenate(impacts) if impacts else _EMPTY_E
     return Output(Samples(s), ImpactEvents(e))
 
 

@@ -17,7 +17,7 @@ import sys
 import numpy as np
 from pendimpact_ros.core import model
 from pendimpact_ros.core.errors import ConfigError, IntegrationError
-from pendimpact_ros.core.integrator import event_driven as kernel
+from pendimpact_ros.core.integrator import events
 from pendimpact_ros.core.integrator import tableau
 from pendimpact_ros.core.metrics import bare_amplitude
 from pendimpact_ros.core.params import Params
@@ -125,7 +125,7 @@ def test_bounces_and_their_accumulation_end_in_contact(r: float) -> None:
     # shortest resolved flight, t_min, which leaves at most t_min / (1 - r) of it.
     t_inf = t1 + 2 * r * v1 / (ACC * (1 - r))
     assert out.impacts.contact_begins[-1] and not out.impacts.contact_begins[:-1].any()
-    t_min = kernel.MIN_FLIGHT_FRACTION * 2 * math.pi / 1.5
+    t_min = events.MIN_FLIGHT_FRACTION * 2 * math.pi / 1.5
     assert 0 <= t_inf - times[-1] <= t_min / (1 - r)
     assert 2 * r * abs(out.impacts.v_before[-1]) / ACC <= t_min
     assert out.impacts.v_after[-1] == 0.0
@@ -349,7 +349,7 @@ def test_work_per_simulated_second_is_bounded(values: dict[str, object]) -> None
     # 1e-12 rad gives ~3e5 impacts per simulated second, growing as the gap shrinks.)
     duration = 100.0
     p = Params(values)
-    t_min = kernel.MIN_FLIGHT_FRACTION * kernel.time_scale(model.pack(p))
+    t_min = events.MIN_FLIGHT_FRACTION * events.time_scale(model.pack(p))
     baseline = Simulator(Params()).run(duration).rhs_evaluations
     result = Simulator(p).run(duration)
     assert result.impacts <= duration / t_min

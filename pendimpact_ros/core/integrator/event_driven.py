@@ -37,397 +37,29 @@ from pendimpact_ros.core._jit import njit
 from pendimpact_ros.core.integrator.dop853 import (
     control_step, dense, dense1, dense_prepare, NDENSE, try_step,
 )
+from pendimpact_ros.core.integrator.events import (
+    end_contact, first_impact, gap, impact, liftoff, note_event_time, stops_out_of_reach,
+)
 from pendimpact_ros.core.integrator.layout import (
     DONE, EVENTS_FULL, FAIL_EVENT_CASCADE, FAIL_NONFINITE, FAIL_STEP_UNDERFLOW, NY, SAMPLES_FULL,
-    W_CONTACTS, W_DEP_ORDER, W_DEP_STOP, W_EULER_N, W_EULER_PREV, W_EULER_SDD, W_EULER_T0,
-    W_EULER_XDD, W_FIXED_H, W_FSAL, W_H, W_IMPACTS, W_LAST_EVENT_T, W_LAST_IMPACT_STOP,
-    W_LAST_IMPACT_T, W_LOSS_IMPACT, W_MODE, W_NEXT_SAMPLE, W_RHS, W_SAME_TIME, W_SAMPLE_RATE,
-    W_STEPS, W_T, W_THETA, W_VIMP_MAX, W_WIN_ACTIVE, W_WIN_DAMP, W_WIN_IMP, W_WIN_IMPACTS,
-    W_WIN_START, W_WIN_XMAX, W_WIN_XMIN, W_XABS_MAX, Y_DAMP, Y_S, Y_SD, Y_WORK, Y_X, Y_XD,
+    W_DEP_STOP, W_EULER_N, W_EULER_PREV, W_EULER_SDD, W_EULER_T0, W_EULER_XDD, W_FIXED_H, W_FSAL,
+    W_H, W_IMPACTS, W_LOSS_IMPACT, W_MODE, W_NEXT_SAMPLE, W_RHS, W_SAMPLE_RATE, W_STEPS, W_T,
+    W_THETA, W_VIMP_MAX, W_WIN_ACTIVE, W_WIN_IMPACTS, W_WIN_START, Y_DAMP, Y_S, Y_SD, Y_WORK, Y_X,
+    Y_XD,
 )
-from pendimpact_ros.core.integrator.roots import (
-    falsi_point, first_descent_root, illinois, sign_change_root,
+from pendimpact_ros.core.integrator.outputs import (
+    emit_samples, emit_samples_here, note_x, open_window, track, write_sample,
 )
-from pendimpact_ros.core.integrator.vector_field import rhs, TWO_PI, wrap_phase
+from pendimpact_ros.core.integrator.vector_field import wrap_phase
 from pendimpact_ros.core.model import (
-    applied_force, contact_force, contact_lever, impact_velocities, KIND_CLASSICAL, KIND_PENDULUM,
-    kinetic_energy, normal_accel_free, P_B, P_EULER_DT, P_G, P_KIND, P_L, P_LAM2, P_M1, P_M11,
-    P_MU, P_NSTOPS, P_OMEGA, P_R, P_STOP_LABEL, P_STOP_POS, P_STOP_SIGN, potential_energy,
+    applied_force, contact_lever, impact_velocities, KIND_CLASSICAL, KIND_PENDULUM, kinetic_energy,
+    P_B, P_EULER_DT, P_G, P_KIND, P_L, P_LAM2, P_M1, P_M11, P_MU, P_NSTOPS, P_OMEGA, P_R,
+    P_STOP_LABEL, P_STOP_POS, P_STOP_SIGN,
 )
 from pendimpact_ros.core.records import (
     E_CONTACT, E_ELOST, E_IMPULSE, E_INDEX, E_RESIDUAL, E_S, E_SD_A, E_SD_B, E_STOP, E_T, E_VA,
-    E_VB, E_X, E_XD_A, E_XD_B, S_CONTACT, S_DAMP, S_ENERGY, S_FORCE, S_IMP, S_MODE, S_S, S_SD,
-    S_SDD, S_T, S_THETA, S_WORK, S_X, S_XD, S_XDD,
+    E_VB, E_X, E_XD_A, E_XD_B, S_SDD, S_XDD,
 )
-
-# The shortest flight the impact model resolves, as a fraction of the system's shortest
-# period T = 2 pi / max(lambda, Omega, omega) (see time_scale). A bounce that would be
-# shorter, or an impact that follows the previous one sooner, is plastic: the flights
-# skipped stay within |a| (MIN_FLIGHT_FRACTION T)^2 / 8 of the stop (1e-11 rad for the
-# paper's case). This ends every Zeno accumulation in persistent contact, and bounds the
-# work per simulated second whatever r and the clearance are: without it a bouncing
-# sequence costs ~ log(1/eps) / (1 - r) impacts, and for r -> 1 a rattle between two stops
-# grows like 1 / sqrt(clearance) as the clearance vanishes.
-MIN_FLIGHT_FRACTION = 1e-5
-# Events at one instant beyond this count mean the model cannot decide what to do.
-MAX_EVENTS_AT_ONE_TIME = 64
-
-
-@njit
-def reset_accumulators(W: np.ndarray, y: np.ndarray, window_start: float) -> None:
-    """Start the run accumulators (extrema, counts, steady window) at the present."""
-    W[W_IMPACTS] = 0.0
-    W[W_XABS_MAX] = abs(y[Y_X])
-    W[W_VIMP_MAX] = 0.0
-    W[W_CONTACTS] = 1.0 if W[W_MODE] >= 0.0 else 0.0
-    W[W_WIN_START] = window_start
-    W[W_WIN_ACTIVE] = 0.0
-    W[W_WIN_IMPACTS] = 0.0
-    if window_start <= W[W_T]:
-        _open_window(W, y)
-
-
-@njit
-def _open_window(W: np.ndarray, y: np.ndarray) -> None:
-    W[W_WIN_ACTIVE] = 1.0
-    W[W_WIN_XMIN] = y[Y_X]
-    W[W_WIN_XMAX] = y[Y_X]
-    W[W_WIN_DAMP] = y[Y_DAMP]
-    W[W_WIN_IMP] = W[W_LOSS_IMPACT]
-
-
-@njit
-def time_scale(P: np.ndarray) -> float:
-    """Shortest period of the system, 2 pi / max(lambda, Omega, omega) [s]."""
-    fastest = max(math.sqrt(P[P_LAM2]), P[P_OMEGA])
-    if int(P[P_KIND]) == KIND_PENDULUM:
-        fastest = max(fastest, math.sqrt(P[P_G] / P[P_L]))
-    return float(TWO_PI / fastest)
-
-
-@njit
-def gap(P: np.ndarray, s: float, j: int) -> float:
-    """Gap g_j = sigma_j (s - b_j) of stop j [rad or m]."""
-    return float(P[P_STOP_SIGN + 2 * j] * (s - P[P_STOP_POS + 2 * j]))
-
-
-@njit
-def init_mode(P: np.ndarray, y: np.ndarray, W: np.ndarray) -> None:
-    """Decide whether the run starts in flight, leaving a stop, or resting on it."""
-    W[W_MODE] = -1.0
-    W[W_DEP_STOP] = -1.0
-    W[W_FSAL] = 0.0
-    for j in range(int(P[P_NSTOPS])):
-        if gap(P, y[Y_S], j) != 0.0:
-            continue
-        vn = P[P_STOP_SIGN + 2 * j] * y[Y_SD]
-        if vn > 0.0:
-            W[W_DEP_STOP] = j
-            W[W_DEP_ORDER] = 1.0
-        elif vn == 0.0:
-            an = normal_accel_free(P, y[Y_X], y[Y_XD], y[Y_S], 0.0, j, W[W_THETA])
-            if an <= 0.0:
-                # Pressed onto the stop, or balanced on it (the paper's start at rest,
-                # where the force then grows and presses): contact, whose force is
-                # watched from here on.
-                W[W_MODE] = j
-            else:
-                W[W_DEP_STOP] = j
-                W[W_DEP_ORDER] = 2.0
-        # vn < 0: moving into the stop at t0; the first step finds the impact at t0.
-
-
-@njit
-def _stops_out_of_reach(P: np.ndarray, y: np.ndarray, y1: np.ndarray, K: np.ndarray,
-                        h: float, W: np.ndarray) -> bool:
-    """
-    Return True when no stop can be reached within the step, without the extension.
-
-    |s(t) - s(t0)| <= h max |ds/dt|, and the stage derivatives sample ds/dt across the
-    step; the margin covers the growth of ds/dt between sample points. Most steps of a
-    swing pass this test and never pay for the extension's three extra stages.
-    """
-    n = int(P[P_NSTOPS])
-    if n == 0:
-        return True
-    dep = int(W[W_DEP_STOP])
-    if dep >= 0:
-        return False
-    vmax = 0.0
-    amax = 0.0
-    for j in range(13):
-        vmax = max(vmax, abs(K[j, Y_S]))
-        amax = max(amax, abs(K[j, Y_SD]))
-    reach = 1.25 * h * (vmax + 0.25 * h * amax)
-    for j in range(n):
-        if min(gap(P, y[Y_S], j), gap(P, y1[Y_S], j)) <= reach:
-            return False
-    return True
-
-
-# -- events within an accepted step -------------------------------------------------
-
-
-@njit
-def _first_impact(P: np.ndarray, y: np.ndarray, C: np.ndarray, W: np.ndarray,
-                  gc: np.ndarray) -> tuple[float, int]:
-    """Earliest theta in [0, 1] at which a gap closes, and the stop; (-1, -1) if none."""
-    best = -1.0
-    best_j = -1
-    dep = int(W[W_DEP_STOP])
-    for j in range(int(P[P_NSTOPS])):
-        sign = P[P_STOP_SIGN + 2 * j]
-        gc[0] = gap(P, y[Y_S], j)
-        for i in range(NDENSE):
-            gc[i + 1] = sign * C[i, Y_S]
-        n = NDENSE
-        if j == dep:
-            # Leaving this stop: g = 0 at theta = 0 by construction. Divide by theta^k
-            # so that the root at the start disappears; if the leading coefficient
-            # left is not positive (the departure is within round-off), divide once
-            # more rather than report the start itself as a return.
-            k = int(W[W_DEP_ORDER])
-            while k <= NDENSE and gc[k] <= 0.0:
-                k += 1
-            if k > NDENSE:
-                continue
-            for i in range(n - k + 1):
-                gc[i] = gc[i + k]
-            n -= k
-        th = first_descent_root(gc, n)
-        if th >= 0.0 and (best < 0.0 or th < best):
-            best = th
-            best_j = j
-    return best, best_j
-
-
-@njit
-def _liftoff(P: np.ndarray, y: np.ndarray, C: np.ndarray, h: float, theta0: float,
-             j: int, ys: np.ndarray) -> float:
-    """
-    First theta in [0, 1] where the contact force of stop j turns tensile; -1: none.
-
-    The force is smooth but not a polynomial in theta (it holds sin theta of the
-    excitation), so it is bracketed on five points of the step and refined by
-    regula falsi on the continuous extension.
-    """
-    om = P[P_OMEGA]
-    fa = contact_force(P, y[Y_X], y[Y_XD], j, theta0)
-    if fa < 0.0:
-        return 0.0
-    a = 0.0
-    for k in range(1, 5):
-        b = 0.25 * k
-        dense(y, C, b, ys)
-        fb = contact_force(P, ys[Y_X], ys[Y_XD], j, theta0 + om * b * h)
-        if fb < 0.0:
-            if fa == 0.0:
-                return a
-            side = 0
-            for _ in range(200):
-                if b - a <= 2e-16:
-                    break
-                x = falsi_point(a, b, fa, fb)
-                dense(y, C, x, ys)
-                fx = contact_force(P, ys[Y_X], ys[Y_XD], j, theta0 + om * x * h)
-                a, fa, b, fb, side = illinois(a, fa, b, fb, x, fx, fx >= 0.0, side)
-            return b
-        a, fa = b, fb
-    return -1.0
-
-
-@njit
-def _x_extremum(C: np.ndarray, a: float, b: float) -> float:
-    """Return theta of an interior extremum of x on [a, b], or -1 if there is none."""
-    fa = 0.0
-    fb = 0.0
-    for k in range(NDENSE - 1, -1, -1):
-        fa = fa * a + (k + 1) * C[k, Y_X]
-        fb = fb * b + (k + 1) * C[k, Y_X]
-    if (fa > 0.0 and fb < 0.0) or (fa < 0.0 and fb > 0.0):
-        c = np.empty(NDENSE)
-        for k in range(NDENSE):
-            c[k] = (k + 1) * C[k, Y_X]
-        return sign_change_root(c, NDENSE - 1, a, b, fa, fb)
-    return -1.0
-
-
-@njit
-def _track(y: np.ndarray, C: np.ndarray, have_dense: bool, t0: float, h: float,
-           th_end: float, x_end: float, W: np.ndarray, ys: np.ndarray) -> None:
-    """
-    Update the extrema of x and the steady window over theta in [0, th_end].
-
-    Without the extension (``have_dense`` False) the caller has made sure that x has no
-    interior extremum and that the window does not open inside the step.
-    """
-    th_win = 2.0
-    if W[W_WIN_ACTIVE] != 0.0:
-        th_win = 0.0
-    elif have_dense and W[W_WIN_START] <= t0 + th_end * h:
-        th_win = max(0.0, (W[W_WIN_START] - t0) / h) if h > 0.0 else 0.0
-        th_win = min(th_win, th_end)
-        dense(y, C, th_win, ys)
-        _open_window(W, ys)
-    _note_x(W, x_end, True)
-    if have_dense:
-        th = _x_extremum(C, 0.0, th_end)
-        if th >= 0.0:
-            _note_x(W, dense1(y, C, th, Y_X), th >= th_win)
-
-
-@njit
-def _note_x(W: np.ndarray, x: float, in_window: bool) -> None:
-    if abs(x) > W[W_XABS_MAX]:
-        W[W_XABS_MAX] = abs(x)
-    if in_window and W[W_WIN_ACTIVE] != 0.0:
-        if x < W[W_WIN_XMIN]:
-            W[W_WIN_XMIN] = x
-        if x > W[W_WIN_XMAX]:
-            W[W_WIN_XMAX] = x
-
-
-@njit
-def _write_sample(P: np.ndarray, mode: int, t: float, yv: np.ndarray, theta: float,
-                  W: np.ndarray, S: np.ndarray, row: int, dy: np.ndarray) -> None:
-    rhs(P, mode, yv, theta, dy)
-    m1 = P[P_M1]
-    S[row, S_T] = t
-    S[row, S_X] = yv[Y_X]
-    S[row, S_XD] = yv[Y_XD]
-    S[row, S_XDD] = dy[Y_XD]
-    S[row, S_S] = yv[Y_S]
-    S[row, S_SD] = yv[Y_SD]
-    S[row, S_SDD] = dy[Y_SD]
-    S[row, S_FORCE] = applied_force(P, theta) * m1
-    S[row, S_CONTACT] = 0.0
-    if mode >= 0:
-        S[row, S_CONTACT] = contact_force(P, yv[Y_X], yv[Y_XD], mode, theta) * m1
-    S[row, S_THETA] = theta - TWO_PI * math.floor(theta / TWO_PI)
-    S[row, S_MODE] = mode
-    S[row, S_ENERGY] = (kinetic_energy(P, yv[Y_XD], yv[Y_S], yv[Y_SD])
-                        + potential_energy(P, yv[Y_X], yv[Y_S])) * m1
-    S[row, S_WORK] = yv[Y_WORK] * m1
-    S[row, S_DAMP] = yv[Y_DAMP] * m1
-    S[row, S_IMP] = W[W_LOSS_IMPACT] * m1
-
-
-@njit
-def _emit_samples(P: np.ndarray, mode: int, y: np.ndarray, C: np.ndarray, t0: float,
-                  h: float, t_lim: float, theta0: float, W: np.ndarray, S: np.ndarray,
-                  ns: int, ys: np.ndarray, dy: np.ndarray) -> int:
-    """Write the samples k / rate <= t_lim that fall in this step; return the count."""
-    rate = W[W_SAMPLE_RATE]
-    if rate <= 0.0:
-        return ns
-    om = P[P_OMEGA]
-    while ns < S.shape[0]:
-        k = W[W_NEXT_SAMPLE]
-        tk = k / rate
-        if tk > t_lim:
-            break
-        th = (tk - t0) / h if h > 0.0 else 0.0
-        th = min(max(th, 0.0), 1.0)
-        dense(y, C, th, ys)
-        _write_sample(P, mode, tk, ys, theta0 + om * (tk - t0), W, S, ns, dy)
-        ns += 1
-        W[W_NEXT_SAMPLE] = k + 1.0
-    return ns
-
-
-@njit
-def _emit_samples_here(P: np.ndarray, y: np.ndarray, W: np.ndarray, S: np.ndarray,
-                       ns: int, dy: np.ndarray) -> int:
-    # Samples due exactly at the current time when no step is taken (t_end == t).
-    rate = W[W_SAMPLE_RATE]
-    if rate <= 0.0:
-        return ns
-    while ns < S.shape[0] and W[W_NEXT_SAMPLE] / rate <= W[W_T]:
-        _write_sample(P, int(W[W_MODE]), W[W_NEXT_SAMPLE] / rate, y, W[W_THETA], W, S,
-                      ns, dy)
-        ns += 1
-        W[W_NEXT_SAMPLE] += 1.0
-    return ns
-
-
-@njit
-def _impact(P: np.ndarray, y: np.ndarray, j: int, residual: float, t: float,
-            theta: float, W: np.ndarray, E: np.ndarray, ne: int) -> int:
-    """Apply the impact or touch at stop j to y; write its event; return the count."""
-    sign = P[P_STOP_SIGN + 2 * j]
-    pos = P[P_STOP_POS + 2 * j]
-    y[Y_S] = pos          # on the stop exactly: the root is known to round-off
-    vn = sign * y[Y_SD]
-    W[W_DEP_STOP] = -1.0
-    W[W_MODE] = -1.0
-    r = P[P_R]
-    if vn >= 0.0:
-        # A touch without approach (a graze at zero speed, or a crossing within
-        # round-off while moving away): no impulse. Rest or leave.
-        an = normal_accel_free(P, y[Y_X], y[Y_XD], pos, y[Y_SD], j, theta)
-        if vn == 0.0 and an < 0.0:
-            W[W_MODE] = j
-            W[W_CONTACTS] += 1.0
-        else:
-            W[W_DEP_STOP] = j
-            W[W_DEP_ORDER] = 1.0 if vn > 0.0 else 2.0
-        return ne
-    t_before = kinetic_energy(P, y[Y_XD], pos, y[Y_SD])
-    xd_b = y[Y_XD]
-    sd_b = y[Y_SD]
-    min_flight = MIN_FLIGHT_FRACTION * time_scale(P)
-    if W[W_LAST_IMPACT_STOP] >= 0.0 and t - W[W_LAST_IMPACT_T] < min_flight:
-        r = 0.0       # the flight that ends here was too short to resolve
-    W[W_LAST_IMPACT_T] = t
-    W[W_LAST_IMPACT_STOP] = j
-    xd_a, sd_a, impulse = impact_velocities(P, xd_b, pos, sd_b, j, r)
-    vn_a = -r * vn
-    an = normal_accel_free(P, y[Y_X], xd_a, pos, sd_a, j, theta)
-    contact = False
-    if an < 0.0 and (vn_a <= 0.0 or 2.0 * vn_a <= -an * min_flight):
-        # Pressed onto the stop, the next bounce would be too short to resolve: end the
-        # accumulation with a plastic impact (the remaining bounces would dissipate
-        # exactly this normal kinetic energy) and rest on the stop.
-        xd_a, sd_a, impulse = impact_velocities(P, xd_b, pos, sd_b, j, 0.0)
-        sd_a = 0.0
-        vn_a = 0.0
-        contact = True
-    y[Y_XD] = xd_a
-    y[Y_SD] = sd_a
-    if contact:
-        W[W_MODE] = j
-        W[W_CONTACTS] += 1.0
-    else:
-        W[W_DEP_STOP] = j
-        W[W_DEP_ORDER] = 1.0 if vn_a > 0.0 else 2.0
-    lost = t_before - kinetic_energy(P, xd_a, pos, sd_a)
-    W[W_LOSS_IMPACT] += lost
-    m1 = P[P_M1]
-    lever = contact_lever(P)
-    speed = -vn * lever
-    W[W_IMPACTS] += 1.0
-    if speed > W[W_VIMP_MAX]:
-        W[W_VIMP_MAX] = speed
-    if W[W_WIN_ACTIVE] != 0.0:
-        W[W_WIN_IMPACTS] += 1.0
-    if ne < E.shape[0]:
-        E[ne, E_T] = t
-        E[ne, E_STOP] = P[P_STOP_LABEL + j]
-        E[ne, E_VB] = vn * lever
-        E[ne, E_VA] = vn_a * lever
-        E[ne, E_IMPULSE] = impulse * m1 / lever
-        E[ne, E_ELOST] = lost * m1
-        E[ne, E_X] = y[Y_X]
-        E[ne, E_S] = pos
-        E[ne, E_RESIDUAL] = residual
-        E[ne, E_CONTACT] = 1.0 if contact else 0.0
-        E[ne, E_INDEX] = j
-        E[ne, E_XD_B] = xd_b
-        E[ne, E_XD_A] = xd_a
-        E[ne, E_SD_B] = sd_b
-        E[ne, E_SD_A] = sd_a
-        ne += 1
-    return ne
 
 
 @njit
@@ -518,14 +150,14 @@ def advance_event(P: np.ndarray, y: np.ndarray, K: np.ndarray, W: np.ndarray,
         th_ev = -1.0
         j_ev = -1
         if mode < 0:
-            if not _stops_out_of_reach(P, y, y1, K, h, W):
+            if not stops_out_of_reach(P, y, y1, K, h, W):
                 dense_prepare(P, mode, y, y1, K, h, theta0, W, ys, C)
                 have_dense = True
-                th_ev, j_ev = _first_impact(P, y, C, W, gc)
+                th_ev, j_ev = first_impact(P, y, C, W, gc)
         else:
             dense_prepare(P, mode, y, y1, K, h, theta0, W, ys, C)
             have_dense = True
-            th_ev = _liftoff(P, y, C, h, theta0, mode, ys)
+            th_ev = liftoff(P, y, C, h, theta0, mode, ys)
             j_ev = mode
         t1 = t_end if (truncated and t0 + h >= t_end - t_close) else t0 + h
         if th_ev < 0.0:
@@ -536,8 +168,8 @@ def advance_event(P: np.ndarray, y: np.ndarray, K: np.ndarray, W: np.ndarray,
                 dense_prepare(P, mode, y, y1, K, h, theta0, W, ys, C)
                 have_dense = True
             if have_dense:
-                ns = _emit_samples(P, mode, y, C, t0, h, t1, theta0, W, S, ns, ys, dy)
-            _track(y, C, have_dense, t0, h, 1.0, y1[Y_X], W, ys)
+                ns = emit_samples(P, mode, y, C, t0, h, t1, theta0, W, S, ns, ys, dy)
+            track(y, C, have_dense, t0, h, 1.0, y1[Y_X], W, ys)
             for i in range(NY):
                 y[i] = y1[i]
             for i in range(NY):
@@ -548,8 +180,8 @@ def advance_event(P: np.ndarray, y: np.ndarray, K: np.ndarray, W: np.ndarray,
             continue
         # An event at theta th_ev: finish the step there.
         t_ev = t0 + th_ev * h
-        ns = _emit_samples(P, mode, y, C, t0, h, t_ev, theta0, W, S, ns, ys, dy)
-        _track(y, C, True, t0, h, th_ev, dense1(y, C, th_ev, Y_X), W, ys)
+        ns = emit_samples(P, mode, y, C, t0, h, t_ev, theta0, W, S, ns, ys, dy)
+        track(y, C, True, t0, h, th_ev, dense1(y, C, th_ev, Y_X), W, ys)
         dense(y, C, th_ev, ys)
         residual = gap(P, ys[Y_S], j_ev) if mode < 0 else 0.0
         for i in range(NY):
@@ -558,25 +190,16 @@ def advance_event(P: np.ndarray, y: np.ndarray, K: np.ndarray, W: np.ndarray,
         W[W_T] = t_ev
         W[W_THETA] = wrap_phase(theta_ev)
         W[W_FSAL] = 0.0
-        if t_ev - W[W_LAST_EVENT_T] <= 1e-13 * max(1.0, abs(t_ev)):
-            W[W_SAME_TIME] += 1.0
-            if W[W_SAME_TIME] > MAX_EVENTS_AT_ONE_TIME:
-                return FAIL_EVENT_CASCADE, ns, ne
-        else:
-            W[W_SAME_TIME] = 0.0
-        W[W_LAST_EVENT_T] = t_ev
+        if not note_event_time(W, t_ev):
+            return FAIL_EVENT_CASCADE, ns, ne
         if mode < 0:
-            ne = _impact(P, y, j_ev, residual, t_ev, theta_ev, W, E, ne)
+            ne = impact(P, y, j_ev, residual, t_ev, theta_ev, W, E, ne)
         else:
             # The contact force turned tensile: leave the stop with g = g' = g'' = 0.
-            y[Y_S] = P[P_STOP_POS + 2 * j_ev]
-            y[Y_SD] = 0.0
-            W[W_MODE] = -1.0
-            W[W_DEP_STOP] = j_ev
-            W[W_DEP_ORDER] = 3.0
+            end_contact(P, y, W, j_ev)
         if not (math.isfinite(y[Y_X]) and math.isfinite(y[Y_XD])):
             return FAIL_NONFINITE, ns, ne
-    ns = _emit_samples_here(P, y, W, S, ns, dy)
+    ns = emit_samples_here(P, y, W, S, ns, dy)
     return DONE, ns, ne
 
 
@@ -626,7 +249,7 @@ def _euler_samples(P: np.ndarray, y: np.ndarray, W: np.ndarray, t_lim: float,
         for i in range(NY):
             prev = W[W_EULER_PREV + i] if n > 0.0 else y[i]
             ys[i] = prev + a * (y[i] - prev)
-        _write_sample(P, -1, tk, ys, W[W_THETA] + om * (tk - t_cur), W, S, ns, dy)
+        write_sample(P, -1, tk, ys, W[W_THETA] + om * (tk - t_cur), W, S, ns, dy)
         S[ns, S_XDD] = W[W_EULER_XDD]
         S[ns, S_SDD] = W[W_EULER_SDD]
         ns += 1
@@ -728,6 +351,6 @@ def advance_euler(P: np.ndarray, y: np.ndarray, W: np.ndarray, t_end: float,
                 and math.isfinite(y[Y_XD]) and math.isfinite(y[Y_SD])):
             return FAIL_NONFINITE, ns, ne
         if W[W_WIN_ACTIVE] == 0.0 and W[W_WIN_START] <= t1:
-            _open_window(W, y)
-        _note_x(W, y[Y_X], True)
+            open_window(W, y)
+        note_x(W, y[Y_X], True)
     return DONE, ns, ne
