@@ -26,7 +26,8 @@ from pendimpact_ros.core import model
 from pendimpact_ros.core import records
 from pendimpact_ros.core.errors import ConfigError, IntegrationError
 from pendimpact_ros.core.integrator import dop853
-from pendimpact_ros.core.integrator import event_driven as K
+from pendimpact_ros.core.integrator import euler
+from pendimpact_ros.core.integrator import event_driven
 from pendimpact_ros.core.integrator import events
 from pendimpact_ros.core.integrator import layout as L
 from pendimpact_ros.core.integrator import outputs
@@ -345,10 +346,10 @@ class Simulator:
         event_chunks: list[FloatArray] = []
         while True:
             if self._euler:
-                status, ns, ne = K.advance_euler(self._P, self._y, self._W, t, S, E)
+                status, ns, ne = euler.advance_euler(self._P, self._y, self._W, t, S, E)
             else:
-                status, ns, ne = K.advance_event(self._P, self._y, self._K, self._W, t, S,
-                                                 E)
+                status, ns, ne = event_driven.advance_event(self._P, self._y, self._K,
+                                                            self._W, t, S, E)
             if ns:
                 sample_chunks.append(S[:ns].copy())
             if ne:

@@ -1,29 +1,19 @@
 """
-The compiled inner loop: integration between impacts, impacts, contact phases.
+The event-driven driver, the default integrator: DOP853 steps between located events.
 
-Between events the motion is integrated with the Dormand-Prince 8(5,3) pair (DOP853:
-FSAL, an 8th-order solution with error estimates of orders 5 and 3, controlled on the
-mechanical state relative to each coordinate's amplitude) and its continuous extension
-of order 7, whose three extra stages are computed only for the steps that need it: a
-stop within reach, a sample time, an extremum of x. Events are located on that
-polynomial:
+One pass of the loop in :func:`advance_event`:
 
-* impacts: the first root in the step of each gap polynomial g_j(theta) is isolated
-  between the critical points of the polynomial (so a graze that dips below zero and
-  comes back inside one step is caught) and refined by a safeguarded regula falsi to
-  round-off in theta, i.e. far below 1e-12 s;
-* a free flight that starts on a stop has g = 0 at its own start. The gap polynomial
-  is divided by theta^k there (k = 1 after a bounce, 2 when leaving from rest, 3 when
-  a contact phase ends), which removes the root at the start without hiding a return
-  inside the same step;
-* persistent contact begins when an impact sequence would accumulate (its next bounce
-  would be shorter than the shortest flight resolved) or the absorber rests on a stop
-  that the free motion presses into; the constrained motion is integrated with
-  ds/dt = 0, and the contact ends where its force turns tensile (a root of the force,
-  found by bracketing on sample points of the step and regula falsi).
+1. a DOP853 step from the current state, its size under error control (dop853.py);
+2. the continuous extension, built only when the step needs it: a stop within reach, a
+   contact force to watch, a sample time, an extremum of x, the start of the window;
+3. the first event on it (events.py): an impact, the earliest root of a gap polynomial
+   (roots.py, which catches grazes), or the end of a contact phase, where its force
+   turns tensile;
+4. without an event, samples and accumulators over the step (outputs.py) and on to the
+   next; with one, the step ends at the event, the impact law or the end of contact
+   applies, and the next step starts there.
 
-State vector y (per unit main mass): x, dx/dt, s, ds/dt, input work, damping loss.
-The kernels return at step boundaries only, when the target time is reached or an
+The driver returns at step boundaries only, when the target time is reached or an
 output buffer is full, so a caller can drain the buffers and call again.
 """
 
@@ -42,24 +32,12 @@ from pendimpact_ros.core.integrator.events import (
 )
 from pendimpact_ros.core.integrator.layout import (
     DONE, EVENTS_FULL, FAIL_EVENT_CASCADE, FAIL_NONFINITE, FAIL_STEP_UNDERFLOW, NY, SAMPLES_FULL,
-    W_DEP_STOP, W_EULER_N, W_EULER_PREV, W_EULER_SDD, W_EULER_T0, W_EULER_XDD, W_FIXED_H, W_FSAL,
-    W_H, W_IMPACTS, W_LOSS_IMPACT, W_MODE, W_NEXT_SAMPLE, W_RHS, W_SAMPLE_RATE, W_STEPS, W_T,
-    W_THETA, W_VIMP_MAX, W_WIN_ACTIVE, W_WIN_IMPACTS, W_WIN_START, Y_DAMP, Y_S, Y_SD, Y_WORK, Y_X,
-    Y_XD,
+    W_DEP_STOP, W_FIXED_H, W_FSAL, W_H, W_MODE, W_NEXT_SAMPLE, W_SAMPLE_RATE, W_T, W_THETA,
+    W_WIN_ACTIVE, W_WIN_START, Y_S, Y_X, Y_XD,
 )
-from pendimpact_ros.core.integrator.outputs import (
-    emit_samples, emit_samples_here, note_x, open_window, track, write_sample,
-)
+from pendimpact_ros.core.integrator.outputs import emit_samples, emit_samples_here, track
 from pendimpact_ros.core.integrator.vector_field import wrap_phase
-from pendimpact_ros.core.model import (
-    applied_force, contact_lever, impact_velocities, KIND_CLASSICAL, KIND_PENDULUM, kinetic_energy,
-    P_B, P_EULER_DT, P_G, P_KIND, P_L, P_LAM2, P_M1, P_M11, P_MU, P_NSTOPS, P_OMEGA, P_R,
-    P_STOP_LABEL, P_STOP_POS, P_STOP_SIGN,
-)
-from pendimpact_ros.core.records import (
-    E_CONTACT, E_ELOST, E_IMPULSE, E_INDEX, E_RESIDUAL, E_S, E_SD_A, E_SD_B, E_STOP, E_T, E_VA,
-    E_VB, E_X, E_XD_A, E_XD_B, S_SDD, S_XDD,
-)
+from pendimpact_ros.core.model import P_LAM2, P_OMEGA
 
 
 @njit
@@ -200,157 +178,4 @@ def advance_event(P: np.ndarray, y: np.ndarray, K: np.ndarray, W: np.ndarray,
         if not (math.isfinite(y[Y_X]) and math.isfinite(y[Y_XD])):
             return FAIL_NONFINITE, ns, ne
     ns = emit_samples_here(P, y, W, S, ns, dy)
-    return DONE, ns, ne
-
-
-# -- the paper's explicit Euler scheme ----------------------------------------------
-
-
-@njit
-def _euler_accels(P: np.ndarray, y: np.ndarray, theta: float, xdd_prev: float,
-                  sdd_prev: float) -> tuple[float, float]:
-    # Eq. (7): each acceleration is computed from the previous step's state and the
-    # other coordinate's previous acceleration, which decouples the mass matrix
-    # explicitly instead of inverting it.
-    x = y[Y_X]
-    xd = y[Y_XD]
-    s = y[Y_S]
-    sd = y[Y_SD]
-    q1 = -P[P_LAM2] * x - P[P_B] * xd + applied_force(P, theta)
-    kind = int(P[P_KIND])
-    if kind == KIND_PENDULUM:
-        mu = P[P_MU]
-        l_ = P[P_L]
-        q1 += mu * l_ * sd * sd * math.sin(s)
-        xdd = (q1 - mu * l_ * math.cos(s) * sdd_prev) / P[P_M11]
-        sdd = (-P[P_G] * math.sin(s) - math.cos(s) * xdd_prev) / l_
-        return xdd, sdd
-    if kind == KIND_CLASSICAL:
-        return (q1 - P[P_MU] * sdd_prev) / P[P_M11], -xdd_prev
-    return q1, 0.0
-
-
-@njit
-def _euler_samples(P: np.ndarray, y: np.ndarray, W: np.ndarray, t_lim: float,
-                   S: np.ndarray, ns: int, ys: np.ndarray, dy: np.ndarray) -> int:
-    # Samples in (t_prev, t_lim], interpolated linearly between the grid points.
-    rate = W[W_SAMPLE_RATE]
-    if rate <= 0.0:
-        return ns
-    dt = P[P_EULER_DT]
-    n = W[W_EULER_N]
-    t_cur = W[W_EULER_T0] + n * dt
-    om = P[P_OMEGA]
-    while ns < S.shape[0]:
-        tk = W[W_NEXT_SAMPLE] / rate
-        if tk > t_lim:
-            break
-        a = 1.0 if n == 0.0 else min(max(1.0 - (t_cur - tk) / dt, 0.0), 1.0)
-        for i in range(NY):
-            prev = W[W_EULER_PREV + i] if n > 0.0 else y[i]
-            ys[i] = prev + a * (y[i] - prev)
-        write_sample(P, -1, tk, ys, W[W_THETA] + om * (tk - t_cur), W, S, ns, dy)
-        S[ns, S_XDD] = W[W_EULER_XDD]
-        S[ns, S_SDD] = W[W_EULER_SDD]
-        ns += 1
-        W[W_NEXT_SAMPLE] += 1.0
-    return ns
-
-
-@njit
-def advance_euler(P: np.ndarray, y: np.ndarray, W: np.ndarray, t_end: float,
-                  S: np.ndarray, E: np.ndarray) -> tuple[int, int, int]:
-    """
-    Integrate with the paper's explicit Euler scheme (eq. (7)) up to t_end.
-
-    The state lives on the grid t_n = W_EULER_T0 + n dt, which may run up to one step
-    ahead of t_end; samples at k / rate <= t_end are interpolated linearly between grid
-    points. A stop crossed during a step is an impact at the end of that step (the
-    paper's granularity): the velocities follow Newton's law and the coordinate is put
-    back onto the stop. Same outputs and status codes as :func:`advance_event`.
-    """
-    ns = 0
-    ne = 0
-    dt = P[P_EULER_DT]
-    om = P[P_OMEGA]
-    ys = np.empty(NY)
-    dy = np.empty(NY)
-    r = P[P_R]
-    m1 = P[P_M1]
-    lever = contact_lever(P)
-    while True:
-        t_cur = W[W_EULER_T0] + W[W_EULER_N] * dt
-        ns = _euler_samples(P, y, W, min(t_cur, t_end), S, ns, ys, dy)
-        if ns >= S.shape[0]:
-            return SAMPLES_FULL, ns, ne
-        if t_cur >= t_end:
-            break
-        if ne >= E.shape[0]:
-            return EVENTS_FULL, ns, ne
-        theta0 = W[W_THETA]
-        for i in range(NY):
-            W[W_EULER_PREV + i] = y[i]
-        x0, xd0, s0, sd0 = y[Y_X], y[Y_XD], y[Y_S], y[Y_SD]
-        xdd = W[W_EULER_XDD]
-        sdd = W[W_EULER_SDD]
-        xdd_new, sdd_new = _euler_accels(P, y, theta0, xdd, sdd)
-        y[Y_WORK] += applied_force(P, theta0) * xd0 * dt
-        y[Y_DAMP] += P[P_B] * xd0 * xd0 * dt
-        y[Y_X] = x0 + xd0 * dt
-        y[Y_S] = s0 + sd0 * dt
-        y[Y_XD] = xd0 + xdd * dt
-        y[Y_SD] = sd0 + sdd * dt
-        W[W_EULER_XDD] = xdd_new
-        W[W_EULER_SDD] = sdd_new
-        W[W_EULER_N] += 1.0
-        W[W_STEPS] += 1.0
-        W[W_RHS] += 1.0
-        t1 = W[W_EULER_T0] + W[W_EULER_N] * dt
-        W[W_THETA] = wrap_phase(theta0 + om * dt)
-        W[W_T] = t1
-        for j in range(int(P[P_NSTOPS])):
-            g = gap(P, y[Y_S], j)
-            if g >= 0.0:
-                continue
-            sign = P[P_STOP_SIGN + 2 * j]
-            pos = P[P_STOP_POS + 2 * j]
-            vn = sign * y[Y_SD]
-            y[Y_S] = pos
-            if vn >= 0.0:
-                continue
-            t_before = kinetic_energy(P, y[Y_XD], pos, y[Y_SD])
-            xd_a, sd_a, impulse = impact_velocities(P, y[Y_XD], pos, y[Y_SD], j, r)
-            lost = t_before - kinetic_energy(P, xd_a, pos, sd_a)
-            W[W_LOSS_IMPACT] += lost
-            W[W_IMPACTS] += 1.0
-            speed = -vn * lever
-            if speed > W[W_VIMP_MAX]:
-                W[W_VIMP_MAX] = speed
-            if W[W_WIN_ACTIVE] != 0.0:
-                W[W_WIN_IMPACTS] += 1.0
-            E[ne, E_T] = t1
-            E[ne, E_STOP] = P[P_STOP_LABEL + j]
-            E[ne, E_VB] = vn * lever
-            E[ne, E_VA] = sign * sd_a * lever
-            E[ne, E_IMPULSE] = impulse * m1 / lever
-            E[ne, E_ELOST] = lost * m1
-            E[ne, E_X] = y[Y_X]
-            E[ne, E_S] = pos
-            E[ne, E_RESIDUAL] = g
-            E[ne, E_CONTACT] = 0.0
-            E[ne, E_INDEX] = j
-            E[ne, E_XD_B] = y[Y_XD]
-            E[ne, E_XD_A] = xd_a
-            E[ne, E_SD_B] = y[Y_SD]
-            E[ne, E_SD_A] = sd_a
-            ne += 1
-            y[Y_XD] = xd_a
-            y[Y_SD] = sd_a
-            break
-        if not (math.isfinite(y[Y_X]) and math.isfinite(y[Y_S])
-                and math.isfinite(y[Y_XD]) and math.isfinite(y[Y_SD])):
-            return FAIL_NONFINITE, ns, ne
-        if W[W_WIN_ACTIVE] == 0.0 and W[W_WIN_START] <= t1:
-            open_window(W, y)
-        note_x(W, y[Y_X], True)
     return DONE, ns, ne
