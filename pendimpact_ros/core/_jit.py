@@ -5,11 +5,22 @@ The physics is written once, as plain scalar Python that numba can compile. When
 is installed the functions are compiled on first use and cached on disk; without it (or
 with ``NUMBA_DISABLE_JIT=1``, which numba itself honours) the same code runs as Python,
 slowly but with identical results, which the tests check.
+
+The compiled functions call each other across the modules of core/ (the integrator's
+drivers call the root finder, the events, the model), and numba links each callee into
+its caller's machine code. Its cache, though, is keyed on the source of the function's
+own file only: edit a callee in one module and every caller in another would go on
+loading the old code from the cache. So the cache entries of core/'s functions are
+keyed on the text of every module of core/ as well: any edit there compiles them all
+afresh (once: ten seconds or so), and nothing stale is ever loaded.
 """
 
 from __future__ import annotations
 
+import hashlib
 import importlib
+import os
+from pathlib import Path
 from typing import Any, Callable, cast, TypeVar
 
 F = TypeVar('F', bound=Callable[..., Any])
@@ -22,6 +33,77 @@ except ImportError:  # pragma: no cover - exercised only where numba is absent
 
 #: True when the kernels are compiled rather than interpreted.
 COMPILED = _numba is not None and not _numba.config.DISABLE_JIT
+
+# The folder whose modules hold the compiled code: core/.
+_CORE = Path(__file__).resolve().parent
+
+
+def source_fingerprint(root: Path = _CORE) -> str:
+    """Return a hash of the text of every module under ``root`` (default: core/)."""
+    digest = hashlib.sha256()
+    for path in sorted(root.rglob('*.py')):
+        digest.update(path.relative_to(root).as_posix().encode() + b'\0')
+        digest.update(path.read_bytes() + b'\0')
+    return digest.hexdigest()
+
+
+class _CoreSourcesLocator:
+    """
+    Where numba caches a function of core/, with a key that covers all of core/.
+
+    It wraps the locator numba would have chosen (the cache folder stays the same) and
+    adds the fingerprint of core/'s sources to the source stamp that numba compares
+    before it loads a cached entry.
+    """
+
+    fingerprint = ''
+    alternatives: list[Any] = []
+
+    def __init__(self, inner: Any) -> None:
+        self._inner = inner
+        # numba names the file in its warnings through this attribute.
+        self._py_file = getattr(inner, '_py_file', '')
+
+    def ensure_cache_path(self) -> None:
+        self._inner.ensure_cache_path()
+
+    def get_cache_path(self) -> str:
+        return str(self._inner.get_cache_path())
+
+    def get_source_stamp(self) -> Any:
+        return (self._inner.get_source_stamp(), self.fingerprint)
+
+    def get_disambiguator(self) -> str:
+        return str(self._inner.get_disambiguator())
+
+    @classmethod
+    def from_function(cls, py_func: Any, py_file: str) -> _CoreSourcesLocator | None:
+        if not os.path.abspath(py_file).startswith(str(_CORE) + os.sep):
+            return None
+        for alternative in cls.alternatives:
+            if alternative is not cls:
+                inner = alternative.from_function(py_func, py_file)
+                if inner is not None:
+                    return cls(inner)
+        return None
+
+
+def _key_cache_on_core_sources() -> None:
+    # numba picks a cache locator from a list on its cache implementation class (named
+    # CacheImpl in recent releases, _CacheImpl in older ones). Where neither is found,
+    # numba's own key stays, and an edit of core/ calls for `rm -rf $NUMBA_CACHE_DIR`.
+    caching = importlib.import_module('numba.core.caching')
+    impl = getattr(caching, 'CacheImpl', None) or getattr(caching, '_CacheImpl', None)
+    locators = getattr(impl, '_locator_classes', None)
+    if not isinstance(locators, list) or _CoreSourcesLocator in locators:
+        return
+    _CoreSourcesLocator.fingerprint = source_fingerprint()
+    _CoreSourcesLocator.alternatives = locators
+    locators.insert(0, _CoreSourcesLocator)
+
+
+if COMPILED:
+    _key_cache_on_core_sources()
 
 
 def njit(func: F) -> F:
