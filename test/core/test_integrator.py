@@ -13,6 +13,7 @@ import os
 from pathlib import Path
 import subprocess
 import sys
+from typing import Any
 
 import numpy as np
 from pendimpact_ros.core import model
@@ -252,7 +253,7 @@ def test_classical_absorber_strikes_four_times_a_period() -> None:
 
 # -- invariants over long runs --------------------------------------------------------
 
-LONG_CASES = {
+LONG_CASES: dict[str, dict[str, Any]] = {
     'single': {},
     'double': {'absorber.type': 'double'},
     'classical': {'absorber.type': 'classical'},
@@ -410,7 +411,8 @@ def test_failure_stops_the_simulator_until_reset() -> None:
     with pytest.raises(IntegrationError, match='reset'):
         sim.advance_to(3.0)
     sim.reset()
-    assert sim.status is Status.OK and sim.episode == 1
+    # mypy keeps sim.status narrowed to FAILED across the reset() that changes it.
+    assert sim.status is Status.OK and sim.episode == 1  # type: ignore[comparison-overlap]
     out = sim.advance_to(3.0)
     assert out.samples.t[0] > 1.0 and np.all(np.isfinite(out.samples.x))
 

@@ -10,6 +10,7 @@ import subprocess
 import sys
 
 from helpers.files import REPO
+import numpy as np
 from pendimpact_ros.core import records
 import pytest
 
@@ -84,7 +85,7 @@ def test_the_checks_can_fail() -> None:
 
 def test_sample_fields_name_every_column_and_accessor() -> None:
     assert len(records.SAMPLE_FIELDS) == records.NS
-    samples = records.Samples(records.np.arange(2.0 * records.NS).reshape(2, records.NS))
+    samples = records.Samples(np.arange(2.0 * records.NS).reshape(2, records.NS))
     for index, field in enumerate(records.SAMPLE_FIELDS):
         assert list(getattr(samples, field.name)) == [index, records.NS + index], field
 
@@ -98,7 +99,7 @@ def test_impact_fields_are_the_event_attributes_in_order() -> None:
 
 
 def test_stamps_round_alike_for_one_time_and_many() -> None:
-    t = records.np.arange(0, 1000) / 300.0
+    t = np.arange(0, 1000) / 300.0
     assert [records.to_nanoseconds(v) for v in t] == list(records.to_nanoseconds_array(t))
 
 

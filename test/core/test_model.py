@@ -83,7 +83,7 @@ def _newton(P: np.ndarray, qd: np.ndarray, s: float, j: int, r: float) -> np.nda
     """q'+ = q'- - (1 + r) (w . q'-) M^-1 w / (w^T M^-1 w), written out with numpy."""
     w = np.array([0.0, P[model.P_STOP_SIGN + 2 * j]])
     Minv_w = np.linalg.solve(_mass_matrix(P, s, True), w)
-    return qd - (1 + r) * (w @ qd) * Minv_w / (w @ Minv_w)
+    return np.asarray(qd - (1 + r) * (w @ qd) * Minv_w / (w @ Minv_w))
 
 
 @pytest.mark.parametrize('case', CASES)

@@ -58,6 +58,7 @@ class Content:
 def read_rosbags(path: Path) -> Content:
     """Read every message with rosbags' AnyReader (which checks the CDR sizes strictly)."""
     from rosbags.highlevel import AnyReader
+    from rosbags.interfaces import ConnectionExtRosbag2
 
     types: dict[str, str] = {}
     times: dict[str, list[int]] = collections.defaultdict(list)
@@ -66,6 +67,7 @@ def read_rosbags(path: Path) -> Content:
     with AnyReader([path]) as reader:
         for connection in reader.connections:
             types[connection.topic] = connection.msgtype
+            assert isinstance(connection.ext, ConnectionExtRosbag2)    # an MCAP file
             qos[connection.topic] = connection.ext.offered_qos_profiles
         for connection, t_ns, raw in reader.messages():
             messages[connection.topic].append(reader.deserialize(raw, connection.msgtype))
@@ -88,6 +90,7 @@ def read_mcap(path: Path) -> tuple[Content, dict[str, dict[str, str]], Any]:
         assert header.profile == 'ros2'
         for schema, channel, message, decoded in reader.iter_decoded_messages(
                 log_time_order=False):
+            assert schema is not None        # every channel of a ros2 profile has one
             types[channel.topic] = schema.name
             qos[channel.topic] = channel.metadata['offered_qos_profiles']
             assert channel.message_encoding == 'cdr' and schema.encoding == 'ros2msg'
