@@ -81,7 +81,7 @@ def _simulate(args: argparse.Namespace) -> int:
             result = simulator.run(args.duration, steady_periods=args.steady_periods)
         except IntegrationError as exc:
             # Keep what was simulated before the failure: it shows how it came about.
-            outputs.write(getattr(exc, 'output', None))
+            outputs.write(exc.output)
             raise
         outputs.write(result.output)
     finally:
@@ -137,9 +137,7 @@ class _Outputs:
             self.close()
             raise
 
-    def write(self, output: Output | None) -> None:
-        if output is None:
-            return
+    def write(self, output: Output) -> None:
         if self._recorder is not None:
             self._recorder.record_output(output)
         if self._visualiser is not None:

@@ -7,6 +7,11 @@ allowed), so a command-line program can print it as a single line and exit.
 
 from __future__ import annotations
 
+from typing import Any, TYPE_CHECKING
+
+if TYPE_CHECKING:  # records needs numpy, which a parser of arguments need not load
+    from pendimpact_ros.core.records import Output
+
 
 class PendimpactError(Exception):
     """Base class of every error this package raises on purpose."""
@@ -17,7 +22,27 @@ class ConfigError(PendimpactError, ValueError):
 
 
 class IntegrationError(PendimpactError, RuntimeError):
-    """The simulation cannot go on (non-finite state, runaway event cascade, ...)."""
+    """
+    The simulation cannot go on (non-finite state, runaway event cascade, ...).
+
+    Attributes
+    ----------
+    output
+        The samples and impacts the failing call produced before the failure (empty
+        when it produced none): they show how the failure came about.
+    t
+        Simulated time at which the simulator stopped [s].
+
+    """
+
+    def __init__(self, message: str, output: Output, t: float) -> None:
+        super().__init__(message)
+        self.output = output
+        self.t = t
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # Rebuilt with its attributes where it crosses a process boundary.
+        return (type(self), (str(self), self.output, self.t))
 
 
 class RecorderError(PendimpactError, OSError):

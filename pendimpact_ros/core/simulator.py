@@ -327,12 +327,13 @@ class Simulator:
         ------
         IntegrationError
             If the integration fails now or failed before (then until :meth:`reset`).
-            The output produced before the failure is in the exception's ``output``.
+            The output produced before the failure is the exception's ``output`` (empty
+            for a simulator that had failed before), the time of the failure its ``t``.
 
         """
         if self._failure is not None:
             raise IntegrationError(f'the simulator failed before ({self._failure}); '
-                                   'reset it to go on')
+                                   'reset it to go on', Output.empty(), self._t)
         t = float(t)
         if not math.isfinite(t):
             raise ConfigError(f'advance_to({t!r}): the time must be finite')
@@ -362,10 +363,8 @@ class Simulator:
             if status < 0:
                 self._t = float(self._W[L.W_T])
                 self._failure = f'{_FAILURES[status]} at t = {self._t:.9g} s'
-                output = _output(sample_chunks, event_chunks)
-                error = IntegrationError(f'integration failed: {self._failure}')
-                error.output = output  # type: ignore[attr-defined]
-                raise error
+                raise IntegrationError(f'integration failed: {self._failure}',
+                                       _output(sample_chunks, event_chunks), self._t)
         # The event kernel stops at t exactly; the Euler grid may be up to a step ahead.
         self._t = t
         return _output(sample_chunks, event_chunks)

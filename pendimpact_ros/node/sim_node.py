@@ -706,7 +706,7 @@ class SimNode(Node):
         try:
             output = self._sim.advance_to(t)
         except IntegrationError as exc:
-            self._publish(exc.output)  # type: ignore[attr-defined]
+            self._publish(exc.output)
             self._fail(str(exc))
             return False
         self._publish(output)

@@ -28,6 +28,7 @@ from the sweep: ``record`` gives each run's output (sampled at ``sim.publish_rat
 ``pendimpact_ros.recording.recorder.Recorder``, ``rerun`` to a ``pendimpact_ros.viz.visualiser
 .Visualiser`` saving an .rrd file. :data:`OUTPUT_WRITERS` names them; a sweep file that
 asks for one that this installation cannot import is refused, naming the extra to install.
+A run whose integration fails writes them too, with what it simulated up to the failure.
 """
 
 from __future__ import annotations
@@ -54,10 +55,11 @@ from typing import Any, Callable, IO, Iterable, Iterator, Mapping, Protocol, Seq
 
 import numpy as np
 from pendimpact_ros import __version__
-from pendimpact_ros.core.errors import ConfigError, PendimpactError
+from pendimpact_ros.core.errors import ConfigError, IntegrationError, PendimpactError
 from pendimpact_ros.core.metrics import METRIC_NAMES
 from pendimpact_ros.core.params import flatten, Params, read_param_file, spec
 from pendimpact_ros.core.params import read_yaml_file, SPEC_BY_NAME, unknown_name_message
+from pendimpact_ros.core.records import Output
 
 #: Keys a sweep file may have.
 SWEEP_KEYS = ('base', 'title', 'set', 'duration', 'steady_periods', 'vary', 'sets',
@@ -471,9 +473,9 @@ def output_writer(key: str) -> Any:
     return writer
 
 
-def write_output(key: str, path: Path, params: Params, result: Any) -> None:
+def write_output(key: str, path: Path, params: Params, output: Output) -> None:
     """
-    Write one run's output (a :class:`~pendimpact_ros.core.simulator.RunResult`) to ``path``.
+    Write one run's output (its samples and impacts) to ``path``.
 
     The file is the sweep's own, inside its output folder: one left by an interrupted
     run is replaced.
@@ -484,13 +486,13 @@ def write_output(key: str, path: Path, params: Params, result: Any) -> None:
         writer = writer_class(path, params, overwrite=True,
                               sample_rate=float(params['sim.publish_rate']))
         try:
-            writer.record_output(result.output)
+            writer.record_output(output)
         finally:
             writer.close()
     else:
         writer = writer_class(params, mode='save', path=str(path), overwrite=True)
         try:
-            writer.log_output(result.output)
+            writer.log_output(output)
         finally:
             writer.close()
 
@@ -639,10 +641,16 @@ def run_task(task: Task) -> Outcome:
     try:
         params = Params(task.params)
         rate = float(params['sim.publish_rate']) if task.outputs else 0.0
-        result = simulate(params, task.duration, steady_periods=task.steady_periods,
-                          sample_rate=rate)
+        try:
+            result = simulate(params, task.duration, steady_periods=task.steady_periods,
+                              sample_rate=rate)
+        except IntegrationError as exc:
+            # A failed run's files hold what it simulated up to the failure.
+            for key, file_name in task.outputs.items():
+                write_output(key, Path(file_name), params, exc.output)
+            raise
         for key, file_name in task.outputs.items():
-            write_output(key, Path(file_name), params, result)
+            write_output(key, Path(file_name), params, result.output)
         metrics = tuple(result.metrics.to_dict().values())
         return Outcome(task.table, task.index, metrics, OK)
     except PendimpactError as exc:

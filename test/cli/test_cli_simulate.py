@@ -7,10 +7,14 @@ import math
 from pathlib import Path
 import subprocess
 
+from helpers import mcap_readers
 from helpers.installed import program
+import numpy as np
+from pendimpact_ros.core.errors import IntegrationError
 from pendimpact_ros.core.metrics import bare_amplitude, METRIC_NAMES
 from pendimpact_ros.core.params import Params
-from pendimpact_ros.core.simulator import run
+from pendimpact_ros.core.records import to_nanoseconds_array
+from pendimpact_ros.core.simulator import run, Simulator
 import pytest
 
 REPO = Path(__file__).resolve().parents[2]
@@ -98,3 +102,23 @@ def test_nan_metrics_are_json_null_not_invalid_json() -> None:
     report = json.loads(done.stdout)
     assert all(v is None or (isinstance(v, (int, float)) and math.isfinite(v))
                for k, v in report.items() if k in METRIC_NAMES)
+
+
+def test_a_failed_run_exits_1_and_records_what_it_simulated(tmp_path: Path) -> None:
+    # Explicit Euler with lambda dt = 10 is unstable: the state overflows after ~30 s.
+    values = {'model.integrator': 'euler', 'model.euler_step': 0.1,
+              'structure.natural_frequency': 100.0}
+    log = tmp_path / 'run.mcap'
+    done = simulate(*[a for k, v in values.items() for a in ('--set', f'{k}={v}')],
+                    '--duration', '100', '--record', str(log))
+    assert done.returncode == 1, done.stderr
+    assert 'the state became non-finite' in done.stderr
+    # The same run in this process: the log holds the samples its error carries.
+    with pytest.raises(IntegrationError) as caught:
+        Simulator(Params(values), sample_rate=100.0).run(100.0)
+    expected = caught.value.output.samples
+    assert 0 < len(expected) < 100 * 100
+    content = mcap_readers.read_rosbags(log)
+    assert content.times['/joint_states'] == to_nanoseconds_array(expected.t).tolist()
+    positions = [m.position[0] for m in content.messages['/joint_states']]
+    np.testing.assert_array_equal(positions, expected.x)

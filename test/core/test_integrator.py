@@ -11,6 +11,7 @@ import json
 import math
 import os
 from pathlib import Path
+import pickle
 import subprocess
 import sys
 from typing import Any
@@ -415,6 +416,38 @@ def test_failure_stops_the_simulator_until_reset() -> None:
     assert sim.status is Status.OK and sim.episode == 1  # type: ignore[comparison-overlap]
     out = sim.advance_to(3.0)
     assert out.samples.t[0] > 1.0 and np.all(np.isfinite(out.samples.x))
+
+
+# Explicit Euler with lambda dt = 10 is unstable: x grows tenfold a step until it overflows.
+DIVERGING = {'model.integrator': 'euler', 'model.euler_step': 0.1,
+             'structure.natural_frequency': 100.0}
+
+
+def test_a_failure_carries_the_output_up_to_it_and_its_time() -> None:
+    sim = Simulator(Params(DIVERGING), sample_rate=10)
+    sim.advance_to(0.5)
+    with pytest.raises(IntegrationError, match='non-finite') as caught:
+        sim.advance_to(1000.0)
+    error = caught.value
+    assert error.t == sim.t and 0.5 < error.t < 1000.0
+    assert f'{error.t:.9g}' in str(error)
+    # What the failing call produced: the samples after 0.5 s on the grid, all finite,
+    # up to the last grid point before the step that overflowed.
+    samples = error.output.samples
+    assert len(samples) > 10
+    np.testing.assert_array_equal(samples.t, np.arange(6, 6 + len(samples)) / 10)
+    assert np.all(np.isfinite(samples.x)) and np.max(np.abs(samples.x)) > 1e100
+    assert 0.0 <= error.t - samples.t[-1] <= 0.2 + 1e-9
+    # It crosses a process boundary whole, as a worker's error would.
+    again = pickle.loads(pickle.dumps(error))
+    assert isinstance(again, IntegrationError) and str(again) == str(error)
+    assert again.t == error.t
+    np.testing.assert_array_equal(again.output.samples.data, samples.data)
+    # A simulator that failed before produces nothing, at the time it stopped.
+    with pytest.raises(IntegrationError, match='reset') as later:
+        sim.advance_to(1001.0)
+    assert later.value.t == error.t and len(later.value.output.samples) == 0
+    assert len(later.value.output.impacts) == 0
 
 
 def test_reset_restores_the_initial_state_and_keeps_time() -> None:

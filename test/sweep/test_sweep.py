@@ -14,12 +14,14 @@ import textwrap
 import types
 from typing import Any
 
+from helpers import mcap_readers
 from helpers.files import REPO, SINGLE, write
 import numpy as np
-from pendimpact_ros.core.errors import ConfigError
+from pendimpact_ros.core.errors import ConfigError, IntegrationError
 from pendimpact_ros.core.metrics import METRIC_NAMES
 from pendimpact_ros.core.params import Params
-from pendimpact_ros.core.simulator import run
+from pendimpact_ros.core.records import to_nanoseconds_array
+from pendimpact_ros.core.simulator import run, Simulator
 from pendimpact_ros.sweep import sweep as sw
 import pytest
 
@@ -287,6 +289,31 @@ def test_record_writes_an_mcap_per_run(tmp_path: Path) -> None:
         data = (tmp_path / 'out' / 'runs' / f'{index:04d}.mcap').read_bytes()
         assert data[:8] == b'\x89MCAP0\r\n' and data[-8:] == b'\x89MCAP0\r\n'
 
+
+def test_a_failed_run_records_what_it_simulated(tmp_path: Path) -> None:
+    # Explicit Euler with lambda dt = 10 is unstable: the run fails after ~30 s, and its
+    # log holds the samples up to the failure, those the engine's error carries.
+    diverging = {'model.integrator': 'euler', 'model.euler_step': 0.1,
+                 'structure.natural_frequency': 100.0}
+    path = write(tmp_path, f"""\
+        base: {SINGLE}
+        duration: 100
+        steady_periods: 3
+        record: true
+        sets:
+          - {{model.integrator: euler, model.euler_step: 0.1,
+             structure.natural_frequency: 100.0}}
+        """)
+    summary = sw.execute(sw.load_sweep(path), tmp_path / 'out', sw.SerialBackend(),
+                         bare=False)
+    assert summary.failed == 1
+    params = Params.from_yaml(SINGLE).with_overrides(diverging)
+    with pytest.raises(IntegrationError) as caught:
+        Simulator(params, sample_rate=params['sim.publish_rate']).run(100.0, steady_periods=3)
+    expected = caught.value.output.samples
+    assert len(expected) > 100
+    content = mcap_readers.read_rosbags(tmp_path / 'out' / 'runs' / '0000.mcap')
+    assert content.times['/joint_states'] == to_nanoseconds_array(expected.t).tolist()
 
 # -- values, tables and resume ------------------------------------------------------
 
