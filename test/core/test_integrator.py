@@ -438,7 +438,7 @@ def test_a_failure_carries_the_output_up_to_it_and_its_time() -> None:
     np.testing.assert_array_equal(samples.t, np.arange(6, 6 + len(samples)) / 10)
     assert np.all(np.isfinite(samples.x)) and np.max(np.abs(samples.x)) > 1e100
     assert 0.0 <= error.t - samples.t[-1] <= 0.2 + 1e-9
-    # It crosses a process boundary whole, as a worker's error would.
+    # It pickles with its attributes, as an error sent from a worker process must.
     again = pickle.loads(pickle.dumps(error))
     assert isinstance(again, IntegrationError) and str(again) == str(error)
     assert again.t == error.t
