@@ -21,6 +21,7 @@ PROGRAMS = {
     'sweep': 'pendimpact_ros.cli.sweep:main',
     'mcap-recover': 'pendimpact_ros.cli.mcap_recover:main',
     'review': 'pendimpact_ros.cli.review:main',
+    'analyze': 'pendimpact_ros.cli.analyze:main',
 }
 
 INSTALL_REQUIRES = [
@@ -62,6 +63,12 @@ EXTRAS_REQUIRE = {
     ],
     # `sweep` draws its plots with matplotlib (imported only when plotting).
     'plot': [
+        'matplotlib>=3.8',
+    ],
+    # `analyze` (orbits, continuation, attractors): variational equations and root finding
+    # from scipy, plots with matplotlib.
+    'analysis': [
+        'scipy>=1.11',
         'matplotlib>=3.8',
     ],
     # `sweep --executor dask --scheduler ADDRESS`: the cluster's workers need it too.

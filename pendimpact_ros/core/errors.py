@@ -22,3 +22,7 @@ class IntegrationError(PendimpactError, RuntimeError):
 
 class RecorderError(PendimpactError, OSError):
     """A log file cannot be written or read as asked."""
+
+
+class AnalysisError(PendimpactError, RuntimeError):
+    """An analysis did not reach its answer (a shooting that does not converge, ...)."""

@@ -1,0 +1,197 @@
+"""
+``analyze``: periodic orbits, continuation and attractors of the absorber.
+
+Examples::
+
+    analyze orbit config/paper_single.yaml --json
+    analyze continuation config/paper_classical.yaml --direction both
+        --vary excitation.frequency=1.0:2.0:101 --out out/hysteresis
+    analyze attractors config/paper_classical.yaml --grid 64 --out out/basins
+
+The work is done by :mod:`pendimpact_ros.analysis`; this module parses, prints and
+writes files.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+import re
+import sys
+from typing import Any, Sequence
+
+from pendimpact_ros.cli import common as cli
+from pendimpact_ros.core.errors import ConfigError
+from pendimpact_ros.core.params import load
+
+DESCRIPTION = """\
+Nonlinear dynamics of the absorber, on the parameters of CONFIG and --set (as
+`simulate` reads them). States are (x, dx/dt, s, ds/dt) at excitation phase 0.
+
+  orbit         a periodic orbit by Newton shooting on the stroboscopic map, with its
+                Floquet multipliers (monodromy matrix with the saltation matrix of
+                every impact)
+  continuation  one parameter stepped up and/or down, each point starting from the
+                previous one's final state: frequency response with its jumps, and the
+                bifurcation diagram
+  attractors    runs from a grid of initial states grouped into attractors: the basin
+                map and attractors.json
+
+`analyze COMMAND --help` says more.
+
+exit codes: 0 ok, 1 the analysis ran and failed (a shooting that does not converge,
+an integration failure), 2 invalid input (nothing ran)"""
+
+ORBIT_HELP = """\
+Find a periodic orbit of period N excitation periods by Newton shooting on the
+stroboscopic map, from the end of a settling run (from initial.state) or from
+--from-state, and print it:
+
+  period              N (the smallest; without --period, that of the settled run,
+                      or 1 when it repeats with none up to 16 or with --from-state)
+  state               (x, dx/dt, s, ds/dt) on the orbit at excitation phase 0
+  multipliers         Floquet multipliers [re, im], largest modulus first (2 for the
+                      bare structure); a contact phase on the orbit gives zeros
+  stable              every multiplier inside the unit circle
+  a_ss                half the peak-to-peak of x on the orbit [m]
+  impacts_per_period  impacts per excitation period on the orbit
+  impact_speed_max    largest contact-point speed before an impact on the orbit [m/s]
+  min_gap             closest approach to a stop without impact [rad or m]; near 0:
+                      near grazing; null: no such approach
+  residual            max |P^N(z) - z| at the state"""
+
+
+def build_parser(prog: str) -> cli.ArgumentParser:
+    """Return the argument parser of ``analyze`` with its subcommands."""
+    parser = cli.ArgumentParser(prog=prog, description=DESCRIPTION)
+    commands = parser.add_subparsers(dest='command', metavar='COMMAND',
+                                     parser_class=cli.ArgumentParser)
+    commands.required = True
+    orbit = commands.add_parser('orbit', help='a periodic orbit and its multipliers',
+                                description=ORBIT_HELP)
+    cli.add_parameter_arguments(orbit)
+    orbit.add_argument('--period', type=int, default=None, metavar='N',
+                       help='period of the orbit in excitation periods')
+    orbit.add_argument('--from-state', metavar='x,xd,s,sd', default=None,
+                       help='shoot from this state at phase 0 instead of a settled run')
+    # argparse takes '-3,0,0,0' for an option (only '-3' or '-.5' look like numbers to
+    # it); every option here starts with a letter, so a dash and a digit is a value.
+    orbit._negative_number_matcher = re.compile(r'^-\.?\d')
+    _add_settle(orbit)
+    _add_output(orbit, out_help='write orbit.json there')
+    return parser
+
+
+def _add_settle(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument('--settle-periods', type=int, default=200, metavar='N',
+                        help='excitation periods a run settles for (default: %(default)s)')
+
+
+def _add_output(parser: argparse.ArgumentParser, *, out_help: str,
+                out_required: bool = False) -> None:
+    parser.add_argument('--json', action='store_true', help='print one JSON object')
+    parser.add_argument('--out', type=Path, metavar='DIR', required=out_required,
+                        help=out_help)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``analyze`` / ``pendimpact-analyze``."""
+    prog = cli.program_name('analyze')
+    args = build_parser(prog).parse_args(argv)
+    return cli.run_main(f'{prog} {args.command}', lambda: COMMANDS[args.command](args))
+
+
+def parse_state(text: str) -> tuple[float, float, float, float]:
+    """Parse ``x,xd,s,sd`` (four finite numbers)."""
+    parts = text.split(',')
+    try:
+        values = tuple(float(p) for p in parts)
+    except ValueError:
+        values = ()
+    if len(values) != 4 or not all(math.isfinite(v) for v in values):
+        raise ConfigError(f'--from-state {text!r} is invalid: allowed is four finite '
+                          'numbers x,xd,s,sd')
+    return values[0], values[1], values[2], values[3]
+
+
+def _check_settle(args: argparse.Namespace) -> None:
+    if args.settle_periods < 1:
+        raise ConfigError(f'--settle-periods {args.settle_periods} is invalid: allowed is '
+                          'an integer >= 1')
+
+
+def _orbit(args: argparse.Namespace) -> int:
+    params = load(args.config, args.overrides)
+    start = parse_state(args.from_state) if args.from_state is not None else None
+    _check_settle(args)
+    if args.period is not None and args.period < 1:
+        raise ConfigError(f'--period {args.period} is invalid: allowed is an integer >= 1')
+    out = _prepare_out(args.out)
+    # Imported once the input is known good: scipy and the engine take a second to load.
+    from pendimpact_ros.analysis.orbit import find_orbit
+
+    orbit = find_orbit(params, period=args.period, start=start,
+                       settle_periods=args.settle_periods)
+    report = orbit.to_dict()
+    if out is not None:
+        (out / 'orbit.json').write_text(_dumps(report, indent=2) + '\n', encoding='utf-8')
+    if args.json:
+        print(_dumps(report))
+    else:
+        _print_orbit(report)
+    sys.stdout.flush()
+    return cli.EXIT_OK
+
+
+def _print_orbit(report: dict[str, Any]) -> None:
+    state = ', '.join(f'{v:.10g}' for v in report['state'])
+    print(f'{"period":20s} {report["period"]}')
+    print(f'{"state":20s} ({state})')
+    for k, (real, imag) in enumerate(report['multipliers']):
+        label = 'multipliers' if k == 0 else ''
+        print(f'{label:20s} {real:+.8f} {imag:+.8f}i   |{math.hypot(real, imag):.8f}|')
+    print(f'{"stable":20s} {"yes" if report["stable"] else "no"}')
+    for name, unit in (('a_ss', 'm'), ('impacts_per_period', '1/period'),
+                       ('impact_speed_max', 'm/s'), ('min_gap', 'rad or m'),
+                       ('residual', '')):
+        value = report[name]
+        shown = 'none' if value is None else f'{value:.8g}'
+        print(f'{name:20s} {shown} {unit}'.rstrip())
+
+
+def _prepare_out(out: Path | None) -> Path | None:
+    if out is None:
+        return None
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f'--out {out}: exists and is not a folder')
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f'--out {out}: cannot create the folder: {exc.strerror}') from None
+    return out
+
+
+def _clean(value: Any) -> Any:
+    # JSON has no NaN or infinity: null is what readers expect.
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_clean(v) for v in value]
+    return value
+
+
+def _dumps(value: Any, indent: int | None = None) -> str:
+    return json.dumps(_clean(value), indent=indent)
+
+
+COMMANDS = {
+    'orbit': _orbit,
+}
+
+
+if __name__ == '__main__':
+    sys.exit(main())
