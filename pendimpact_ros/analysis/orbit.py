@@ -232,7 +232,9 @@ def _measure(params: Params, z: FloatArray,
     m = result.metrics
     gap = min_gap(model.pack(orbit_params), result.output.samples,
                   result.output.impacts.t)
-    return (m.a_ss, m.impacts_per_period, m.impact_speed_max), gap
+    # Counted, not the metric's impacts / (window length / T), which is 1.9999999999999996
+    # as often as 2.
+    return (m.a_ss, len(result.output.impacts) / period, m.impact_speed_max), gap
 
 
 def min_gap(P: FloatArray, samples: Samples, impact_times: npt.ArrayLike) -> float | None:

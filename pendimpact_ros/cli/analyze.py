@@ -81,7 +81,38 @@ def build_parser(prog: str) -> cli.ArgumentParser:
     orbit._negative_number_matcher = re.compile(r'^-\.?\d')
     _add_settle(orbit)
     _add_output(orbit, out_help='write orbit.json there')
+
+    cont = commands.add_parser('continuation', help='a parameter swept up and/or down',
+                               description=CONTINUATION_HELP)
+    cli.add_parameter_arguments(cont)
+    cont.add_argument('--vary', required=True, metavar='NAME=FROM:TO:STEPS',
+                      help='the parameter and its values, e.g. '
+                           'excitation.frequency=1.0:2.0:101')
+    cont.add_argument('--direction', choices=('up', 'down', 'both'), default='both',
+                      help='sweep up, down, or up and then back down (default: %(default)s)')
+    _add_settle(cont)
+    cont.add_argument('--steady-periods', type=int, default=20, metavar='N',
+                      help='stroboscopic samples kept per point, the last N of the '
+                           'settling (default: %(default)s)')
+    _add_output(cont, out_required=True,
+                out_help='folder for continuation.csv, response.png, bifurcation.png, '
+                         'sections.png')
+    cont.add_argument('--no-plots', action='store_true', help='write the table only')
     return parser
+
+
+CONTINUATION_HELP = """\
+Step one parameter from FROM to TO (up), back (down), or up and then down from where
+the way up ended (both). Each point starts from the previous point's final state at
+excitation phase 0, settles for --settle-periods and keeps the last --steady-periods
+stroboscopic samples. Writes DIR/continuation.csv, one row per point: the parameter,
+direction, a_ss, a_max, impacts_per_period, impact_speed_max (steady window), period
+(of the stroboscopic samples; 0 when none up to 16: quasi-periodic, chaotic or still
+settling), jump (1 where a_ss jumps from the previous point), status, strobe_x_1..N;
+and the plots: response.png (a_ss per branch, jumps as arrows), bifurcation.png
+(stroboscopic x against the parameter), sections.png (impact map and stroboscopic
+section of every point). --json prints {"parameter": NAME, "rows": [...]}, each row
+with strobe_x as a list and the final state."""
 
 
 def _add_settle(parser: argparse.ArgumentParser) -> None:
@@ -161,6 +192,41 @@ def _print_orbit(report: dict[str, Any]) -> None:
         print(f'{name:20s} {shown} {unit}'.rstrip())
 
 
+def _continuation(args: argparse.Namespace) -> int:
+    params = load(args.config, args.overrides)
+    from pendimpact_ros.analysis import continuation as cont
+
+    name, values = cont.parse_range(args.vary)
+    params.with_overrides({name: float(values[0])})
+    params.with_overrides({name: float(values[-1])})
+    _check_settle(args)
+    if not 1 <= args.steady_periods <= args.settle_periods:
+        raise ConfigError(f'--steady-periods {args.steady_periods} is invalid: allowed is '
+                          f'an integer in [1, --settle-periods = {args.settle_periods}]')
+    out = _prepare_out(args.out)
+    assert out is not None
+    points = cont.continuation(params, name, values, direction=args.direction,
+                               settle_periods=args.settle_periods,
+                               steady_periods=args.steady_periods)
+    cont.write_csv(out / 'continuation.csv', name, points)
+    if not args.no_plots:
+        from pendimpact_ros.analysis import plots
+
+        plots.plot_response(out / 'response.png', name, points)
+        plots.plot_bifurcation(out / 'bifurcation.png', name, points)
+        plots.plot_continuation_sections(out / 'sections.png', name, points)
+    if args.json:
+        print(_dumps({'parameter': name, 'rows': [p.to_dict(name) for p in points]}))
+    else:
+        print(f'{name:>22s} {"dir":4s} {"a_ss":>12s} {"impacts":>8s} {"period":>6s} jump')
+        for p in points:
+            print(f'{p.value:22.10g} {p.direction:4s} {p.a_ss:12.6g} '
+                  f'{p.impacts_per_period:8.3g} {p.period:6d} {"  ^" if p.jump else ""}'
+                  + ('' if p.status == 'ok' else f'  {p.status}'))
+    sys.stdout.flush()
+    return cli.EXIT_OK
+
+
 def _prepare_out(out: Path | None) -> Path | None:
     if out is None:
         return None
@@ -190,6 +256,7 @@ def _dumps(value: Any, indent: int | None = None) -> str:
 
 COMMANDS = {
     'orbit': _orbit,
+    'continuation': _continuation,
 }
 
 

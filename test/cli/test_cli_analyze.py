@@ -6,8 +6,9 @@ import json
 from pathlib import Path
 import subprocess
 
-from helpers.files import CONFIG
+from helpers.files import CONFIG, rows
 from helpers.installed import program
+from pendimpact_ros.analysis.continuation import COLUMNS
 from pendimpact_ros.analysis.orbit import find_orbit, JSON_FIELDS
 from pendimpact_ros.cli.analyze import main as analyze_main
 from pendimpact_ros.core.params import load
@@ -41,6 +42,26 @@ def test_orbit_table_and_a_given_state() -> None:
     assert float(lines['a_ss'].split()[0]) == pytest.approx(10.0 / 3.0, rel=1e-7)
 
 
+def test_continuation_writes_the_table_the_plots_and_prints_the_rows(tmp_path: Path) -> None:
+    done = analyze('continuation', str(CONFIG / 'paper_classical.yaml'), '--vary',
+                   'excitation.frequency=1.1:1.2:3', '--settle-periods', '60',
+                   '--steady-periods', '6', '--json', '--out', str(tmp_path))
+    assert done.returncode == 0, done.stderr
+    report = json.loads(done.stdout)
+    assert report['parameter'] == 'excitation.frequency'
+    table = rows(tmp_path / 'continuation.csv')
+    assert table[0] == ['excitation.frequency', *COLUMNS,
+                        *(f'strobe_x_{k}' for k in range(1, 7))]
+    assert [r[1] for r in table[1:]] == ['up'] * 3 + ['down'] * 3
+    for line, row in zip(table[1:], report['rows']):
+        assert float(line[0]) == row['excitation.frequency']
+        assert float(line[2]) == row['a_ss'] and int(line[6]) == row['period']
+        assert [float(v) for v in line[9:]] == row['strobe_x']
+        assert row['state'][0] == row['strobe_x'][-1] and row['status'] == 'ok'
+    for name in ('response.png', 'bifurcation.png', 'sections.png'):
+        assert (tmp_path / name).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n', name
+
+
 @pytest.mark.parametrize('args, words', [
     (['orbit', '--from-state', '1,2,3'], "--from-state '1,2,3' is invalid"),
     (['orbit', '--from-state', '0,0,-1,0'], 'the single stop needs'),
@@ -48,6 +69,17 @@ def test_orbit_table_and_a_given_state() -> None:
     (['orbit', '--settle-periods', '0'], '--settle-periods 0 is invalid'),
     (['orbit', '--set', 'absorber.restitution=2'], 'absorber.restitution = 2'),
     (['orbit', str(CONFIG / 'missing.yaml')], 'cannot read the parameter file'),
+    (['continuation', '--vary', 'excitation.frequency=1:2', '--out', '/tmp'],
+     'expected NAME=FROM:TO:STEPS'),
+    (['continuation', '--vary', 'absorber.type=1:2:3', '--out', '/tmp'],
+     'absorber.type cannot vary'),
+    (['continuation', '--vary', 'excitation.frequency=1:2:3', '--out', '/tmp',
+      '--steady-periods', '30', '--settle-periods', '20'], '--steady-periods 30 is invalid'),
+    (['continuation', '--vary', 'excitation.frequency=1:2:3', '--out', '/tmp',
+      '--direction', 'sideways'], "invalid choice: 'sideways'"),
+    (['continuation', '--vary', 'excitation.frequency=1:2:3'], 'required: --out'),
+    (['continuation', '--vary', 'excitation.frequency=1:2:3', '--out',
+      str(CONFIG / 'bare.yaml')], 'exists and is not a folder'),
     (['wobble'], "invalid choice: 'wobble'"),
     ([], 'the following arguments are required: COMMAND'),
 ])
