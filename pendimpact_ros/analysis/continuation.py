@@ -22,9 +22,8 @@ import numpy as np
 import numpy.typing as npt
 from pendimpact_ros.analysis import stroboscopic as strobo
 from pendimpact_ros.analysis.monodromy import admissible
-from pendimpact_ros.core.errors import ConfigError, IntegrationError
+from pendimpact_ros.core.errors import ConfigError
 from pendimpact_ros.core.params import Params, spec
-from pendimpact_ros.core.simulator import Simulator
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -195,34 +194,12 @@ def branch(params: Params, name: str, values: FloatArray, state: FloatArray,
 def run_point(params: Params, state: FloatArray, value: float, direction: str,
               settle_periods: int, steady_periods: int) -> Point:
     """Settle from ``state`` at phase 0 and take the point's metrics and samples."""
-    start = admissible(params, state)
-    point_params = params.with_overrides({'initial.state': [float(v) for v in start]})
-    T = point_params.excitation_period
-    # One sample per period, at t = k T: the stroboscopic samples.
-    sim = Simulator(point_params, sample_rate=1.0 / T)
-    try:
-        result = sim.run(settle_periods * T, steady_periods=steady_periods)
-    except IntegrationError as exc:
-        nan = math.nan
-        return Point(value, direction, nan, nan, nan, nan, 0, np.empty((0, 4)),
-                     np.empty(0), np.empty(0), status=str(exc))
-    samples = result.output.samples
-    # The samples at whole periods in the window, less the last (the sample grid k / rate
-    # may or may not round onto the end time): the final state is that one.
-    t = samples.t / T
-    window = (t > settle_periods - steady_periods + 0.5) & (t < settle_periods - 0.5)
-    strobe = np.vstack([samples.data[window][:, [1, 2, 4, 5]], [sim.state]])
-    impacts = result.output.impacts
-    steady = impacts.t >= (settle_periods - steady_periods) * T
-    speeds = np.abs(impacts.v_before[steady])
-    m = result.metrics
-    return Point(
-        value=value, direction=direction, a_ss=m.a_ss, a_max=m.a_max,
-        impacts_per_period=len(speeds) / steady_periods,
-        impact_speed_max=float(np.max(speeds)) if len(speeds) else 0.0,
-        period=strobo.detect_period(strobe), strobe=strobe,
-        impact_phases=np.mod(impacts.t[steady], T) * (2.0 * math.pi / T),
-        impact_speeds=speeds)
+    ending = strobo.settle(params, admissible(params, state), settle_periods, steady_periods)
+    return Point(value=value, direction=direction, a_ss=ending.a_ss, a_max=ending.a_max,
+                 impacts_per_period=ending.impacts_per_period,
+                 impact_speed_max=ending.impact_speed_max, period=ending.period,
+                 strobe=ending.strobe, impact_phases=ending.impact_phases,
+                 impact_speeds=ending.impact_speeds, status=ending.status)
 
 
 def mark_jumps(points: list[Point]) -> list[Point]:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import ListedColormap
@@ -17,6 +17,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 import numpy as np
 import numpy.typing as npt
+from pendimpact_ros.analysis.attractors import Attractor
 from pendimpact_ros.analysis.continuation import Point
 from pendimpact_ros.core.params import spec
 
@@ -25,9 +26,17 @@ FloatArray = npt.NDArray[np.float64]
 #: Branch colours and markers.
 STYLE = {'up': ('tab:blue', '^', '-'), 'down': ('tab:red', 'v', '--')}
 
-#: The state coordinates by name, with their units.
-COORDINATES = {'x': ('x', 'm'), 'xd': ('dx/dt', 'm/s'), 's': ('s', 'rad or m'),
-               'sd': ('ds/dt', 'rad/s or m/s')}
+#: One colour per attractor, the same in the basin map and the sections.
+BASIN_COLOURS = ('tab:blue', 'tab:orange', 'tab:green', 'tab:red', 'tab:purple',
+                 'tab:brown', 'tab:pink', 'tab:olive', 'tab:cyan', 'tab:gray')
+
+
+def coordinate_label(axis: str, absorber: str) -> str:
+    """Return the label of state coordinate ``axis`` (x, xd, s, sd) for an absorber type."""
+    if axis in ('x', 'xd'):
+        return 'x [m]' if axis == 'x' else 'dx/dt [m/s]'
+    symbol, unit = ('y', 'm') if absorber == 'classical' else ('φ', 'rad')
+    return f'{symbol} [{unit}]' if axis == 's' else f'd{symbol}/dt [{unit}/s]'
 
 
 def parameter_label(name: str) -> str:
@@ -101,6 +110,22 @@ def plot_bifurcation(path: Path, name: str, points: Sequence[Point], *,
     return _save(figure, path, dpi)
 
 
+def _label_sections(left: Any, right: Any) -> None:
+    left.set_xlim(0.0, 2.0 * math.pi)
+    # Speeds from 0: a single orbit's few impacts would otherwise fill the axis.
+    left.set_ylim(0.0, max(left.get_ylim()[1] * 1.05, 1e-3))
+    for ax in (left, right):
+        ax.ticklabel_format(useOffset=False)
+    left.set_xlabel('excitation phase at impact θ [rad]')
+    left.set_ylabel('impact speed [m/s]')
+    left.set_title('impact map', fontsize='medium')
+    right.set_xlabel('x [m]')
+    right.set_ylabel('dx/dt [m/s]')
+    right.set_title('stroboscopic section (phase 0)', fontsize='medium')
+    for ax in (left, right):
+        ax.grid(True, alpha=0.3)
+
+
 def plot_sections(path: Path, impact_phase: FloatArray, impact_speed: FloatArray,
                   strobe: FloatArray, *, colour_by: FloatArray | None = None,
                   colour_label: str = '', title: str = '', dpi: int = 110) -> Path:
@@ -137,15 +162,7 @@ def plot_sections(path: Path, impact_phase: FloatArray, impact_speed: FloatArray
     else:
         left.scatter(impact_phase, impact_speed, color='tab:purple', **kwargs)
         right.scatter(strobe[:, 0], strobe[:, 1], color='tab:green', **kwargs)
-    left.set_xlim(0.0, 2.0 * math.pi)
-    left.set_xlabel('excitation phase at impact θ [rad]')
-    left.set_ylabel('impact speed [m/s]')
-    left.set_title('impact map', fontsize='medium')
-    right.set_xlabel('x [m]')
-    right.set_ylabel('dx/dt [m/s]')
-    right.set_title('stroboscopic section (phase 0)', fontsize='medium')
-    for ax in (left, right):
-        ax.grid(True, alpha=0.3)
+    _label_sections(left, right)
     if first is not None and last is not None:
         figure.colorbar(last, ax=right, label=colour_label)
     figure.suptitle(title or 'Poincaré sections')
@@ -168,9 +185,29 @@ def plot_continuation_sections(path: Path, name: str, points: Sequence[Point], *
                          dpi=dpi)
 
 
+def plot_attractor_sections(path: Path, attractors: Sequence[Attractor], *,
+                            dpi: int = 110) -> Path:
+    """Draw the sections of each attractor's steady window, one colour each."""
+    figure = Figure(figsize=(11.0, 4.6))
+    left, right = figure.subplots(1, 2)
+    for k, attractor in enumerate(attractors):
+        ending = attractor.ending
+        colour = BASIN_COLOURS[k % len(BASIN_COLOURS)]
+        left.scatter(ending.impact_phases, ending.impact_speeds, color=colour, s=9,
+                     linewidths=0, label=f'#{k}')
+        right.scatter(ending.strobe[:, 0], ending.strobe[:, 1], color=colour, s=9,
+                      linewidths=0, label=f'#{k}')
+    _label_sections(left, right)
+    if attractors:
+        right.legend(fontsize='small', loc='best')
+    figure.suptitle('Poincaré sections of the attractors (colours as in basins.png)')
+    figure.tight_layout()
+    return _save(figure, path, dpi)
+
+
 def plot_basins(path: Path, labels: npt.NDArray[np.int64], axes: Sequence[str],
                 ranges: Sequence[tuple[float, float]], legend: Sequence[str], *,
-                title: str = '', dpi: int = 110) -> Path:
+                absorber: str = 'single', title: str = '', dpi: int = 110) -> Path:
     """
     Draw the basin map: each grid cell in the colour of the attractor its run ended on.
 
@@ -182,33 +219,33 @@ def plot_basins(path: Path, labels: npt.NDArray[np.int64], axes: Sequence[str],
         Attractor index per cell, rows along the second axis (``labels[j, i]`` for the
         i-th value of the first axis and the j-th of the second); -1 for a failed run.
     axes
-        The two state coordinates, names of :data:`COORDINATES`.
+        The two state coordinates: x, xd, s or sd.
     ranges
         Their (low, high).
     legend
         One entry per attractor.
+    absorber
+        ``absorber.type``, for the names of the coordinates.
     title, dpi
         Of the figure.
 
     """
-    colours = ['tab:blue', 'tab:orange', 'tab:green', 'tab:red', 'tab:purple',
-               'tab:brown', 'tab:pink', 'tab:olive', 'tab:cyan', 'tab:gray']
     count = len(legend)
-    palette = ['black'] + [colours[k % len(colours)] for k in range(count)]
-    figure = Figure(figsize=(8.4, 6.4))
+    palette = ['black'] + [BASIN_COLOURS[k % len(BASIN_COLOURS)] for k in range(count)]
+    figure = Figure(figsize=(7.6, 6.4 + 0.22 * min(count, 12)))
     ax = figure.add_subplot()
     (x0, x1), (y0, y1) = ranges
     ax.imshow(labels + 1, origin='lower', extent=(x0, x1, y0, y1), aspect='auto',
               cmap=ListedColormap(palette), vmin=-0.5, vmax=count + 0.5,
               interpolation='nearest')
-    handles = [Patch(color=palette[k + 1], label=text) for k, text in enumerate(legend)]
+    handles = [Patch(color=palette[k + 1], label=f'#{k} {text}')
+               for k, text in enumerate(legend)]
     if np.any(labels < 0):
         handles.append(Patch(color='black', label='run failed'))
-    ax.legend(handles=handles, loc='upper left', bbox_to_anchor=(1.01, 1.0),
-              fontsize='small')
-    for setter, axis in ((ax.set_xlabel, axes[0]), (ax.set_ylabel, axes[1])):
-        symbol, unit = COORDINATES[axis]
-        setter(f'initial {symbol} [{unit}]')
+    ax.legend(handles=handles, loc='upper center', bbox_to_anchor=(0.5, -0.12),
+              fontsize='small', ncols=1 if count < 5 else 2, frameon=False)
+    ax.set_xlabel('initial ' + coordinate_label(axes[0], absorber))
+    ax.set_ylabel('initial ' + coordinate_label(axes[1], absorber))
     ax.set_title(title or 'Basins of attraction')
     figure.tight_layout()
     return _save(figure, path, dpi)

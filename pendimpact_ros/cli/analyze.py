@@ -98,6 +98,28 @@ def build_parser(prog: str) -> cli.ArgumentParser:
                 out_help='folder for continuation.csv, response.png, bifurcation.png, '
                          'sections.png')
     cont.add_argument('--no-plots', action='store_true', help='write the table only')
+
+    att = commands.add_parser('attractors', help='attractors and their basins',
+                              description=ATTRACTORS_HELP)
+    cli.add_parameter_arguments(att)
+    att.add_argument('--grid', type=int, default=32, metavar='N',
+                     help='N x N initial states (default: %(default)s)')
+    att.add_argument('--over', action='append', default=[], metavar='NAME=LO:HI',
+                     help='a grid coordinate (x, xd, s or sd) and its range; give two, or '
+                          'none for the default grid')
+    att._negative_number_matcher = re.compile(r'^-\.?\d')
+    _add_settle(att)
+    att.add_argument('--steady-periods', type=int, default=20, metavar='N',
+                     help='stroboscopic samples that decide the ending (default: '
+                          '%(default)s)')
+    att.add_argument('--max-periods', type=int, default=None, metavar='N',
+                     help='how long a run that does not repeat goes on (default: 4 x '
+                          '--settle-periods)')
+    att.add_argument('--jobs', '-j', type=int, default=None, metavar='N',
+                     help='worker processes (default: all cores)')
+    _add_output(att, out_required=True,
+                out_help='folder for attractors.json, basins.csv, basins.png, sections.png')
+    att.add_argument('--no-plots', action='store_true', help='write the tables only')
     return parser
 
 
@@ -113,6 +135,22 @@ and the plots: response.png (a_ss per branch, jumps as arrows), bifurcation.png
 (stroboscopic x against the parameter), sections.png (impact map and stroboscopic
 section of every point). --json prints {"parameter": NAME, "rows": [...]}, each row
 with strobe_x as a list and the final state."""
+
+
+ATTRACTORS_HELP = """\
+Run from an N x N grid of initial states at excitation phase 0 (by default the
+absorber's coordinate against its rate over the admissible range, the structure at
+initial.state; --over x|xd|s|sd=LO:HI twice for another grid), settle, go on while the
+stroboscopic samples do not repeat (up to --max-periods), and group the endings into
+attractors: by their cycle of stroboscopic states, the impact-free motions of a
+floating absorber as one neutral family, the rest by a_ss and impacts. Writes
+DIR/attractors.json, one entry per attractor, the largest basin first: a_ss, period
+(0: quasi-periodic or chaotic), impacts_per_period, impact_speed_max, share (of the
+grid), initial_state (one grid state of its basin), state (where that run is at phase
+0 once settled), neutral; DIR/basins.csv (every grid state, its attractor index or -1
+for a failed run), basins.png (the map, one colour per attractor, shares in the
+legend) and sections.png (impact map and stroboscopic section of each attractor).
+--json prints the list of attractors.json."""
 
 
 def _add_settle(parser: argparse.ArgumentParser) -> None:
@@ -227,6 +265,49 @@ def _continuation(args: argparse.Namespace) -> int:
     return cli.EXIT_OK
 
 
+def _attractors(args: argparse.Namespace) -> int:
+    params = load(args.config, args.overrides)
+    from pendimpact_ros.analysis import attractors as att
+    from pendimpact_ros.analysis.parallel import default_jobs
+
+    grid = att.parse_grid(params, args.grid, args.over)
+    _check_settle(args)
+    if not 1 <= args.steady_periods <= args.settle_periods:
+        raise ConfigError(f'--steady-periods {args.steady_periods} is invalid: allowed is '
+                          f'an integer in [1, --settle-periods = {args.settle_periods}]')
+    if args.max_periods is not None and args.max_periods < args.settle_periods:
+        raise ConfigError(f'--max-periods {args.max_periods} is invalid: allowed is an '
+                          f'integer >= --settle-periods = {args.settle_periods}')
+    jobs = default_jobs() if args.jobs is None else args.jobs
+    if jobs < 1:
+        raise ConfigError(f'--jobs {jobs} is invalid: allowed is an integer >= 1')
+    out = _prepare_out(args.out)
+    assert out is not None
+    basins = att.find_attractors(params, grid, settle_periods=args.settle_periods,
+                                 steady_periods=args.steady_periods,
+                                 max_periods=args.max_periods, jobs=jobs)
+    report = [a.to_dict() for a in basins.attractors]
+    (out / 'attractors.json').write_text(_dumps(report, indent=2) + '\n', encoding='utf-8')
+    att.write_csv(out / 'basins.csv', basins)
+    if not args.no_plots:
+        from pendimpact_ros.analysis import plots
+
+        plots.plot_basins(out / 'basins.png', basins.labels, grid.axes, grid.ranges,
+                          [a.label() for a in basins.attractors],
+                          absorber=params.absorber_type)
+        plots.plot_attractor_sections(out / 'sections.png', basins.attractors)
+    if args.json:
+        print(_dumps(report))
+    else:
+        for k, a in enumerate(basins.attractors):
+            print(f'{k:3d}  {a.label()}')
+        failed = int(sum(e.status != 'ok' for e in basins.endings))
+        if failed:
+            print(f'     {failed} run(s) failed')
+    sys.stdout.flush()
+    return cli.EXIT_OK
+
+
 def _prepare_out(out: Path | None) -> Path | None:
     if out is None:
         return None
@@ -257,6 +338,7 @@ def _dumps(value: Any, indent: int | None = None) -> str:
 COMMANDS = {
     'orbit': _orbit,
     'continuation': _continuation,
+    'attractors': _attractors,
 }
 
 

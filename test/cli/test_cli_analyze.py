@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 import subprocess
 
@@ -62,6 +63,38 @@ def test_continuation_writes_the_table_the_plots_and_prints_the_rows(tmp_path: P
         assert (tmp_path / name).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n', name
 
 
+def test_attractors_json_and_files_and_each_rerun_by_simulate(tmp_path: Path) -> None:
+    frequency = 'excitation.frequency=1.2'
+    done = analyze('attractors', str(CONFIG / 'paper_classical.yaml'), '--set', frequency,
+                   '--grid', '4', '--jobs', '2', '--json', '--out', str(tmp_path))
+    assert done.returncode == 0, done.stderr
+    report = json.loads(done.stdout)
+    assert json.loads((tmp_path / 'attractors.json').read_text()) == report
+    assert report and sum(a['share'] for a in report) == pytest.approx(1.0)
+    for a in report:
+        assert set(a) >= {'a_ss', 'period', 'impacts_per_period', 'impact_speed_max',
+                          'share', 'initial_state'}
+    table = rows(tmp_path / 'basins.csv')
+    assert table[0][:3] == ['s', 'sd', 'attractor'] and len(table) == 17
+    assert {int(r[2]) for r in table[1:]} == set(range(len(report)))
+    for name in ('basins.png', 'sections.png'):
+        assert (tmp_path / name).read_bytes()[:4] == b'\x89PNG', name
+    # Rerun by `simulate` from its initial state, for twice the settling, each attractor
+    # ends on the same motion.
+    period = 2 * math.pi / 1.2
+    for a in report:
+        state = ','.join(repr(v) for v in a['initial_state'])
+        rerun = subprocess.run(
+            [str(program('simulate')), str(CONFIG / 'paper_classical.yaml'), '--set',
+             frequency, '--set', f'initial.state=[{state}]', '--duration',
+             repr(400 * period), '--steady-periods', '20', '--json'],
+            capture_output=True, text=True, timeout=60, check=False)
+        assert rerun.returncode == 0, rerun.stderr
+        metrics = json.loads(rerun.stdout)
+        assert metrics['a_ss'] == pytest.approx(a['a_ss'], rel=1e-6)
+        assert metrics['impacts_per_period'] == pytest.approx(a['impacts_per_period'])
+
+
 @pytest.mark.parametrize('args, words', [
     (['orbit', '--from-state', '1,2,3'], "--from-state '1,2,3' is invalid"),
     (['orbit', '--from-state', '0,0,-1,0'], 'the single stop needs'),
@@ -80,6 +113,11 @@ def test_continuation_writes_the_table_the_plots_and_prints_the_rows(tmp_path: P
     (['continuation', '--vary', 'excitation.frequency=1:2:3'], 'required: --out'),
     (['continuation', '--vary', 'excitation.frequency=1:2:3', '--out',
       str(CONFIG / 'bare.yaml')], 'exists and is not a folder'),
+    (['attractors', '--grid', '1', '--out', '/tmp'], 'grid 1 is invalid'),
+    (['attractors', '--over', 's=0:1', '--out', '/tmp'], 'give it twice'),
+    (['attractors', '--jobs', '0', '--out', '/tmp'], '--jobs 0 is invalid'),
+    (['attractors', '--max-periods', '10', '--out', '/tmp'], '--max-periods 10 is invalid'),
+    (['attractors'], 'required: --out'),
     (['wobble'], "invalid choice: 'wobble'"),
     ([], 'the following arguments are required: COMMAND'),
 ])

@@ -1,0 +1,312 @@
+"""
+Attractors and their basins: where the motion ends from a grid of initial states.
+
+Each run starts at excitation phase 0 from a grid point over two state coordinates (by
+default the absorber's coordinate against its rate, over the admissible range, the
+structure at ``initial.state``), settles, and goes on while its stroboscopic samples do
+not repeat (up to a limit), so that a slow transient is not taken for an attractor.
+The endings are grouped:
+
+* periodic ones by their cycle of stroboscopic states (the same p states, whichever
+  the run ended on), to a tolerance of :data:`SAME_RTOL` of each coordinate's size;
+* impact-free ones without the absorber's position: the classical impactor floating in
+  its cavity without touching the walls is one neutral family, whatever its offset;
+* the rest (quasi-periodic or chaotic) by a_ss and impacts per period.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import functools
+import math
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+import numpy.typing as npt
+from pendimpact_ros.analysis import stroboscopic as strobo
+from pendimpact_ros.analysis.parallel import parallel_map
+from pendimpact_ros.core.errors import ConfigError
+from pendimpact_ros.core.metrics import bare_amplitude
+from pendimpact_ros.core.params import Params
+
+FloatArray = npt.NDArray[np.float64]
+
+#: The state coordinates a grid can span, in state order.
+COORDINATES = ('x', 'xd', 's', 'sd')
+
+#: Two periodic endings are one attractor when their cycles agree to this fraction of
+#: each coordinate's largest size over all endings.
+SAME_RTOL = 1e-3
+#: Non-periodic endings are one attractor when a_ss agrees to this fraction and the
+#: impacts per period to CHAOS_IMPACTS.
+CHAOS_RTOL = 0.1
+CHAOS_IMPACTS = 0.5
+
+
+@dataclasses.dataclass(frozen=True)
+class Grid:
+    """An n x n grid over two state coordinates; the other two from ``base``."""
+
+    axes: tuple[str, str]
+    ranges: tuple[tuple[float, float], tuple[float, float]]
+    size: int
+    base: FloatArray
+
+    def values(self, axis: int) -> FloatArray:
+        """Return the grid values along axis 0 or 1."""
+        low, high = self.ranges[axis]
+        return np.linspace(low, high, self.size)
+
+    def states(self) -> FloatArray:
+        """Return the initial states, shape (n, n, 4): [j, i] is value i of axis 0, j of 1."""
+        states = np.tile(self.base, (self.size, self.size, 1))
+        first, second = (COORDINATES.index(a) for a in self.axes)
+        states[:, :, first] = self.values(0)[None, :]
+        states[:, :, second] = self.values(1)[:, None]
+        return states
+
+
+def default_grid(params: Params, size: int) -> Grid:
+    """
+    Return the default grid: the absorber's coordinate against its rate.
+
+    Single stop: 0 <= phi <= 2 pi (both faces of the bar), |dphi/dt| <= 2 omega (enough
+    to swing over the top from the bottom). Double stop: |phi| <= alpha, |dphi/dt| <=
+    2 omega alpha. Classical: |y| <= c, |dy/dt| <= 2 Omega c. Bare structure: x and
+    dx/dt within twice its steady amplitude.
+    """
+    kind = params.absorber_type
+    base = np.array(params['initial.state'], dtype=float)
+    omega = float(params['absorber.pendulum_frequency'])
+    if kind == 'single':
+        return Grid(('s', 'sd'), ((0.0, 2.0 * math.pi), (-2.0 * omega, 2.0 * omega)), size,
+                    base)
+    if kind == 'double':
+        alpha = float(params['absorber.clearance_angle'])
+        return Grid(('s', 'sd'), ((-alpha, alpha), (-2.0 * omega * alpha,
+                                                    2.0 * omega * alpha)), size, base)
+    if kind == 'classical':
+        c = float(params['absorber.gap'])
+        v = 2.0 * float(params['excitation.frequency']) * c
+        return Grid(('s', 'sd'), ((-c, c), (-v, v)), size, base)
+    a = 2.0 * bare_amplitude(params)
+    v = a * float(params['excitation.frequency'])
+    return Grid(('x', 'xd'), ((-a, a), (-v, v)), size, base)
+
+
+def parse_grid(params: Params, size: int, over: Sequence[str]) -> Grid:
+    """Return the grid of ``--over NAME=LO:HI`` (none: :func:`default_grid`, or two)."""
+    if isinstance(size, bool) or not 2 <= size <= 1024:
+        raise ConfigError(f'grid {size!r} is invalid: allowed is an integer in [2, 1024]')
+    grid = default_grid(params, size)
+    if not over:
+        return grid
+    if len(over) != 2:
+        raise ConfigError(f'--over is given {len(over)} time(s): give it twice (two state '
+                          'coordinates) or not at all (the default grid)')
+    axes: list[str] = []
+    ranges: list[tuple[float, float]] = []
+    for text in over:
+        name, sep, rest = text.partition('=')
+        parts = rest.split(':')
+        name = name.strip()
+        if not sep or len(parts) != 2 or name not in COORDINATES:
+            raise ConfigError(f'--over {text!r}: expected NAME=LO:HI with NAME one of '
+                              + ', '.join(COORDINATES))
+        try:
+            low, high = float(parts[0]), float(parts[1])
+        except ValueError:
+            low = high = math.nan
+        if not (math.isfinite(low) and math.isfinite(high) and low < high):
+            raise ConfigError(f'--over {text!r}: needs finite LO < HI')
+        if name in axes:
+            raise ConfigError(f'--over {name} is given twice')
+        axes.append(name)
+        ranges.append((low, high))
+    grid = Grid((axes[0], axes[1]), (ranges[0], ranges[1]), size, grid.base)
+    corners = grid.states()[[0, 0, -1, -1], [0, -1, 0, -1]]
+    for corner in corners:
+        try:
+            params.with_overrides({'initial.state': [float(v) for v in corner]})
+        except ConfigError as exc:
+            reason = str(exc).split('is invalid: ', 1)[-1]
+            raise ConfigError(f'--over: the grid leaves the admissible states: '
+                              f'{reason}') from None
+    return grid
+
+
+@dataclasses.dataclass(frozen=True)
+class Attractor:
+    """
+    One attractor and its basin on the grid.
+
+    Attributes
+    ----------
+    a_ss, period, impacts_per_period, impact_speed_max
+        Of the motion (period 0: quasi-periodic or chaotic), as :class:`Ending` has them.
+    share
+        Fraction of the grid's runs that end on it.
+    initial_state
+        One grid state of its basin, at phase 0.
+    state
+        Where the run from ``initial_state`` is at phase 0 when it has settled.
+    neutral
+        True for a family of impact-free motions that differ only by where the absorber
+        floats (the classical impactor without impacts).
+    ending
+        That run's ending (for the sections).
+
+    """
+
+    a_ss: float
+    period: int
+    impacts_per_period: float
+    impact_speed_max: float
+    share: float
+    initial_state: FloatArray
+    state: FloatArray
+    neutral: bool
+    ending: strobo.Ending
+
+    def to_dict(self) -> dict[str, Any]:
+        """Return the entry of attractors.json."""
+        return {
+            'a_ss': self.a_ss, 'period': self.period,
+            'impacts_per_period': self.impacts_per_period,
+            'impact_speed_max': self.impact_speed_max, 'share': self.share,
+            'initial_state': [float(v) for v in self.initial_state],
+            'state': [float(v) for v in self.state], 'neutral': self.neutral,
+        }
+
+    def label(self) -> str:
+        """Describe it in a few words, for a legend."""
+        kind = f'period {self.period}' if self.period else 'no period'
+        # Mirror images (the stops are symmetric) share a_ss: the state tells them apart.
+        where = ('neutral family' if self.neutral else
+                 f'x₀ {self.state[0]:.3g}, s₀ {self.state[2]:.3g}')
+        return (f'{self.share:.1%}: {kind}, {self.impacts_per_period:g} impacts/T, '
+                f'a_ss {self.a_ss:.3g} m ({where})')
+
+
+@dataclasses.dataclass(frozen=True)
+class Basins:
+    """The result of :func:`find_attractors`."""
+
+    grid: Grid
+    labels: npt.NDArray[np.int64]
+    attractors: list[Attractor]
+    endings: list[strobo.Ending]
+
+
+def find_attractors(params: Params, grid: Grid, *, settle_periods: int = 200,
+                    steady_periods: int = 20, max_periods: int | None = None,
+                    jobs: int = 1) -> Basins:
+    """
+    Run from every grid state and group the endings into attractors.
+
+    ``max_periods`` (default 4 x ``settle_periods``) bounds how long a run that does
+    not repeat goes on (see :func:`stroboscopic.settle`). Runs go to ``jobs`` processes
+    a grid row at a time.
+    """
+    if not 1 <= steady_periods <= settle_periods:
+        raise ConfigError(f'steady periods {steady_periods!r} is invalid: allowed is an '
+                          f'integer in [1, settle periods = {settle_periods}]')
+    limit = 4 * settle_periods if max_periods is None else max_periods
+    if limit < settle_periods:
+        raise ConfigError(f'max periods {limit!r} is invalid: allowed is an integer >= '
+                          f'settle periods = {settle_periods}')
+    states = grid.states()
+    # Load the compiled engine here, once, so that the forked workers inherit it.
+    strobo.settle(params, grid.base, 1, 1)
+    task = functools.partial(_run_row, params.to_flat(), settle_periods, steady_periods,
+                             limit)
+    rows = parallel_map(task, [states[j] for j in range(grid.size)], jobs)
+    endings = [e for row in rows for e in row]
+    labels, attractors = group(endings, states.reshape(-1, 4))
+    return Basins(grid=grid, labels=labels.reshape(grid.size, grid.size),
+                  attractors=attractors, endings=endings)
+
+
+def _run_row(flat: dict[str, Any], settle_periods: int, steady_periods: int,
+             max_periods: int, row: FloatArray) -> list[strobo.Ending]:
+    params = Params(flat)
+    return [strobo.settle(params, state, settle_periods, steady_periods,
+                          max_periods=max_periods) for state in row]
+
+
+def _signature(ending: strobo.Ending) -> FloatArray:
+    """Return the cycle the ending repeats, impact-free ones without s (NaN there)."""
+    cycle = strobo.cycle(ending.strobe, ending.period).copy()
+    if ending.impacts_per_period == 0.0:
+        cycle[:, 2] = np.nan
+    return cycle
+
+
+def _same(a: strobo.Ending, b: strobo.Ending, tol: FloatArray) -> bool:
+    if a.period != b.period or (a.impacts_per_period == 0.0) != (b.impacts_per_period == 0.0):
+        return False
+    if a.period == 0:
+        return bool(abs(a.a_ss - b.a_ss) <= CHAOS_RTOL * max(a.a_ss, b.a_ss)
+                    and abs(a.impacts_per_period - b.impacts_per_period) <= CHAOS_IMPACTS)
+    diff = np.abs(_signature(a) - _signature(b))
+    return bool(np.all((diff <= tol) | np.isnan(diff)))
+
+
+def group(endings: Sequence[strobo.Ending],
+          starts: FloatArray) -> tuple[npt.NDArray[np.int64], list[Attractor]]:
+    """
+    Group endings into attractors, the largest basin first.
+
+    Returns the attractor index of each ending (-1 for a failed run) and the attractors.
+    """
+    ok = [e for e in endings if e.status == 'ok']
+    scale = (np.max([np.max(np.abs(e.strobe), axis=0) for e in ok], axis=0) if ok
+             else np.zeros(4))
+    tol = SAME_RTOL * scale + strobo.FLOOR
+    members: list[list[int]] = []
+    found = np.full(len(endings), -1, dtype=np.int64)
+    for k, ending in enumerate(endings):
+        if ending.status != 'ok':
+            continue
+        for index, group_members in enumerate(members):
+            if _same(endings[group_members[0]], ending, tol):
+                group_members.append(k)
+                found[k] = index
+                break
+        else:
+            found[k] = len(members)
+            members.append([k])
+    order = sorted(range(len(members)), key=lambda i: -len(members[i]))
+    labels = np.full(len(endings), -1, dtype=np.int64)
+    attractors = []
+    for new, old in enumerate(order):
+        group_members = members[old]
+        labels[group_members] = new
+        first = endings[group_members[0]]
+        floats = np.array([endings[i].state[2] for i in group_members])
+        neutral = bool(first.impacts_per_period == 0.0
+                       and np.ptp(floats) > tol[2] and first.period > 0)
+        attractors.append(Attractor(
+            a_ss=first.a_ss, period=first.period,
+            impacts_per_period=first.impacts_per_period,
+            impact_speed_max=first.impact_speed_max, share=len(group_members) / len(endings),
+            initial_state=np.array(starts[group_members[0]]), state=first.state,
+            neutral=neutral, ending=first))
+    return labels, attractors
+
+
+def write_csv(path: Path, basins: Basins) -> None:
+    """Write basins.csv: both grid coordinates, the attractor index and the ending."""
+    grid = basins.grid
+    states = grid.states().reshape(-1, 4)
+    first, second = (COORDINATES.index(a) for a in grid.axes)
+    with open(path, 'w', newline='', encoding='utf-8') as f:
+        writer = csv.writer(f)
+        writer.writerow([*grid.axes, 'attractor', 'a_ss', 'period', 'impacts_per_period',
+                         'periods', 'status'])
+        for state, label, ending in zip(states, basins.labels.ravel(), basins.endings):
+            writer.writerow([repr(float(state[first])), repr(float(state[second])),
+                             int(label), repr(ending.a_ss), ending.period,
+                             repr(ending.impacts_per_period), ending.periods, ending.status])
