@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Sequence, TYPE_CHECKING
 
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import ListedColormap
@@ -17,9 +17,15 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 import numpy as np
 import numpy.typing as npt
-from pendimpact_ros.analysis.attractors import Attractor
-from pendimpact_ros.analysis.continuation import Point
 from pendimpact_ros.core.params import spec
+
+if TYPE_CHECKING:
+    from pendimpact_ros.analysis.attractors import Attractor
+    from pendimpact_ros.analysis.continuation import Point
+    from pendimpact_ros.analysis.sections import Sections
+
+# The analysis' types are for the checker only: `simulate --sections` draws without
+# loading the analysis (and scipy).
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -168,6 +174,16 @@ def plot_sections(path: Path, impact_phase: FloatArray, impact_speed: FloatArray
     figure.suptitle(title or 'Poincaré sections')
     figure.tight_layout()
     return _save(figure, path, dpi)
+
+
+def plot_run_sections(path: Path, sections: Sections, *, title: str = '',
+                      dpi: int = 110) -> Path:
+    """Draw the sections of one run, each point coloured by its time."""
+    colour = np.concatenate([sections.impact_times, sections.strobe_times])
+    return plot_sections(path, sections.impact_phases, sections.impact_speeds,
+                         sections.strobe, colour_by=colour, colour_label='time [s]',
+                         title=title or 'Poincaré sections of the run (colour: time)',
+                         dpi=dpi)
 
 
 def plot_continuation_sections(path: Path, name: str, points: Sequence[Point], *,

@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from pathlib import Path
 import sys
 from typing import Any, Sequence
 
@@ -34,7 +35,7 @@ Parameters come from CONFIG (a ROS 2 parameter file such as config/paper_single.
 the same the node reads) and --set overrides; without CONFIG the built-in defaults
 are the paper's single-stop case. --record and --rerun write the motion sampled at
 --sample-rate as the node's MCAP log and as Rerun views (open them with `review` and
-`rerun`).
+`rerun`); --sections draws the run's Poincare sections (needs matplotlib).
 
 exit codes: 0 ok, 1 the integration failed, 2 invalid input"""
 
@@ -53,9 +54,13 @@ def build_parser(prog: str) -> cli.ArgumentParser:
     parser.add_argument('--record', metavar='FILE.mcap',
                         help='write the run to an MCAP log, as the node records it')
     parser.add_argument('--overwrite', action='store_true',
-                        help='let --record and --rerun replace existing files')
+                        help='let --record, --rerun and --sections replace existing files')
     parser.add_argument('--rerun', metavar='FILE.rrd',
                         help='write the Rerun views of the run to an .rrd file')
+    parser.add_argument('--sections', metavar='FILE.png',
+                        help='draw the Poincare sections of the run: the impact map '
+                             '(excitation phase against impact speed) and the stroboscopic '
+                             'section (x, dx/dt at phase 0), coloured by time')
     parser.add_argument('--sample-rate', type=float, default=100.0, metavar='HZ',
                         help='samples per simulated second for --record and --rerun '
                              '(default: %(default)s)')
@@ -74,6 +79,7 @@ def _simulate(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.duration) and args.duration > 0):
         raise ConfigError(f'--duration {args.duration!r} is invalid: allowed is a finite '
                           'number > 0 [s]')
+    sections = _sections_path(args)
     outputs = _Outputs(args, params)
     try:
         simulator = Simulator(params, sample_rate=outputs.sample_rate)
@@ -86,6 +92,8 @@ def _simulate(args: argparse.Namespace) -> int:
         outputs.write(result.output)
     finally:
         outputs.close()
+    if sections is not None:
+        _draw_sections(sections, params, args.duration)
     report: dict[str, object] = dict(result.metrics.to_dict())
     report.update(status='ok', duration=args.duration, steady_periods=args.steady_periods,
                   impacts=result.impacts, steps=result.steps,
@@ -107,6 +115,28 @@ def _simulate(args: argparse.Namespace) -> int:
               f'(real-time factor {args.duration / max(result.wall_time, 1e-12):.3g})')
     sys.stdout.flush()
     return cli.EXIT_OK
+
+
+def _sections_path(args: argparse.Namespace) -> Path | None:
+    if args.sections is None:
+        return None
+    path = Path(args.sections)
+    if path.exists() and not args.overwrite:
+        raise ConfigError(f'--sections {path}: the file exists (--overwrite replaces it)')
+    if not path.parent.is_dir():
+        raise ConfigError(f'--sections {path}: no folder {path.parent}')
+    return path
+
+
+def _draw_sections(path: Path, params: Params, duration: float) -> None:
+    # The sections need the state at every phase 0 and the impacts: a run of their own,
+    # the same motion (the integrator's steps do not depend on the sample times).
+    from pendimpact_ros.analysis.plots import plot_run_sections
+    from pendimpact_ros.analysis.sections import run_sections
+
+    plot_run_sections(path, run_sections(params, duration),
+                      title=f'Poincaré sections: {params.absorber_type} absorber, '
+                            f'{duration:g} s (colour: time)')
 
 
 class _Outputs:
