@@ -7,11 +7,16 @@ structure at ``initial.state``), settles, and goes on while its stroboscopic sam
 not repeat (up to a limit), so that a slow transient is not taken for an attractor.
 The endings are grouped:
 
-* periodic ones by their cycle of stroboscopic states (the same p states, whichever
-  the run ended on), to a tolerance of :data:`SAME_RTOL` of each coordinate's size;
+* periodic ones by the set of their stroboscopic states (the same p states, whichever
+  the run ended on), to a tolerance of :data:`SAME_RTOL` of each coordinate's size; near
+  a period doubling, where the two states of the period-2 motion are still closer than
+  the tolerance of the period test, some runs are found period 1 and some period 2:
+  they are one attractor, of the period most of its runs have;
 * impact-free ones without the absorber's position: the classical impactor floating in
   its cavity without touching the walls is one neutral family, whatever its offset;
-* the rest (quasi-periodic or chaotic) by a_ss and impacts per period.
+* the rest (quasi-periodic or chaotic) by where their stroboscopic samples lie: two
+  such endings are on one attractor when the boxes around their samples in (x, dx/dt)
+  overlap, directly or through others.
 """
 
 from __future__ import annotations
@@ -39,10 +44,9 @@ COORDINATES = ('x', 'xd', 's', 'sd')
 #: Two periodic endings are one attractor when their cycles agree to this fraction of
 #: each coordinate's largest size over all endings.
 SAME_RTOL = 1e-3
-#: Non-periodic endings are one attractor when a_ss agrees to this fraction and the
-#: impacts per period to CHAOS_IMPACTS.
-CHAOS_RTOL = 0.1
-CHAOS_IMPACTS = 0.5
+#: The boxes around non-periodic endings' samples in (x, dx/dt) grow by this fraction of
+#: the largest |x| and |dx/dt| over all endings on each side.
+CHAOS_MARGIN = 0.02
 
 
 @dataclasses.dataclass(frozen=True)
@@ -237,21 +241,32 @@ def _run_row(flat: dict[str, Any], settle_periods: int, steady_periods: int,
 
 
 def _signature(ending: strobo.Ending) -> FloatArray:
-    """Return the cycle the ending repeats, impact-free ones without s (NaN there)."""
-    cycle = strobo.cycle(ending.strobe, ending.period).copy()
+    """Return the states the ending repeats, impact-free ones without s (NaN there)."""
+    cycle = np.array(ending.strobe[-ending.period:], dtype=float)
     if ending.impacts_per_period == 0.0:
         cycle[:, 2] = np.nan
     return cycle
 
 
 def _same(a: strobo.Ending, b: strobo.Ending, tol: FloatArray) -> bool:
-    if a.period != b.period or (a.impacts_per_period == 0.0) != (b.impacts_per_period == 0.0):
+    if (a.period == 0) != (b.period == 0) or (
+            (a.impacts_per_period == 0.0) != (b.impacts_per_period == 0.0)):
         return False
     if a.period == 0:
-        return bool(abs(a.a_ss - b.a_ss) <= CHAOS_RTOL * max(a.a_ss, b.a_ss)
-                    and abs(a.impacts_per_period - b.impacts_per_period) <= CHAOS_IMPACTS)
-    diff = np.abs(_signature(a) - _signature(b))
-    return bool(np.all((diff <= tol) | np.isnan(diff)))
+        return _boxes_overlap(a, b, tol / SAME_RTOL * CHAOS_MARGIN)
+    # Every state of each within tolerance of a state of the other (a Hausdorff
+    # distance), coordinates that an impact-free motion leaves open not counted.
+    sa, sb = _signature(a), _signature(b)
+    diff = np.abs(sa[:, None, :] - sb[None, :, :]) / tol
+    near = np.all(np.isnan(diff) | (diff <= 1.0), axis=2)
+    return bool(np.all(np.any(near, axis=1)) and np.all(np.any(near, axis=0)))
+
+
+def _boxes_overlap(a: strobo.Ending, b: strobo.Ending, margin: FloatArray) -> bool:
+    low_a, high_a = np.min(a.strobe, axis=0), np.max(a.strobe, axis=0)
+    low_b, high_b = np.min(b.strobe, axis=0), np.max(b.strobe, axis=0)
+    apart = (low_a > high_b + 2.0 * margin) | (low_b > high_a + 2.0 * margin)
+    return not bool(np.any(apart[:2]))
 
 
 def group(endings: Sequence[strobo.Ending],
@@ -266,25 +281,34 @@ def group(endings: Sequence[strobo.Ending],
              else np.zeros(4))
     tol = SAME_RTOL * scale + strobo.FLOOR
     members: list[list[int]] = []
-    found = np.full(len(endings), -1, dtype=np.int64)
     for k, ending in enumerate(endings):
         if ending.status != 'ok':
             continue
-        for index, group_members in enumerate(members):
-            if _same(endings[group_members[0]], ending, tol):
-                group_members.append(k)
-                found[k] = index
-                break
-        else:
-            found[k] = len(members)
-            members.append([k])
+        if ending.period:
+            # A periodic attractor: its first ending stands for it while grouping.
+            home = next((m for m in members if _same(endings[m[0]], ending, tol)), None)
+            if home is None:
+                members.append([k])
+            else:
+                home.append(k)
+            continue
+        # A non-periodic one joins every group it touches (they become one).
+        touched = [m for m in members if endings[m[0]].period == 0
+                   and any(_same(endings[i], ending, tol) for i in m)]
+        merged = [i for m in touched for i in m] + [k]
+        members = [m for m in members if not any(m is t for t in touched)]
+        members.append(sorted(merged))
     order = sorted(range(len(members)), key=lambda i: -len(members[i]))
     labels = np.full(len(endings), -1, dtype=np.int64)
     attractors = []
     for new, old in enumerate(order):
         group_members = members[old]
         labels[group_members] = new
-        first = endings[group_members[0]]
+        # It stands for the group: the first run with the period most runs have.
+        periods = [endings[i].period for i in group_members]
+        usual = max(sorted(set(periods)), key=periods.count)
+        chosen = next(i for i in group_members if endings[i].period == usual)
+        first = endings[chosen]
         floats = np.array([endings[i].state[2] for i in group_members])
         neutral = bool(first.impacts_per_period == 0.0
                        and np.ptp(floats) > tol[2] and first.period > 0)
@@ -292,7 +316,7 @@ def group(endings: Sequence[strobo.Ending],
             a_ss=first.a_ss, period=first.period,
             impacts_per_period=first.impacts_per_period,
             impact_speed_max=first.impact_speed_max, share=len(group_members) / len(endings),
-            initial_state=np.array(starts[group_members[0]]), state=first.state,
+            initial_state=np.array(starts[chosen]), state=first.state,
             neutral=neutral, ending=first))
     return labels, attractors
 

@@ -264,7 +264,7 @@ def min_gap(P: FloatArray, samples: Samples, impact_times: npt.ArrayLike) -> flo
                 continue
             best = min(best, _hermite_min(t[k + 1] - t[k], g[k], g[k + 1], gd[k],
                                           gd[k + 1]))
-    return best if math.isfinite(best) else None
+    return float(best) if math.isfinite(best) else None
 
 
 def _hermite_min(h: float, g0: float, g1: float, d0: float, d1: float) -> float:

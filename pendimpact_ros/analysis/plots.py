@@ -65,10 +65,18 @@ def _branches(points: Sequence[Point]) -> dict[str, list[Point]]:
 
 
 def plot_response(path: Path, name: str, points: Sequence[Point], *,
-                  title: str = '', dpi: int = 110) -> Path:
-    """Draw a_ss against the parameter, a line per branch, each jump as an arrow."""
+                  bare: tuple[FloatArray, FloatArray] | None = None, title: str = '',
+                  dpi: int = 110) -> Path:
+    """
+    Draw a_ss against the parameter, a line per branch, each jump as an arrow.
+
+    ``bare`` is (values, amplitudes) of the structure without absorber, drawn dotted.
+    """
     figure = Figure(figsize=(8.0, 4.8))
     ax = figure.add_subplot()
+    if bare is not None:
+        ax.plot(bare[0], bare[1], ':', color='0.45', linewidth=1.2,
+                label='bare structure (no absorber)')
     for direction, branch in _branches(points).items():
         colour, marker, line = STYLE[direction]
         # The line breaks at each jump, which an arrow shows instead.
@@ -83,9 +91,9 @@ def plot_response(path: Path, name: str, points: Sequence[Point], *,
             if k < len(branch):
                 ax.annotate('', xy=(branch[k].value, branch[k].a_ss),
                             xytext=(branch[k - 1].value, branch[k - 1].a_ss),
-                            arrowprops={'arrowstyle': '-|>', 'color': colour, 'lw': 1.5,
-                                        'mutation_scale': 14, 'shrinkA': 0,
-                                        'shrinkB': 0})
+                            arrowprops={'arrowstyle': '-|>', 'color': colour, 'lw': 2.0,
+                                        'mutation_scale': 18, 'shrinkA': 0,
+                                        'shrinkB': 0}, zorder=5)
             start = k
     ax.set_xlabel(parameter_label(name))
     ax.set_ylabel('a_ss [m]')

@@ -23,8 +23,10 @@ FloatArray = npt.NDArray[np.float64]
 MAX_PERIOD = 16
 
 #: Two stroboscopic samples are the same point when every coordinate agrees to this
-#: fraction of that coordinate's size on the attractor (plus :data:`FLOOR`).
-PERIOD_RTOL = 1e-6
+#: fraction of that coordinate's size on the attractor (plus :data:`FLOOR`). The
+#: integration tolerance (model.rtol 1e-9) and the ends of impact accumulations leave
+#: noise of order 1e-6 of a coordinate that is small at phase 0.
+PERIOD_RTOL = 1e-5
 FLOOR = 1e-9
 
 
@@ -72,17 +74,6 @@ def detect_period(states: npt.ArrayLike, max_period: int = MAX_PERIOD,
         if np.all(np.abs(z[p:] - z[:-p]) <= tol):
             return p
     return 0
-
-
-def cycle(states: npt.ArrayLike, period: int) -> FloatArray:
-    """
-    Return the last ``period`` samples, starting at the one with the smallest x.
-
-    The same periodic attractor gives the same cycle whichever sample a run ended on.
-    """
-    z = np.asarray(states, dtype=float)[-period:]
-    first = int(np.argmin(z[:, 0]))
-    return np.roll(z, -first, axis=0)
 
 
 @dataclasses.dataclass(frozen=True)

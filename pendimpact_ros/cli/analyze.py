@@ -22,6 +22,7 @@ import re
 import sys
 from typing import Any, Sequence
 
+import numpy as np
 from pendimpact_ros.cli import common as cli
 from pendimpact_ros.core.errors import ConfigError
 from pendimpact_ros.core.params import load
@@ -209,12 +210,12 @@ def _orbit(args: argparse.Namespace) -> int:
     if args.json:
         print(_dumps(report))
     else:
-        _print_orbit(report)
+        _print_orbit(report, 'm' if params.absorber_type == 'classical' else 'rad')
     sys.stdout.flush()
     return cli.EXIT_OK
 
 
-def _print_orbit(report: dict[str, Any]) -> None:
+def _print_orbit(report: dict[str, Any], gap_unit: str) -> None:
     state = ', '.join(f'{v:.10g}' for v in report['state'])
     print(f'{"period":20s} {report["period"]}')
     print(f'{"state":20s} ({state})')
@@ -223,11 +224,11 @@ def _print_orbit(report: dict[str, Any]) -> None:
         print(f'{label:20s} {real:+.8f} {imag:+.8f}i   |{math.hypot(real, imag):.8f}|')
     print(f'{"stable":20s} {"yes" if report["stable"] else "no"}')
     for name, unit in (('a_ss', 'm'), ('impacts_per_period', '1/period'),
-                       ('impact_speed_max', 'm/s'), ('min_gap', 'rad or m'),
+                       ('impact_speed_max', 'm/s'), ('min_gap', gap_unit),
                        ('residual', '')):
         value = report[name]
-        shown = 'none' if value is None else f'{value:.8g}'
-        print(f'{name:20s} {shown} {unit}'.rstrip())
+        shown = 'none' if value is None else f'{value:.8g} {unit}'
+        print(f'{name:20s} {shown}'.rstrip())
 
 
 def _continuation(args: argparse.Namespace) -> int:
@@ -250,7 +251,10 @@ def _continuation(args: argparse.Namespace) -> int:
     if not args.no_plots:
         from pendimpact_ros.analysis import plots
 
-        plots.plot_response(out / 'response.png', name, points)
+        from pendimpact_ros.core.metrics import bare_amplitude
+
+        bare = [bare_amplitude(params.with_overrides({name: float(v)})) for v in values]
+        plots.plot_response(out / 'response.png', name, points, bare=(values, np.array(bare)))
         plots.plot_bifurcation(out / 'bifurcation.png', name, points)
         plots.plot_continuation_sections(out / 'sections.png', name, points)
     if args.json:

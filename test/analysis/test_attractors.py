@@ -35,6 +35,18 @@ def test_grouping_by_cycles_not_by_amplitude() -> None:
     assert [a.neutral for a in found if a.impacts_per_period == 0.0] == [True]
 
 
+def test_runs_on_either_side_of_the_period_test_near_a_doubling_are_one_attractor() -> None:
+    a = np.array([0.1, 1.0, 0.2, 0.3])
+    split = np.array([2e-5, 0.0, 0.0, 0.0])      # above the period test's 1e-5 of 0.1
+    doubled = ending([a + split, a - split] * 2, 2)
+    endings = [ending([a] * 4, 1), doubled, doubled, ending([a + 0.1] * 4, 1)]
+    labels, found = att.group(endings, np.arange(16.0).reshape(4, 4))
+    assert labels.tolist() == [0, 0, 0, 1]
+    # The group is of the period most of its runs have, its initial state one of theirs.
+    assert found[0].period == 2 and list(found[0].initial_state) == [4.0, 5.0, 6.0, 7.0]
+    assert found[0].share == 0.75
+
+
 def test_mirror_image_attractors_and_reruns_from_their_basins() -> None:
     # At Omega = 1.2 the classical absorber hits each wall once per period in one of two
     # motions, mirror images of each other: the walls are symmetric, so each impact of

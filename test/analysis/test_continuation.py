@@ -72,6 +72,20 @@ def test_a_period_2_branch_alternates() -> None:
     assert find_orbit(params.with_overrides({'excitation.frequency': 1.51})).period == 2
 
 
+def test_the_period_doubling_is_where_a_multiplier_passes_minus_1() -> None:
+    # Two methods: the continuation sees the stroboscopic samples split into two, the
+    # shooting sees the period-1 orbit's real multiplier cross -1 (a flip bifurcation).
+    params = load(CONFIG / 'paper_single.yaml')
+    points = cont.continuation(params, 'excitation.frequency', [1.965, 1.985])
+    assert [p.period for p in points] == [1, 2]
+    for point in points:
+        orbit = find_orbit(params.with_overrides({'excitation.frequency': point.value}),
+                           period=1, start=point.strobe[-1])
+        flip = min(orbit.multipliers, key=lambda m: m.real)
+        assert abs(flip.imag) < 1e-12
+        assert (flip.real > -1.0) == (point.period == 1) and orbit.stable == (point.period == 1)
+
+
 def test_jumps_are_steps_that_stand_out() -> None:
     def point(value: float, a_ss: float, impacts: float = 1.0) -> cont.Point:
         return cont.Point(value, 'up', a_ss, a_ss, impacts, 0.0, 1, np.zeros((1, 4)),
