@@ -228,7 +228,8 @@ def find_attractors(params: Params, grid: Grid, *, settle_periods: int = 200,
                              limit)
     rows = parallel_map(task, [states[j] for j in range(grid.size)], jobs)
     endings = [e for row in rows for e in row]
-    labels, attractors = group(endings, states.reshape(-1, 4))
+    labels, attractors = group(endings, states.reshape(-1, 4),
+                               float(params['excitation.frequency']))
     return Basins(grid=grid, labels=labels.reshape(grid.size, grid.size),
                   attractors=attractors, endings=endings)
 
@@ -269,17 +270,18 @@ def _boxes_overlap(a: strobo.Ending, b: strobo.Ending, margin: FloatArray) -> bo
     return not bool(np.any(apart[:2]))
 
 
-def group(endings: Sequence[strobo.Ending],
-          starts: FloatArray) -> tuple[npt.NDArray[np.int64], list[Attractor]]:
+def group(endings: Sequence[strobo.Ending], starts: FloatArray,
+          omega: float) -> tuple[npt.NDArray[np.int64], list[Attractor]]:
     """
     Group endings into attractors, the largest basin first.
 
-    Returns the attractor index of each ending (-1 for a failed run) and the attractors.
+    ``starts`` are the runs' initial states, ``omega`` the excitation frequency [rad/s]
+    (for the scale of the coordinates, :func:`stroboscopic.tolerance`). Returns the
+    attractor index of each ending (-1 for a failed run) and the attractors.
     """
     ok = [e for e in endings if e.status == 'ok']
-    scale = (np.max([np.max(np.abs(e.strobe), axis=0) for e in ok], axis=0) if ok
-             else np.zeros(4))
-    tol = SAME_RTOL * scale + strobo.FLOOR
+    everything = np.concatenate([e.strobe for e in ok]) if ok else np.empty((0, 4))
+    tol = strobo.tolerance(everything, omega, SAME_RTOL)
     members: list[list[int]] = []
     for k, ending in enumerate(endings):
         if ending.status != 'ok':

@@ -36,7 +36,7 @@ VARIABLE_SECTIONS = ('structure.', 'excitation.', 'absorber.')
 #: A point is reached by a jump when a_ss changes from the previous point by more than
 #: JUMP_FRACTION of the larger value, and either the number of impacts per period
 #: changes by JUMP_IMPACTS or more (another kind of motion), or the change is more than
-#: JUMP_RATIO times the changes on either side (a step in an otherwise smooth branch).
+#: JUMP_RATIO times the changes on both sides (a step in an otherwise smooth branch).
 #: A steep resonance peak, where every step is large, is no jump.
 JUMP_FRACTION = 0.1
 JUMP_IMPACTS = 0.5
@@ -211,7 +211,7 @@ def mark_jumps(points: list[Point]) -> list[Point]:
     for k in range(1, len(points)):
         step = change[k - 1]
         sides = [change[i] for i in (k - 2, k) if 0 <= i < len(change)]
-        isolated = all(step > JUMP_RATIO * side for side in sides)
+        isolated = len(sides) == 2 and all(step > JUMP_RATIO * side for side in sides)
         other_motion = abs(impacts[k] - impacts[k - 1]) >= JUMP_IMPACTS
         jump = bool(step > JUMP_FRACTION * max(a[k], a[k - 1]) and (other_motion or isolated))
         marked.append(dataclasses.replace(points[k], jump=jump))

@@ -134,6 +134,11 @@ def find_orbit(params: Params, *, period: int | None = None,
     if period is not None and not 1 <= period <= strobo.MAX_PERIOD * 4:
         raise ConfigError(f'period {period!r} is invalid: allowed is an integer in '
                           f'[1, {strobo.MAX_PERIOD * 4}]')
+    if params['model.integrator'] != 'event':
+        # The paper's Euler scheme has impacts at grid times, not located ones: its map is
+        # another one than the one the saltation matrices linearise.
+        raise ConfigError("a periodic orbit needs model.integrator 'event' (the located "
+                          f"impacts), not {params['model.integrator']!r}")
     sim = Simulator(params)
     if start is None:
         if settle_periods < 1:
@@ -142,7 +147,7 @@ def find_orbit(params: Params, *, period: int | None = None,
         sim.run(settle_periods * mono.period_of(sim))
         states = strobo.samples(sim, 2 * strobo.MAX_PERIOD)
         if period is None:
-            period = strobo.detect_period(states) or 1
+            period = strobo.detect_period(states, sim.excitation[1]) or 1
         z = states[-1]
     else:
         z = np.array(start, dtype=float)

@@ -45,13 +45,25 @@ def samples(sim: Simulator, count: int) -> FloatArray:
     return out
 
 
-def tolerance(states: FloatArray, rtol: float = PERIOD_RTOL) -> FloatArray:
-    """Return the per-coordinate tolerance for samples ``states`` (n, 4), shape (4,)."""
-    scale = np.max(np.abs(states), axis=0) if len(states) else np.zeros(4)
+def tolerance(states: FloatArray, omega: float, rtol: float = PERIOD_RTOL) -> FloatArray:
+    """
+    Return the per-coordinate tolerance for samples ``states`` (n, 4), shape (4,).
+
+    Each coordinate and its rate share one scale, the radius of their samples in the
+    phase plane at the excitation frequency ``omega`` [rad/s]: max(|x|, |x'| / omega)
+    for x and omega times that for x'. A coordinate that happens to be near 0 at phase
+    0 (the bare structure's velocity at resonance) would otherwise get a tolerance
+    below the integration error.
+    """
+    if not len(states):
+        return np.full(4, FLOOR)
+    peak = np.max(np.abs(states), axis=0)
+    position = np.array([max(peak[0], peak[1] / omega), max(peak[2], peak[3] / omega)])
+    scale = np.array([position[0], omega * position[0], position[1], omega * position[1]])
     return np.asarray(rtol * scale + FLOOR, dtype=float)
 
 
-def detect_period(states: npt.ArrayLike, max_period: int = MAX_PERIOD,
+def detect_period(states: npt.ArrayLike, omega: float, max_period: int = MAX_PERIOD,
                   rtol: float = PERIOD_RTOL) -> int:
     """
     Return the smallest p <= max_period with z[k + p] == z[k] for every k, or 0.
@@ -61,6 +73,8 @@ def detect_period(states: npt.ArrayLike, max_period: int = MAX_PERIOD,
     states : shape (n, 4)
         Consecutive stroboscopic samples; p is looked for up to n - 1 (at least one
         pair to compare), so n = 20 samples tell periods up to 16 by 4 pairs or more.
+    omega
+        The excitation frequency [rad/s] (see :func:`tolerance`).
     max_period
         The longest period looked for.
     rtol
@@ -69,7 +83,7 @@ def detect_period(states: npt.ArrayLike, max_period: int = MAX_PERIOD,
     """
     z = np.asarray(states, dtype=float)
     n = len(z)
-    tol = tolerance(z, rtol)
+    tol = tolerance(z, omega, rtol)
     for p in range(1, min(max_period, n - 1) + 1):
         if np.all(np.abs(z[p:] - z[:-p]) <= tol):
             return p
@@ -167,6 +181,6 @@ def _settle_once(params: Params, settle_periods: int, steady_periods: int) -> En
         a_ss=result.metrics.a_ss, a_max=result.metrics.a_max,
         impacts_per_period=len(speeds) / steady_periods,
         impact_speed_max=float(np.max(speeds)) if len(speeds) else 0.0,
-        period=detect_period(strobe), strobe=strobe,
+        period=detect_period(strobe, 2.0 * math.pi / T), strobe=strobe,
         impact_phases=np.mod(impacts.t[steady], T) * (2.0 * math.pi / T),
         impact_speeds=speeds, periods=settle_periods)

@@ -28,7 +28,7 @@ def test_grouping_by_cycles_not_by_amplitude() -> None:
         ending([[0.0, 0.5, 0.3, 0.0]] * 2, 1, impacts=0.0),     # floating at s = 0.3
         ending([[0.0, 0.5, -0.4, 0.0]] * 2, 1, impacts=0.0),    # ... and at s = -0.4
     ]
-    labels, found = att.group(endings, np.zeros((5, 4)))
+    labels, found = att.group(endings, np.zeros((5, 4)), 1.0)
     assert labels[0] == labels[1] and labels[3] == labels[4]
     assert len(set(labels.tolist())) == 3 and len(found) == 3
     assert sorted(a.share for a in found) == pytest.approx([0.2, 0.4, 0.4])
@@ -40,7 +40,7 @@ def test_runs_on_either_side_of_the_period_test_near_a_doubling_are_one_attracto
     split = np.array([2e-5, 0.0, 0.0, 0.0])      # above the period test's 1e-5 of 0.1
     doubled = ending([a + split, a - split] * 2, 2)
     endings = [ending([a] * 4, 1), doubled, doubled, ending([a + 0.1] * 4, 1)]
-    labels, found = att.group(endings, np.arange(16.0).reshape(4, 4))
+    labels, found = att.group(endings, np.arange(16.0).reshape(4, 4), 1.0)
     assert labels.tolist() == [0, 0, 0, 1]
     # The group is of the period most of its runs have, its initial state one of theirs.
     assert found[0].period == 2 and list(found[0].initial_state) == [4.0, 5.0, 6.0, 7.0]

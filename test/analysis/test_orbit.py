@@ -145,3 +145,5 @@ def test_bad_inputs_are_refused() -> None:
         orb.find_orbit(params, period=0)
     with pytest.raises(ConfigError, match='4 finite numbers'):
         orb.find_orbit(params, start=[0.0, 0.0])
+    with pytest.raises(ConfigError, match="needs model.integrator 'event'"):
+        orb.find_orbit(params.with_overrides({'model.integrator': 'euler'}))
