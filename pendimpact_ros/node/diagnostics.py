@@ -6,7 +6,7 @@ factor measured since the last status fell below ``BEHIND_SHARE`` of the target 
 the simulation was paused, reset or its factor changed in between, which says nothing
 about the machine), and ERROR after a failure, with the reason. Its values are the
 counters of the node (see ``SimNode.counters``) and what is in force; the names are
-part of the node's interface (DESIGN.md section 4, docs/node.md).
+part of the node's interface (docs/node.md).
 """
 
 from __future__ import annotations

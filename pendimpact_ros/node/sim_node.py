@@ -2,7 +2,7 @@
 The ``sim`` node: the engine in real time, as a ROS 2 virtual test rig.
 
 ``ros2 run pendimpact_ros sim --ros-args --params-file config/paper_single.yaml`` starts
-node ``pendimpact_sim`` with the interface of DESIGN.md section 4 (topics, services,
+node ``pendimpact_sim`` with the interface of docs/node.md (topics, services,
 parameters, QoS from :mod:`pendimpact_ros.node.qos`).
 
 How time goes
@@ -419,7 +419,7 @@ class SimNode(Node):
         try:
             output = self._sim.advance_to(t)
         except IntegrationError as exc:
-            self._publish(exc.output)  # type: ignore[attr-defined]
+            self._publish(exc.output)
             self._fail(str(exc))
             return False
         self._publish(output)

@@ -39,7 +39,7 @@ class Sink(Protocol):
         """
         Take one command as received, valid or not, before it is checked.
 
-        ``topic`` is the name in DESIGN.md section 4 (``excitation``,
+        ``topic`` is the name in docs/node.md (``excitation``,
         ``external_force``, ``~/reset``, ``~/pause``, ``~/step``), ``message`` the
         message or service request, ``sim_time`` [s] the simulated time it arrived at,
         which is also the time it takes effect if valid (``excitation`` with a phase:

@@ -54,7 +54,7 @@ SETTABLE = tuple(spec.name for spec in SPECS
 #: Parameters a run needs the node to have already (it cannot change them).
 FIXED = STRUCTURAL
 
-# Fields of the impacts message (DESIGN.md section 4).
+# Fields of the impacts message (core/records.py, docs/node.md).
 _IMPACT_T, _IMPACT_VB, _IMPACT_LOST = 0, 2, 5
 
 # The reader keeps everything until the run is taken from it.

@@ -5,10 +5,12 @@ from __future__ import annotations
 import dataclasses
 import os
 from pathlib import Path
+import re
 import subprocess
 import sys
 
 from helpers.files import REPO
+import numpy as np
 from pendimpact_ros.core import records
 import pytest
 
@@ -35,6 +37,8 @@ loaded = sorted(set(sys.argv[1].split(',')) & {n.split('.')[0] for n in sys.modu
 if loaded:
     sys.exit(f'loaded: {loaded}')
 """
+# An import of the integrator's modules, in either spelling.
+INTEGRATOR_IMPORT = r'core\.integrator\b|core import .*\bintegrator\b'
 
 
 def modules(folder: str) -> list[str]:
@@ -91,7 +95,7 @@ def test_the_checks_can_fail() -> None:
 
 def test_sample_fields_name_every_column_and_accessor() -> None:
     assert len(records.SAMPLE_FIELDS) == records.NS
-    samples = records.Samples(records.np.arange(2.0 * records.NS).reshape(2, records.NS))
+    samples = records.Samples(np.arange(2.0 * records.NS).reshape(2, records.NS))
     for index, field in enumerate(records.SAMPLE_FIELDS):
         assert list(getattr(samples, field.name)) == [index, records.NS + index], field
 
@@ -105,14 +109,17 @@ def test_impact_fields_are_the_event_attributes_in_order() -> None:
 
 
 def test_stamps_round_alike_for_one_time_and_many() -> None:
-    t = records.np.arange(0, 1000) / 300.0
+    t = np.arange(0, 1000) / 300.0
     assert [records.to_nanoseconds(v) for v in t] == list(records.to_nanoseconds_array(t))
 
 
 def test_no_module_outside_core_indexes_the_kernel(repo_root: Path) -> None:
-    # The buffer layout belongs to records; adapters reach the kernel only through
-    # the simulator.
+    # The buffer layout belongs to records; adapters reach the integrator's modules only
+    # through the simulator.
     package = repo_root / 'pendimpact_ros'
     offenders = [str(p.relative_to(repo_root)) for p in package.rglob('*.py')
-                 if 'core' not in p.parts and 'integrator import kernel' in p.read_text()]
+                 if 'core' not in p.parts and re.search(INTEGRATOR_IMPORT, p.read_text())]
     assert offenders == []
+    # The pattern catches both spellings of an import of the integrator.
+    assert re.search(INTEGRATOR_IMPORT, 'from pendimpact_ros.core.integrator import roots')
+    assert re.search(INTEGRATOR_IMPORT, 'from pendimpact_ros.core import integrator')

@@ -7,19 +7,20 @@ import io
 import math
 import os
 from pathlib import Path
-import re
 import signal
 import sys
 import textwrap
 import types
 from typing import Any
 
+from helpers import mcap_readers
 from helpers.files import REPO, SINGLE, write
 import numpy as np
-from pendimpact_ros.core.errors import ConfigError
+from pendimpact_ros.core.errors import ConfigError, IntegrationError
 from pendimpact_ros.core.metrics import METRIC_NAMES
 from pendimpact_ros.core.params import Params
-from pendimpact_ros.core.simulator import run
+from pendimpact_ros.core.records import to_nanoseconds_array
+from pendimpact_ros.core.simulator import run, Simulator
 from pendimpact_ros.sweep import sweep as sw
 import pytest
 
@@ -288,6 +289,31 @@ def test_record_writes_an_mcap_per_run(tmp_path: Path) -> None:
         assert data[:8] == b'\x89MCAP0\r\n' and data[-8:] == b'\x89MCAP0\r\n'
 
 
+def test_a_failed_run_records_what_it_simulated(tmp_path: Path) -> None:
+    # Explicit Euler with lambda dt = 10 is unstable: the run fails after ~30 s, and its
+    # log holds the samples up to the failure, those the engine's error carries.
+    diverging = {'model.integrator': 'euler', 'model.euler_step': 0.1,
+                 'structure.natural_frequency': 100.0}
+    path = write(tmp_path, f"""\
+        base: {SINGLE}
+        duration: 100
+        steady_periods: 3
+        record: true
+        sets:
+          - {{model.integrator: euler, model.euler_step: 0.1,
+             structure.natural_frequency: 100.0}}
+        """)
+    summary = sw.execute(sw.load_sweep(path), tmp_path / 'out', sw.SerialBackend(),
+                         bare=False)
+    assert summary.failed == 1
+    params = Params.from_yaml(SINGLE).with_overrides(diverging)
+    with pytest.raises(IntegrationError) as caught:
+        Simulator(params, sample_rate=params['sim.publish_rate']).run(100.0, steady_periods=3)
+    expected = caught.value.output.samples
+    assert len(expected) > 100
+    content = mcap_readers.read_rosbags(tmp_path / 'out' / 'runs' / '0000.mcap')
+    assert content.times['/joint_states'] == to_nanoseconds_array(expected.t).tolist()
+
 # -- values, tables and resume ------------------------------------------------------
 
 
@@ -493,19 +519,9 @@ def test_fig7_file_as_shipped() -> None:
 SHIPPED = sorted(p.name for p in (REPO / 'config' / 'sweeps').glob('*.yaml'))
 
 
-def readme_runs() -> dict[str, int]:
-    """Return the runs of each sweep file as the README's table of figures gives them."""
-    section = (REPO / 'README.md').read_text(encoding='utf-8').split('### The figures')[1]
-    return {m.group(1): int(m.group(2)) for m in re.finditer(
-        r'^\| `([\w.]+\.yaml)` \|.*\| (\d+) \|$', section, re.M)}
-
-
-def test_the_readme_lists_every_shipped_sweep_file() -> None:
-    assert sorted(readme_runs()) == SHIPPED
-
-
 @pytest.mark.parametrize('name', SHIPPED)
 def test_shipped_sweep_files_are_valid(name: str) -> None:
+    # Their run counts are checked against docs/sweeps.md in test/docs/test_sweeps_doc.py.
     sweep = sw.load_sweep(REPO / 'config' / 'sweeps' / name)
     assert sweep.title
-    assert len(sweep) == readme_runs().get(name), 'the README gives another number of runs'
+    assert len(sweep) > 0
