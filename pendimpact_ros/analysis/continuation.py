@@ -60,7 +60,7 @@ class Point:
     direction
         'up' or 'down'.
     a_ss, a_max, impacts_per_period
-        The metrics of the point's run (DESIGN.md section 1), a_ss and impacts over the
+        The metrics of the point's run (docs/physics.md, Metrics), a_ss and impacts over the
         steady window (impacts counted there, divided by its whole periods).
     impact_speed_max
         Largest contact-point speed before an impact in the steady window [m/s].

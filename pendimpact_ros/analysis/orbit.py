@@ -60,7 +60,7 @@ class Orbit:
     monodromy
         The monodromy matrix they come from, shape (n, n).
     a_ss, impacts_per_period, impact_speed_max
-        The metrics of DESIGN.md section 1 over one repetition of the orbit.
+        The metrics of docs/physics.md (Metrics) over one repetition of the orbit.
     min_gap
         Closest approach to a stop without impact [rad or m] (None: no such approach).
     residual
