@@ -25,12 +25,12 @@ import numpy.typing as npt
 from pendimpact_ros.core import records as R
 from pendimpact_ros.core.errors import RecorderError
 from pendimpact_ros.core.params import Params
-from pendimpact_ros.core.records import ImpactEvents, Output, Samples
-from pendimpact_ros.recording.recorder import METADATA_NAME, resolve
+from pendimpact_ros.core.records import ImpactEvents, NS_PER_S, Output, Samples
+from pendimpact_ros.core.topics import resolve
+from pendimpact_ros.recording.recorder import METADATA_NAME
 
 FloatArray = npt.NDArray[np.float64]
 
-_NS_PER_S = 1_000_000_000
 _COMMANDS = ('excitation', 'external_force')
 
 
@@ -114,7 +114,7 @@ def read(path: str | os.PathLike[str]) -> Run:
                 elif name == 'impacts':
                     impacts.append(list(decoded.data))
                 else:
-                    commands.append((message.log_time / _NS_PER_S, name, decoded))
+                    commands.append((message.log_time / NS_PER_S, name, decoded))
         except (McapError, OSError, ValueError, KeyError) as exc:
             raise RecorderError(f'cannot read {path}: {type(exc).__name__}: {exc} (a log cut '
                                 'short by a crash: try mcap-recover)') from None
@@ -135,7 +135,7 @@ def read(path: str | os.PathLike[str]) -> Run:
 
 
 def _joint_row(msg: Any) -> list[float]:
-    t = msg.header.stamp.sec + msg.header.stamp.nanosec / _NS_PER_S
+    t = msg.header.stamp.sec + msg.header.stamp.nanosec / NS_PER_S
     position, velocity, effort = list(msg.position), list(msg.velocity), list(msg.effort)
 
     def second(values: list[float]) -> float:

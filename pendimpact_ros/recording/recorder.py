@@ -52,6 +52,7 @@ from pendimpact_ros.core.errors import RecorderError
 from pendimpact_ros.core.params import Params
 from pendimpact_ros.core.records import (
     impact_fields_json, ImpactEvent, ImpactEvents, NS_PER_S, Output, to_nanoseconds)
+from pendimpact_ros.core.topics import resolve, Topic, TOPICS
 from pendimpact_ros.recording import cdr
 from pendimpact_ros.recording import msgdefs
 from pendimpact_ros.sinks.worker import (
@@ -76,61 +77,14 @@ _MESSAGE_HEAD = np.dtype([('opcode', 'u1'), ('length', '<u8'), ('channel', '<u2'
 _INFINITE = '\n    sec: 9223372036\n    nsec: 854775807'
 
 
-@dataclasses.dataclass(frozen=True)
-class Topic:
-    """
-    A topic of the log: its type and the QoS its publisher offers.
-
-    Attributes
-    ----------
-    typename
-        Full ROS type name, ``pkg/msg/Type``.
-    depth
-        History depth (keep last).
-    latched
-        True for transient local durability (sent once, kept for late subscribers).
-
-    """
-
-    typename: str
-    depth: int
-    latched: bool = False
-
-    def qos_yaml(self) -> str:
-        """Return the ``offered_qos_profiles`` text rosbag2 Jazzy writes for this QoS."""
-        durability = 'transient_local' if self.latched else 'volatile'
-        return (f'- history: keep_last\n  depth: {self.depth}\n  reliability: reliable\n'
-                f'  durability: {durability}\n  deadline:{_INFINITE}\n'
-                f'  lifespan:{_INFINITE}\n  liveliness: automatic\n'
-                f'  liveliness_lease_duration:{_INFINITE}\n'
-                f'  avoid_ros_namespace_conventions: false')
-
-
-#: Every topic a log may hold, by the name the node uses (relative names resolve in the
-#: node's namespace). The QoS is that of DESIGN.md section 4 and pendimpact_ros.node.qos, which
-#: needs rclpy; the tests check that the two agree.
-TOPICS: dict[str, Topic] = {
-    'joint_states': Topic('sensor_msgs/msg/JointState', 10),
-    'main_mass/accel': Topic('sensor_msgs/msg/Imu', 10),
-    'impacts': Topic('std_msgs/msg/Float64MultiArray', 100),
-    'impacts/fields': Topic('std_msgs/msg/String', 1, latched=True),
-    'robot_description': Topic('std_msgs/msg/String', 1, latched=True),
-    '/clock': Topic('rosgraph_msgs/msg/Clock', 1),
-    '/diagnostics': Topic('diagnostic_msgs/msg/DiagnosticArray', 10),
-    'excitation': Topic('std_msgs/msg/Float64MultiArray', 10),
-    'external_force': Topic('geometry_msgs/msg/WrenchStamped', 10),
-    # tf2's broadcasters: depth 100; static transforms are latched.
-    '/tf': Topic('tf2_msgs/msg/TFMessage', 100),
-    '/tf_static': Topic('tf2_msgs/msg/TFMessage', 1, latched=True),
-}
-
-
-def resolve(name: str, namespace: str = '') -> str:
-    """Return the absolute topic name of ``name`` in ``namespace`` (``'/rig1'`` or ``''``)."""
-    if name.startswith('/'):
-        return name
-    ns = namespace.strip('/')
-    return f'/{ns}/{name}' if ns else f'/{name}'
+def offered_qos_yaml(topic: Topic) -> str:
+    """Return the ``offered_qos_profiles`` text rosbag2 Jazzy writes for ``topic``'s QoS."""
+    durability = 'transient_local' if topic.latched else 'volatile'
+    return (f'- history: keep_last\n  depth: {topic.depth}\n  reliability: reliable\n'
+            f'  durability: {durability}\n  deadline:{_INFINITE}\n'
+            f'  lifespan:{_INFINITE}\n  liveliness: automatic\n'
+            f'  liveliness_lease_duration:{_INFINITE}\n'
+            f'  avoid_ros_namespace_conventions: false')
 
 
 # -- the file -------------------------------------------------------------------------
@@ -243,7 +197,7 @@ class McapLog:
         channel = self._records.Channel(
             id=len(self._channels) + 1, schema_id=schema.id,
             topic=resolve(name, self._namespace), message_encoding='cdr',
-            metadata={'offered_qos_profiles': topic.qos_yaml(),
+            metadata={'offered_qos_profiles': offered_qos_yaml(topic),
                       'topic_type_hash': definition.type_hash})
         self._channels[name] = channel
         self._counts[channel.id] = 0

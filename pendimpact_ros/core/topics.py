@@ -1,0 +1,75 @@
+"""
+The node's topics as data: name, message type and offered QoS (DESIGN.md section 4).
+
+One table, read by the node (:mod:`pendimpact_ros.node.qos` builds its rclpy profiles
+from it) and by the MCAP recorder (which writes the type and the profile into each
+channel's metadata), so that a publisher and its log cannot drift apart. It imports
+nothing of ROS: the recorder and the log reader run without rclpy.
+
+Every profile is reliable and keep-last; a latched topic is transient local (sent once,
+kept for subscribers that join later). Relative names resolve in the node's namespace
+(``-r __ns:=/rig1``); ``/clock`` and ``/diagnostics`` are global.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+
+@dataclasses.dataclass(frozen=True)
+class Topic:
+    """
+    One topic: its type and the QoS its publisher offers.
+
+    Attributes
+    ----------
+    typename
+        Full ROS type name, ``pkg/msg/Type``.
+    depth
+        History depth (keep last).
+    latched
+        True for transient local durability (sent once, kept for late subscribers).
+    node
+        True if the node publishes or subscribes it; False for what only a log holds
+        (``/tf``, ``/tf_static``, which the recorder computes as robot_state_publisher
+        would).
+
+    """
+
+    typename: str
+    depth: int
+    latched: bool = False
+    node: bool = True
+
+
+#: Every topic of the node and of its logs, by the name the node uses.
+TOPICS: dict[str, Topic] = {
+    # The state at every sample.
+    'joint_states': Topic('sensor_msgs/msg/JointState', 10),
+    'main_mass/accel': Topic('sensor_msgs/msg/Imu', 10),
+    # One message per impact; impacts can come in bursts (a Zeno sequence that ends in
+    # contact), hence the deeper queue.
+    'impacts': Topic('std_msgs/msg/Float64MultiArray', 100),
+    # Published once, kept for late subscribers.
+    'impacts/fields': Topic('std_msgs/msg/String', 1, latched=True),
+    'robot_description': Topic('std_msgs/msg/String', 1, latched=True),
+    # Only the newest time matters. rclpy's time source subscribes best effort, which a
+    # reliable publisher serves.
+    '/clock': Topic('rosgraph_msgs/msg/Clock', 1),
+    # At 1 Hz.
+    '/diagnostics': Topic('diagnostic_msgs/msg/DiagnosticArray', 10),
+    # The commands the node receives.
+    'excitation': Topic('std_msgs/msg/Float64MultiArray', 10),
+    'external_force': Topic('geometry_msgs/msg/WrenchStamped', 10),
+    # tf2's broadcasters: depth 100; static transforms are latched.
+    '/tf': Topic('tf2_msgs/msg/TFMessage', 100, node=False),
+    '/tf_static': Topic('tf2_msgs/msg/TFMessage', 1, latched=True, node=False),
+}
+
+
+def resolve(name: str, namespace: str = '') -> str:
+    """Return the absolute topic name of ``name`` in ``namespace`` (``'/rig1'`` or ``''``)."""
+    if name.startswith('/'):
+        return name
+    ns = namespace.strip('/')
+    return f'/{ns}/{name}' if ns else f'/{name}'

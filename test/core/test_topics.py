@@ -1,0 +1,34 @@
+"""The table of the node's topics: names, types and QoS as data, without ROS."""
+
+from __future__ import annotations
+
+import re
+
+from pendimpact_ros.core.topics import resolve, TOPICS
+import pytest
+
+
+@pytest.mark.parametrize('name, namespace, absolute', [
+    ('joint_states', '', '/joint_states'),
+    ('joint_states', '/rig1', '/rig1/joint_states'),
+    ('main_mass/accel', 'rig1/', '/rig1/main_mass/accel'),
+    ('main_mass/accel', '/a/b', '/a/b/main_mass/accel'),
+    ('/clock', '/rig1', '/clock'),
+])
+def test_relative_names_resolve_in_the_namespace(name: str, namespace: str,
+                                                 absolute: str) -> None:
+    assert resolve(name, namespace) == absolute
+
+
+def test_every_topic_names_a_full_type_and_a_positive_depth() -> None:
+    for name, topic in TOPICS.items():
+        assert re.fullmatch(r'[a-z0-9_]+/msg/[A-Z][A-Za-z0-9]*', topic.typename), name
+        assert topic.depth >= 1, name
+
+
+def test_only_the_logs_own_topics_are_not_the_nodes() -> None:
+    assert {name for name, topic in TOPICS.items() if not topic.node} == {'/tf', '/tf_static'}
+    # What is sent once is latched, with nothing to keep but the last.
+    for name, topic in TOPICS.items():
+        if topic.latched:
+            assert topic.depth == 1, name
