@@ -1,5 +1,9 @@
 """
-The URDF of the mechanism, published on ``robot_description``.
+The mechanism's geometry: its kinematic tree as data, and the URDF made from it.
+
+:func:`joints` is the one description of the joints (names, parents, origins, axes,
+limits): the URDF published on ``robot_description`` is written from it, and the MCAP
+recorder computes ``/tf`` from it; the Rerun drawing takes the same proportions.
 
 Kinematic tree (joint names are those of ``joint_states``)::
 
@@ -19,12 +23,21 @@ paper's values) or to the cavity half-width c, so that any parameter set looks r
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from xml.etree import ElementTree as ET
 
 from pendimpact_ros.core.params import Params
 
 ROBOT_NAME = 'pendimpact'
+# Joints whose positions joint_states carries, and the fixed one of the pendulum's bob.
+MAIN_MASS_JOINT = 'main_mass_joint'
+PENDULUM_JOINT = 'pendulum_joint'
+BALL_JOINT = 'ball_joint'
+BOB_JOINT = 'bob_joint'
+#: The fixed frame, and the main mass's link (the frame of the virtual accelerometer).
+WORLD_LINK = 'world'
+MAIN_MASS_LINK = 'main_mass'
 # Travel of the main mass in the URDF's joint limit [m]; the model has no such limit,
 # but URDF requires one for a prismatic joint.
 MAIN_MASS_TRAVEL = 1e3
@@ -38,6 +51,82 @@ BODY_WIDTH = 0.3
 BODY_HEIGHT = 0.15
 BOB_RADIUS = 0.05
 BALL_RADIUS = 0.25
+
+Vector = tuple[float, float, float]
+
+
+@dataclasses.dataclass(frozen=True)
+class Joint:
+    """
+    One joint of the kinematic tree, as URDF has it.
+
+    The child's frame is the parent's moved by ``xyz`` [m] (no rotation: every origin of
+    this mechanism is unrotated), then by the joint's motion q: a translation q * axis
+    for a prismatic joint [m], a rotation by q about the axis for a revolute one [rad].
+
+    Attributes
+    ----------
+    name, kind, parent, child
+        Joint name, ``'prismatic'``, ``'revolute'`` or ``'fixed'``, and the two links.
+    xyz
+        Origin of the child in the parent's frame [m].
+    axis
+        Unit axis of the motion in the parent's frame (None for a fixed joint).
+    limits
+        Lower and upper position limit [m or rad] (None for a fixed joint).
+
+    """
+
+    name: str
+    kind: str
+    parent: str
+    child: str
+    xyz: Vector = (0.0, 0.0, 0.0)
+    axis: Vector | None = None
+    limits: tuple[float, float] | None = None
+
+
+def joint_names(absorber_type: str) -> list[str]:
+    """Return the names of the moving joints, in joint_states order, for an ``absorber.type``."""
+    if absorber_type in ('single', 'double'):
+        return [MAIN_MASS_JOINT, PENDULUM_JOINT]
+    if absorber_type == 'classical':
+        return [MAIN_MASS_JOINT, BALL_JOINT]
+    return [MAIN_MASS_JOINT]
+
+
+def joints(params: Params) -> tuple[Joint, ...]:
+    """
+    Return the joints of the mechanism ``params`` describe, parents before children.
+
+    The main mass slides along x; the pendulum turns about -y (phi from the downward
+    vertical, positive towards +x) with its bob fixed at l below the pivot; the
+    classical impactor slides along x at its radius above the main mass's origin.
+    """
+    kind = params.absorber_type
+    main = Joint(MAIN_MASS_JOINT, 'prismatic', WORLD_LINK, MAIN_MASS_LINK,
+                 axis=(1.0, 0.0, 0.0), limits=(-MAIN_MASS_TRAVEL, MAIN_MASS_TRAVEL))
+    if kind in ('single', 'double'):
+        length = params.pendulum_length
+        if kind == 'single':
+            # The pendulum swings on one side of the stop at the vertical; one that goes
+            # over the top comes down on its other face, at phi = 2 pi.
+            limits = (0.0, 2.0 * math.pi)
+        else:
+            alpha = float(params['absorber.clearance_angle'])
+            limits = (-alpha, alpha)
+        return (main,
+                Joint(PENDULUM_JOINT, 'revolute', MAIN_MASS_LINK, 'pendulum',
+                      axis=(0.0, -1.0, 0.0), limits=limits),
+                Joint(BOB_JOINT, 'fixed', 'pendulum', 'bob', xyz=(0.0, 0.0, -length)))
+    if kind == 'classical':
+        gap = float(params['absorber.gap'])
+        return (main,
+                Joint(BALL_JOINT, 'prismatic', MAIN_MASS_LINK, 'ball',
+                      xyz=(0.0, 0.0, BALL_RADIUS * gap), axis=(1.0, 0.0, 0.0),
+                      limits=(-gap, gap)))
+    return (main,)
+
 
 _COLOURS = {
     'structure': '0.35 0.45 0.6 1',
@@ -76,19 +165,17 @@ def _inertial(link: ET.Element, mass: float, radius: float,
                   izz=moment)
 
 
-def _joint(robot: ET.Element, name: str, kind: str, parent: str, child: str, *,
-           xyz: tuple[float, float, float] = (0.0, 0.0, 0.0),
-           axis: tuple[float, float, float] | None = None,
-           limits: tuple[float, float] | None = None) -> None:
-    joint = ET.SubElement(robot, 'joint', name=name, type=kind)
-    ET.SubElement(joint, 'parent', link=parent)
-    ET.SubElement(joint, 'child', link=child)
-    ET.SubElement(joint, 'origin', xyz=_xyz(*xyz), rpy='0 0 0')
-    if axis is not None:
-        ET.SubElement(joint, 'axis', xyz=_xyz(*axis))
-    if limits is not None:
-        ET.SubElement(joint, 'limit', lower=_num(limits[0]), upper=_num(limits[1]),
-                      effort=_num(_UNLIMITED), velocity=_num(_UNLIMITED))
+def _joint(robot: ET.Element, joint: Joint) -> None:
+    element = ET.SubElement(robot, 'joint', name=joint.name, type=joint.kind)
+    ET.SubElement(element, 'parent', link=joint.parent)
+    ET.SubElement(element, 'child', link=joint.child)
+    ET.SubElement(element, 'origin', xyz=_xyz(*joint.xyz), rpy='0 0 0')
+    if joint.axis is not None:
+        ET.SubElement(element, 'axis', xyz=_xyz(*joint.axis))
+    if joint.limits is not None:
+        ET.SubElement(element, 'limit', lower=_num(joint.limits[0]),
+                      upper=_num(joint.limits[1]), effort=_num(_UNLIMITED),
+                      velocity=_num(_UNLIMITED))
 
 
 def _box(x: float, y: float, z: float) -> tuple[str, dict[str, str]]:
@@ -118,10 +205,8 @@ def robot_description(params: Params) -> str:
     robot = ET.Element('robot', name=ROBOT_NAME)
     for name, rgba in _COLOURS.items():
         ET.SubElement(ET.SubElement(robot, 'material', name=name), 'color', rgba=rgba)
-    ET.SubElement(robot, 'link', name='world')
-    main = ET.SubElement(robot, 'link', name='main_mass')
-    _joint(robot, 'main_mass_joint', 'prismatic', 'world', 'main_mass', axis=(1.0, 0.0, 0.0),
-           limits=(-MAIN_MASS_TRAVEL, MAIN_MASS_TRAVEL))
+    ET.SubElement(robot, 'link', name=WORLD_LINK)
+    main = ET.SubElement(robot, 'link', name=MAIN_MASS_LINK)
     if kind in ('single', 'double'):
         _pendulum(robot, main, params, m1, m2)
     elif kind == 'classical':
@@ -130,6 +215,8 @@ def robot_description(params: Params) -> str:
         size = 1.0
         _visual(main, 'body', 'structure', _box(size, 0.5 * size, 0.5 * size))
         _inertial(main, m1, 0.5 * size)
+    for joint in joints(params):
+        _joint(robot, joint)
     ET.indent(robot)
     return '<?xml version="1.0"?>\n' + ET.tostring(robot, encoding='unicode') + '\n'
 
@@ -143,16 +230,13 @@ def _pendulum(robot: ET.Element, main: ET.Element, params: Params, m1: float,
     _inertial(main, m1, BODY_HEIGHT * length)
     thickness = 0.2 * bob_r
     if params.absorber_type == 'single':
-        # A bar at the vertical below the pivot. The pendulum swings on its +x face
-        # (phi >= 0); one that goes over the top comes down on its other face, at
-        # phi = 2 pi. The rod rests against it, so it is drawn just behind the plane of
-        # motion, where it does not hide the rod.
-        limits = (0.0, 2.0 * math.pi)
+        # A bar at the vertical below the pivot (the joint's limits say on which side
+        # the pendulum swings). The rod rests against it, so it is drawn just behind the
+        # plane of motion, where it does not hide the rod.
         _visual(main, 'stop_0', 'stop', _box(thickness, thickness, length + bob_r),
                 xyz=(0.0, -(bob_r + thickness), -0.5 * (length + bob_r)))
     else:
         alpha = float(params['absorber.clearance_angle'])
-        limits = (-alpha, alpha)
         for index, angle in enumerate((-alpha, alpha)):
             # A block that touches the bob at the stop angle, on the side the bob comes
             # from: beyond +alpha for the upper stop, before -alpha for the lower.
@@ -166,12 +250,9 @@ def _pendulum(robot: ET.Element, main: ET.Element, params: Params, m1: float,
     pendulum = ET.SubElement(robot, 'link', name='pendulum')
     _visual(pendulum, 'rod', 'absorber', _cylinder(0.1 * bob_r, length),
             xyz=(0.0, 0.0, -0.5 * length))
-    _joint(robot, 'pendulum_joint', 'revolute', 'main_mass', 'pendulum',
-           axis=(0.0, -1.0, 0.0), limits=limits)
     bob = ET.SubElement(robot, 'link', name='bob')
     _visual(bob, 'bob', 'absorber', _sphere(bob_r))
     _inertial(bob, m2, bob_r)
-    _joint(robot, 'bob_joint', 'fixed', 'pendulum', 'bob', xyz=(0.0, 0.0, -length))
 
 
 def _classical(robot: ET.Element, main: ET.Element, params: Params, m1: float,
@@ -179,7 +260,8 @@ def _classical(robot: ET.Element, main: ET.Element, params: Params, m1: float,
     gap = float(params['absorber.gap'])
     ball_r = BALL_RADIUS * gap
     wall = 0.1 * gap
-    # The cavity sits on top of the main mass; the ball's centre moves on z = ball_r.
+    # The cavity sits on top of the main mass; the ball's centre moves on z = ball_r
+    # (the origin of its joint).
     _visual(main, 'body', 'structure', _box(2.0 * (gap + ball_r + wall), gap, gap),
             xyz=(0.0, 0.0, -0.5 * gap))
     _inertial(main, m1, 0.5 * gap, xyz=(0.0, 0.0, -0.5 * gap))
@@ -190,5 +272,3 @@ def _classical(robot: ET.Element, main: ET.Element, params: Params, m1: float,
     ball = ET.SubElement(robot, 'link', name='ball')
     _visual(ball, 'ball', 'absorber', _sphere(ball_r))
     _inertial(ball, m2, ball_r)
-    _joint(robot, 'ball_joint', 'prismatic', 'main_mass', 'ball', xyz=(0.0, 0.0, ball_r),
-           axis=(1.0, 0.0, 0.0), limits=(-gap, gap))

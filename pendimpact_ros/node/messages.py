@@ -16,26 +16,15 @@ from typing import Sequence
 
 from builtin_interfaces.msg import Time
 from pendimpact_ros.core import records as R
+from pendimpact_ros.core.geometry import joint_names, MAIN_MASS_LINK
 from pendimpact_ros.core.records import (
     impact_fields_json, ImpactEvent, NS_PER_S, to_nanoseconds)
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray, String
 
-MAIN_MASS_JOINT = 'main_mass_joint'
-PENDULUM_JOINT = 'pendulum_joint'
-BALL_JOINT = 'ball_joint'
 #: Frame of the virtual accelerometer: the main mass link of the URDF.
-ACCEL_FRAME = 'main_mass'
-
-
-def joint_names(absorber_type: str) -> list[str]:
-    """Return the joint names of joint_states for an ``absorber.type``."""
-    if absorber_type in ('single', 'double'):
-        return [MAIN_MASS_JOINT, PENDULUM_JOINT]
-    if absorber_type == 'classical':
-        return [MAIN_MASS_JOINT, BALL_JOINT]
-    return [MAIN_MASS_JOINT]
+ACCEL_FRAME = MAIN_MASS_LINK
 
 
 def set_stamp(stamp: Time, t: float) -> None:

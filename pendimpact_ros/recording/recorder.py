@@ -661,7 +661,7 @@ class MessageFactory:
         self.accel = self._layout(make('accel'), columns)
         self.clock = FixedLayout(lambda values, t_ns: cdr.clock(
             ros_messages.clock_message(t_ns / NS_PER_S)), [])
-        names = ros_messages.joint_names(params.absorber_type)
+        names = urdf.joint_names(params.absorber_type)
         positions = {names[0]: R.S_X}
         if len(names) > 1:
             positions[names[1]] = R.S_S
