@@ -11,11 +11,11 @@ import textwrap
 import time
 
 from helpers import mcap_readers
-from pendimpact_ros.cli.mcap_recover import recover
 from pendimpact_ros.core.errors import RecorderError
 from pendimpact_ros.core.params import Params
 from pendimpact_ros.core.simulator import Simulator
 from pendimpact_ros.recording.recorder import Recorder
+from pendimpact_ros.recording.recover import recover
 import pytest
 
 # A writer that records for ever, in small pieces, as a node does; it is killed.
