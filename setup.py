@@ -19,7 +19,7 @@ PROGRAMS = {
     'simulate': 'pendimpact_ros.cli.simulate:main',
     'sim': 'pendimpact_ros.node.sim_node:main',
     'sweep': 'pendimpact_ros.cli.sweep:main',
-    'mcap-recover': 'pendimpact_ros.recording.recover:main',
+    'mcap-recover': 'pendimpact_ros.cli.mcap_recover:main',
     'review': 'pendimpact_ros.cli.review:main',
 }
 

@@ -1,33 +1,22 @@
 """
-``mcap-recover BROKEN.mcap FIXED.mcap``: rebuild a log whose writer was killed.
+Rebuild an MCAP log whose writer was killed (the ``mcap-recover`` program's work).
 
 A writer killed with SIGKILL (or a machine that lost power) leaves a file without its
 summary and footer, which most readers (rosbags among them) refuse. Everything up to the
-last complete chunk is still there: this reads the file front to back, keeps every chunk
-that is whole and passes its CRC, with the schemas, channels and metadata records met on
-the way, and writes them into a new, complete file of the same layout (profile, channel
-metadata, zstd chunks). It stops at the first record that is cut short or corrupt.
+last complete chunk is still there: :func:`recover` reads the file front to back, keeps
+every chunk that is whole and passes its CRC, with the schemas, channels and metadata
+records met on the way, and writes them into a new, complete file of the same layout
+(profile, channel metadata, zstd chunks). It stops at the first record that is cut short
+or corrupt.
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import os
 from pathlib import Path
-import sys
-from typing import Sequence
 
-from pendimpact_ros.cli import common as cli
 from pendimpact_ros.core.errors import RecorderError
-
-DESCRIPTION = """\
-Rebuild an MCAP log whose writer was killed: keep every complete chunk (and the
-schemas, channels and metadata records written before it) and write them to FIXED as a
-complete file that every reader opens. Prints how many messages were saved.
-
-exit codes: 0 ok, 1 BROKEN cannot be read (no MCAP header) or FIXED cannot be written,
-2 invalid arguments"""
 
 
 @dataclasses.dataclass
@@ -154,33 +143,3 @@ def recover(broken: str | os.PathLike[str], fixed: str | os.PathLike[str], *,
                 raise RecorderError(f'{src}: no MCAP header at the start: nothing to recover')
             writer.finish()  # type: ignore[no-untyped-call]
     return result
-
-
-def build_parser(prog: str) -> cli.ArgumentParser:
-    """Return the argument parser of ``mcap-recover``."""
-    parser = cli.ArgumentParser(prog=prog, description=DESCRIPTION)
-    parser.add_argument('broken', metavar='BROKEN.mcap', help='the log to rebuild')
-    parser.add_argument('fixed', metavar='FIXED.mcap', help='the new file to write')
-    parser.add_argument('--overwrite', action='store_true', help='let FIXED replace a file')
-    return parser
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``mcap-recover`` / ``pendimpact-mcap-recover``."""
-    prog = cli.program_name('mcap-recover')
-    args = build_parser(prog).parse_args(argv)
-    return cli.run_main(prog, lambda: _recover(args))
-
-
-def _recover(args: argparse.Namespace) -> int:
-    result = recover(args.broken, args.fixed, overwrite=args.overwrite)
-    state = ('the file was complete' if result.complete
-             else f'the rest was lost ({result.stopped or "the file ends there"})')
-    print(f'{args.fixed}: saved {result.messages} messages on {result.channels} channels '
-          f'from {result.chunks} complete chunks, {result.metadata} metadata records; '
-          f'{state}')
-    return cli.EXIT_OK
-
-
-if __name__ == '__main__':
-    sys.exit(main())
