@@ -61,7 +61,7 @@ def recover(broken: str | os.PathLike[str], fixed: str | os.PathLike[str], *,
                               Metadata, Schema)
     from mcap.stream_reader import breakup_chunk, StreamReader
     from mcap.writer import CompressionType, Writer
-    from pendimpact_ros.recording.recorder import CHUNK_SIZE
+    from pendimpact_ros.recording.mcap_log import CHUNK_SIZE
 
     src, dst = Path(broken), Path(fixed)
     if src.resolve() == dst.resolve():
