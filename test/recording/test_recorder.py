@@ -22,9 +22,10 @@ from pendimpact_ros.core.params import Params
 from pendimpact_ros.core.records import ImpactEvent, Output
 from pendimpact_ros.core.simulator import Simulator
 from pendimpact_ros.core.topics import TOPICS
+from pendimpact_ros.recording.bulk_cdr import FixedLayout
 from pendimpact_ros.recording.mcap_log import McapLog
 from pendimpact_ros.recording.recorder import (
-    FixedLayout, MessageFactory, Recorder, TransformBuilder)
+    MessageFactory, Recorder, TransformBuilder)
 import pytest
 
 RATE = 200.0
