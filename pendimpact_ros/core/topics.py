@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import dataclasses
 
+from pendimpact_ros.core import records as R
+
 
 @dataclasses.dataclass(frozen=True)
 class Topic:
@@ -65,6 +67,14 @@ TOPICS: dict[str, Topic] = {
     '/tf': Topic('tf2_msgs/msg/TFMessage', 100, node=False),
     '/tf_static': Topic('tf2_msgs/msg/TFMessage', 1, latched=True, node=False),
 }
+
+
+#: What joint_states carries of each joint, as sample columns (position, velocity,
+#: effort): the main mass's joint first, then the absorber's if there is one (the names
+#: are :func:`pendimpact_ros.core.geometry.joint_names`).
+JOINT_STATE_COLUMNS = ((R.S_X, R.S_XD, R.S_FORCE), (R.S_S, R.S_SD, R.S_CONTACT))
+#: The sample column of main_mass/accel's linear_acceleration.x.
+ACCEL_COLUMN = R.S_XDD
 
 
 def resolve(name: str, namespace: str = '') -> str:

@@ -6,14 +6,15 @@ The file is laid out as rosbag2 Jazzy writes it (DESIGN.md section 4;
 (:mod:`pendimpact_ros.recording.cdr`). Log and publish time are the simulated time in
 nanoseconds, and every header stamp is that time too.
 
-What goes in: the state at every sample (``joint_states``, ``main_mass/accel``), ``/tf``
-computed from it and the URDF as robot_state_publisher would (``/tf_static`` for fixed
-joints), ``/clock``, one ``impacts`` message per impact, ``impacts/fields`` and
-``robot_description`` once, and whatever else the node publishes or receives
-(``/diagnostics``, the ``excitation`` and ``external_force`` commands), plus a
-``pendimpact`` metadata record with every parameter, the package version and the impact
-fields. The messages are the ones :mod:`pendimpact_ros.node.messages` builds for the node's
-publishers, so a log holds what the topics carry.
+What goes in: the state at every sample (``joint_states``, ``main_mass/accel``),
+``/tf`` computed from it as robot_state_publisher would (``/tf_static`` for fixed
+joints; :mod:`pendimpact_ros.recording.tf`), ``/clock``, one ``impacts`` message per
+impact, ``impacts/fields`` and ``robot_description`` once, and whatever else the node
+publishes or receives (``/diagnostics``, the ``excitation`` and ``external_force``
+commands), plus a ``pendimpact`` metadata record with every parameter, the package
+version and the impact fields. The messages are the ones
+:mod:`pendimpact_ros.node.messages` builds for the node's publishers, so a log holds
+what the topics carry.
 
 Two ways to run it:
 
@@ -31,14 +32,11 @@ writer killed with SIGKILL loses at most that much; ``mcap-recover``
 
 from __future__ import annotations
 
-import dataclasses
 import json
-import math
 import os
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any, Callable, Mapping, Sequence
-from xml.etree import ElementTree
 
 import numpy as np
 import numpy.typing as npt
@@ -53,6 +51,7 @@ from pendimpact_ros.core.topics import TOPICS
 from pendimpact_ros.recording import cdr
 from pendimpact_ros.recording.bulk_cdr import _MARK_BASE, FixedLayout
 from pendimpact_ros.recording.mcap_log import McapLog
+from pendimpact_ros.recording.tf import TransformBuilder
 from pendimpact_ros.sinks.worker import (
     Client, Handover, HANDOVER_INTERVAL, LocalClient, WorkerClient)
 
@@ -70,158 +69,6 @@ def _sample_row(values: Mapping[str, float], t_ns: int) -> list[float]:
     for name, value in values.items():
         row[int(name)] = value
     return row
-
-
-@dataclasses.dataclass(frozen=True)
-class _Joint:
-    name: str
-    kind: str
-    parent: str
-    child: str
-    xyz: tuple[float, float, float]
-    quaternion: tuple[float, float, float, float]  # x, y, z, w of the origin's rpy
-    axis: tuple[float, float, float]
-
-
-def _floats(text: str | None, default: tuple[float, float, float]) -> tuple[float, float, float]:
-    if not text:
-        return default
-    a, b, c = (float(v) for v in text.split())
-    return a, b, c
-
-
-def _rpy_quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
-    # URDF's rpy: fixed axes x, y, z, i.e. R = Rz(yaw) Ry(pitch) Rx(roll).
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return (sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
-            cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy)
-
-
-def urdf_joints(description: str) -> list[_Joint]:
-    """Return the joints of a URDF document (origin, axis), in document order."""
-    robot = ElementTree.fromstring(description)
-    joints = []
-    for joint in robot.iter('joint'):
-        origin = joint.find('origin')
-        axis = joint.find('axis')
-        parent, child = joint.find('parent'), joint.find('child')
-        if parent is None or child is None:
-            raise RecorderError(f'URDF joint {joint.get("name")!r} lacks a parent or child')
-        joints.append(_Joint(
-            name=str(joint.get('name')), kind=str(joint.get('type')),
-            parent=str(parent.get('link')), child=str(child.get('link')),
-            xyz=_floats(None if origin is None else origin.get('xyz'), (0.0, 0.0, 0.0)),
-            quaternion=_rpy_quaternion(*_floats(None if origin is None else origin.get('rpy'),
-                                                (0.0, 0.0, 0.0))),
-            axis=_floats(None if axis is None else axis.get('axis') or axis.get('xyz'),
-                         (1.0, 0.0, 0.0))))
-    return joints
-
-
-def _rotate(q: tuple[float, float, float, float], v: FloatArray) -> FloatArray:
-    # v' = q v q*, for a batch of vectors v of shape (n, 3).
-    u = np.array(q[:3])
-    w = q[3]
-    t = 2.0 * np.cross(u, v)
-    return np.asarray(v + w * t + np.cross(u, t), dtype=np.float64)
-
-
-def _multiply(a: tuple[float, float, float, float], b: FloatArray) -> FloatArray:
-    # Hamilton product a * b for a fixed a and a batch b of shape (n, 4), (x, y, z, w).
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b[:, 0], b[:, 1], b[:, 2], b[:, 3]
-    return np.stack([aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw,
-                     aw * bw - ax * bx - ay * by - az * bz], axis=1)
-
-
-def _stamped(frame: str, t_ns: int) -> SimpleNamespace:
-    sec, nsec = divmod(t_ns, NS_PER_S)
-    return SimpleNamespace(stamp=SimpleNamespace(sec=sec, nanosec=nsec), frame_id=frame)
-
-
-def _transform(joint: _Joint, t_ns: int, xyz: Sequence[float],
-               quat: Sequence[float]) -> SimpleNamespace:
-    return SimpleNamespace(
-        header=_stamped(joint.parent, t_ns), child_frame_id=joint.child,
-        transform=SimpleNamespace(
-            translation=SimpleNamespace(x=xyz[0], y=xyz[1], z=xyz[2]),
-            rotation=SimpleNamespace(x=quat[0], y=quat[1], z=quat[2], w=quat[3])))
-
-
-class TransformBuilder:
-    """
-    ``/tf`` and ``/tf_static`` from joint positions, as robot_state_publisher makes them.
-
-    Each moving joint gives parent -> child = origin * motion(q): a translation q * axis
-    for a prismatic joint, a rotation by q about the axis for a revolute one; fixed
-    joints go to ``/tf_static`` once.
-
-    Parameters
-    ----------
-    description
-        The URDF (``robot_description``).
-    positions
-        Which sample column drives each moving joint, by joint name.
-
-    """
-
-    def __init__(self, description: str, positions: Mapping[str, int]) -> None:
-        joints = urdf_joints(description)
-        self.fixed = [j for j in joints if j.kind == 'fixed']
-        self.moving = [j for j in joints if j.kind != 'fixed' and j.name in positions]
-        for joint in self.moving:
-            if joint.kind not in ('prismatic', 'revolute', 'continuous'):
-                raise RecorderError(f'URDF joint {joint.name} is {joint.kind}: only prismatic, '
-                                    'revolute, continuous and fixed joints are supported')
-        self._columns = [positions[j.name] for j in self.moving]
-        names = [f'{i}.{c}' for i in range(len(self.moving))
-                 for c in ('tx', 'ty', 'tz', 'X', 'Y', 'Z', 'W')]
-        self.layout = FixedLayout(self._make, names) if self.moving else None
-
-    def _make(self, values: Mapping[str, float], t_ns: int) -> bytes:
-        transforms = []
-        for i, joint in enumerate(self.moving):
-            xyz = [values[f'{i}.t{c}'] for c in 'xyz']
-            quat = [values[f'{i}.{c}'] for c in 'XYZW']
-            transforms.append(_transform(joint, t_ns, xyz, quat))
-        return cdr.tf_message(SimpleNamespace(transforms=transforms))
-
-    def static_message(self, t_ns: int) -> bytes | None:
-        """Return the ``/tf_static`` payload of the fixed joints, or None if there are none."""
-        if not self.fixed:
-            return None
-        return cdr.tf_message(SimpleNamespace(transforms=[
-            _transform(j, t_ns, j.xyz, j.quaternion) for j in self.fixed]))
-
-    def encode(self, samples: FloatArray, t_ns: npt.NDArray[np.int64]) -> list[bytes]:
-        """Return the ``/tf`` payload of every sample row."""
-        if self.layout is None:
-            return []
-        columns: dict[str, FloatArray] = {}
-        n = len(samples)
-        for i, (joint, col) in enumerate(zip(self.moving, self._columns)):
-            q = samples[:, col]
-            axis = np.array(joint.axis, dtype=np.float64)
-            axis = axis / np.linalg.norm(axis)
-            origin = np.broadcast_to(np.array(joint.xyz), (n, 3))
-            motion = np.zeros((n, 4))
-            motion[:, 3] = 1.0
-            if joint.kind == 'prismatic':
-                xyz = origin + _rotate(joint.quaternion, q[:, None] * axis[None, :])
-            else:
-                xyz = np.array(origin)
-                motion[:, :3] = np.sin(0.5 * q)[:, None] * axis[None, :]
-                motion[:, 3] = np.cos(0.5 * q)
-            quat = _multiply(joint.quaternion, motion)
-            for k, c in enumerate('xyz'):
-                columns[f'{i}.t{c}'] = xyz[:, k]
-            for k, c in enumerate('XYZW'):
-                columns[f'{i}.{c}'] = quat[:, k]
-        return self.layout.encode(columns, t_ns)
 
 
 class MessageFactory:
@@ -257,11 +104,7 @@ class MessageFactory:
         self.accel = self._layout(make('accel'), columns)
         self.clock = FixedLayout(lambda values, t_ns: cdr.clock(
             ros_messages.clock_message(t_ns / NS_PER_S)), [])
-        names = urdf.joint_names(params.absorber_type)
-        positions = {names[0]: R.S_X}
-        if len(names) > 1:
-            positions[names[1]] = R.S_S
-        self.tf = TransformBuilder(self.robot_description, positions)
+        self.tf = TransformBuilder(params)
 
     @staticmethod
     def _layout(make: Callable[[Mapping[str, float], int], bytes],

@@ -24,8 +24,8 @@ from pendimpact_ros.core.simulator import Simulator
 from pendimpact_ros.core.topics import TOPICS
 from pendimpact_ros.recording.bulk_cdr import FixedLayout
 from pendimpact_ros.recording.mcap_log import McapLog
-from pendimpact_ros.recording.recorder import (
-    MessageFactory, Recorder, TransformBuilder)
+from pendimpact_ros.recording.recorder import MessageFactory, Recorder
+from pendimpact_ros.recording.tf import TransformBuilder
 import pytest
 
 RATE = 200.0
@@ -189,12 +189,8 @@ def _compose(transforms: list[object]) -> dict[str, np.ndarray]:
 
 @pytest.mark.parametrize('kind', ['single', 'double', 'classical'])
 def test_tf_puts_the_links_where_the_model_has_them(kind: str) -> None:
-    from pendimpact_ros.core import geometry as urdf
-
     params = Params({'absorber.type': kind})
-    description = urdf.robot_description(params)
-    second = 'ball_joint' if kind == 'classical' else 'pendulum_joint'
-    builder = TransformBuilder(description, {'main_mass_joint': R.S_X, second: R.S_S})
+    builder = TransformBuilder(params)
     rng = random.Random(kind)
     rows = np.zeros((20, R.NS))
     rows[:, R.S_T] = np.arange(20) * 0.1

@@ -1,0 +1,111 @@
+"""
+``/tf`` and ``/tf_static`` from the state, as robot_state_publisher makes them.
+
+The joints are those of :func:`pendimpact_ros.core.geometry.joints`, the description the
+URDF on ``robot_description`` is written from, so a viewer that loads the URDF and
+follows ``/tf`` draws the mechanism where the model has it. Each moving joint gives
+parent -> child: its origin, then its motion q (a translation q * axis for a prismatic
+joint, a rotation by q about the axis for a revolute one), q read from the sample
+column joint_states carries for it; fixed joints go to ``/tf_static``, once.
+"""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+from typing import Mapping, Sequence
+
+import numpy as np
+import numpy.typing as npt
+
+from pendimpact_ros.core import geometry
+from pendimpact_ros.core.errors import RecorderError
+from pendimpact_ros.core.params import Params
+from pendimpact_ros.core.records import NS_PER_S
+from pendimpact_ros.core.topics import JOINT_STATE_COLUMNS
+from pendimpact_ros.recording import cdr
+from pendimpact_ros.recording.bulk_cdr import FixedLayout
+
+FloatArray = npt.NDArray[np.float64]
+
+_IDENTITY = (0.0, 0.0, 0.0, 1.0)
+# The fields of one transform in a FixedLayout, with the joint's index in front.
+_FIELDS = ('tx', 'ty', 'tz', 'qx', 'qy', 'qz', 'qw')
+
+
+def _transform(joint: geometry.Joint, t_ns: int, xyz: Sequence[float],
+               quat: Sequence[float]) -> SimpleNamespace:
+    sec, nsec = divmod(t_ns, NS_PER_S)
+    return SimpleNamespace(
+        header=SimpleNamespace(stamp=SimpleNamespace(sec=sec, nanosec=nsec),
+                               frame_id=joint.parent),
+        child_frame_id=joint.child,
+        transform=SimpleNamespace(
+            translation=SimpleNamespace(x=xyz[0], y=xyz[1], z=xyz[2]),
+            rotation=SimpleNamespace(x=quat[0], y=quat[1], z=quat[2], w=quat[3])))
+
+
+class TransformBuilder:
+    """
+    The ``/tf`` payloads of sample rows, and the ``/tf_static`` payload, of one mechanism.
+
+    Parameters
+    ----------
+    params
+        The parameters the mechanism's geometry comes from.
+
+    Raises
+    ------
+    RecorderError
+        If a moving joint is neither prismatic nor revolute.
+
+    """
+
+    def __init__(self, params: Params) -> None:
+        joints = geometry.joints(params)
+        names = geometry.joint_names(params.absorber_type)
+        column = {name: columns[0] for name, columns in zip(names, JOINT_STATE_COLUMNS)}
+        self.fixed = [j for j in joints if j.kind == 'fixed']
+        self.moving = [j for j in joints if j.kind != 'fixed']
+        for joint in self.moving:
+            if joint.kind not in ('prismatic', 'revolute') or joint.axis is None:
+                raise RecorderError(f'joint {joint.name} is {joint.kind}: only prismatic, '
+                                    'revolute and fixed joints are supported')
+        self._columns = [column[j.name] for j in self.moving]
+        self.layout = FixedLayout(self._make, [f'{i}.{field}' for i in range(len(self.moving))
+                                               for field in _FIELDS]) if self.moving else None
+
+    def _make(self, values: Mapping[str, float], t_ns: int) -> bytes:
+        transforms = []
+        for i, joint in enumerate(self.moving):
+            xyz = [values[f'{i}.{field}'] for field in _FIELDS[:3]]
+            quat = [values[f'{i}.{field}'] for field in _FIELDS[3:]]
+            transforms.append(_transform(joint, t_ns, xyz, quat))
+        return cdr.tf_message(SimpleNamespace(transforms=transforms))
+
+    def static_message(self, t_ns: int) -> bytes | None:
+        """Return the ``/tf_static`` payload of the fixed joints, or None if there are none."""
+        if not self.fixed:
+            return None
+        return cdr.tf_message(SimpleNamespace(transforms=[
+            _transform(j, t_ns, j.xyz, _IDENTITY) for j in self.fixed]))
+
+    def encode(self, samples: FloatArray, t_ns: npt.NDArray[np.int64]) -> list[bytes]:
+        """Return the ``/tf`` payload of every sample row (columns ``records.S_*``)."""
+        if self.layout is None:
+            return []
+        n = len(samples)
+        columns: dict[str, FloatArray] = {}
+        for i, (joint, col) in enumerate(zip(self.moving, self._columns)):
+            q = samples[:, col]
+            assert joint.axis is not None
+            axis = np.array(joint.axis) / np.linalg.norm(joint.axis)
+            xyz = np.broadcast_to(np.array(joint.xyz), (n, 3)).copy()
+            quat = np.broadcast_to(np.array(_IDENTITY), (n, 4)).copy()
+            if joint.kind == 'prismatic':
+                xyz += q[:, None] * axis[None, :]
+            else:
+                quat[:, :3] = np.sin(0.5 * q)[:, None] * axis[None, :]
+                quat[:, 3] = np.cos(0.5 * q)
+            for k, field in enumerate(_FIELDS):
+                columns[f'{i}.{field}'] = (xyz[:, k] if k < 3 else quat[:, k - 3])
+        return self.layout.encode(columns, t_ns)
