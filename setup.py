@@ -48,10 +48,12 @@ EXTRAS_REQUIRE = {
         'ros-jazzy-ament-package',
     ],
     # MCAP logs (`record.path`, `simulate --record`, `mcap-recover`).  1.6 added
-    # Writer.flush(), which bounds what a killed writer loses.  The recorder builds its
-    # messages with the ROS message packages (not rclpy): the `ros` extra or a ROS install.
+    # Writer.flush(), which bounds what a killed writer loses.  The recorder takes its
+    # message definitions and CDR encoding from rosbags' typestore (0.11: ROS 2 Jazzy,
+    # bare .mcap files), so it needs neither rclpy nor the ROS message packages.
     'record': [
         'mcap>=1.6',
+        'rosbags>=0.11',
     ],
     # The live Rerun view (`rerun.mode`, `simulate --rerun`) and `review`, which decodes logs
     # with mcap-ros2-support.  The viewer and its file format change between minor releases.
@@ -143,8 +145,6 @@ setup(
     name=PACKAGE,
     version=MANIFEST.findtext('version').strip(),
     packages=find_packages(exclude=['test', 'test.*']),
-    # The MCAP schemas (pendimpact_ros/recording/msgdefs.py).
-    package_data={PACKAGE + '.recording': ['*.json']},
     data_files=data_files(),
     python_requires='>=3.10',
     install_requires=INSTALL_REQUIRES,

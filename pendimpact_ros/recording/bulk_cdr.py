@@ -4,8 +4,15 @@ CDR payloads of many messages at once, for the state the node publishes at every
 A type whose payloads differ only in some float64 fields and the stamps (JointState with
 fixed joint names, Imu, Clock, TFMessage with fixed frames) has a fixed layout: the
 bytes of one message, with the values written at known offsets. :class:`FixedLayout`
-finds those offsets by encoding two messages of marker values and then fills a whole
-batch with numpy, giving the bytes the one-message encoder gives for each row.
+finds those offsets by encoding two messages of marker values with rosbags' serializer
+and then fills a whole batch with numpy, giving the bytes the serializer gives for each
+row. It is there for speed: ``bench/bench_cdr.py`` compares it with the serializer
+message by message (the writer has about 5 us a sample, four messages, when the node
+runs free).
+
+:class:`StateEncoder` gives the payloads of joint_states, main_mass/accel and /clock of
+sample rows, with the content the node publishes (:mod:`pendimpact_ros.node.messages`;
+the tests compare the two).
 """
 
 from __future__ import annotations
@@ -16,14 +23,16 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 import numpy.typing as npt
 
+from pendimpact_ros.core import geometry
 from pendimpact_ros.core.errors import RecorderError
 from pendimpact_ros.core.records import NS_PER_S
+from pendimpact_ros.core.topics import ACCEL_COLUMN, JOINT_STATE_COLUMNS
+from pendimpact_ros.recording import typestore
 
 FloatArray = npt.NDArray[np.float64]
 
-# Marker values used to find where a float lands in a payload. They are finite, so that
-# message setters accept them, and have bit patterns no other field of these messages
-# has.
+# Marker values used to find where a float lands in a payload: bit patterns no other
+# field of these messages has.
 _MARK_BASE = (-7.291_358_246_913_5e17, 3.141_592_653_589_793e-211)
 # Stamps are computed from seconds as round(t * 1e9): these survive the round trip.
 _MARK_T_NS = (123_456_789_012_345, 98_765_432_101_234)
@@ -123,3 +132,70 @@ class FixedLayout:
 def _stamp_bytes(t_ns: int) -> bytes:
     sec, nsec = divmod(t_ns, NS_PER_S)
     return struct.pack('<iI', sec, nsec)
+
+
+Values = Mapping[str, float]
+
+
+class StateEncoder:
+    """
+    The joint_states, main_mass/accel and /clock payloads of sample rows, in bulk.
+
+    JointState: the joints of :func:`~pendimpact_ros.core.geometry.joint_names`, with the
+    columns :data:`~pendimpact_ros.core.topics.JOINT_STATE_COLUMNS` as position, velocity
+    and effort. Imu, in the main mass's frame: linear_acceleration.x the column
+    :data:`~pendimpact_ros.core.topics.ACCEL_COLUMN`; orientation and angular velocity not
+    provided (covariance[0] = -1, the orientation the message's default, w = 1), the
+    acceleration covariance unknown (zeros). Clock: the sample time.
+
+    Parameters
+    ----------
+    absorber_type
+        ``absorber.type``: which joints joint_states names.
+
+    """
+
+    def __init__(self, absorber_type: str) -> None:
+        self.joint_names = geometry.joint_names(absorber_type)
+        self._joint_columns = JOINT_STATE_COLUMNS[:len(self.joint_names)]
+        names = sorted({str(c) for columns in self._joint_columns for c in columns})
+        self.joint_states = FixedLayout(self.joint_state_message, names)
+        self.accel = FixedLayout(self.accel_message, [str(ACCEL_COLUMN)])
+        self.clock = FixedLayout(self.clock_message, [])
+
+    def joint_state_message(self, values: Values, t_ns: int) -> bytes:
+        """Return one joint_states payload: ``values`` by sample column (as a string)."""
+        def column(k: int) -> FloatArray:
+            return np.array([values[str(c[k])] for c in self._joint_columns])
+
+        return typestore.encode(typestore.types()['sensor_msgs/msg/JointState'](
+            header=typestore.header('', t_ns), name=list(self.joint_names),
+            position=column(0), velocity=column(1), effort=column(2)))
+
+    def accel_message(self, values: Values, t_ns: int) -> bytes:
+        """Return one main_mass/accel payload: ``values`` by sample column (as a string)."""
+        msg = typestore.types()
+        not_provided = np.zeros(9)
+        not_provided[0] = -1.0
+        return typestore.encode(msg['sensor_msgs/msg/Imu'](
+            header=typestore.header(geometry.MAIN_MASS_LINK, t_ns),
+            orientation=msg['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0, w=1.0),
+            orientation_covariance=not_provided,
+            angular_velocity=msg['geometry_msgs/msg/Vector3'](x=0.0, y=0.0, z=0.0),
+            angular_velocity_covariance=not_provided,
+            linear_acceleration=msg['geometry_msgs/msg/Vector3'](
+                x=values[str(ACCEL_COLUMN)], y=0.0, z=0.0),
+            linear_acceleration_covariance=np.zeros(9)))
+
+    def clock_message(self, values: Values, t_ns: int) -> bytes:
+        """Return one /clock payload (``values`` unused)."""
+        return typestore.encode(typestore.types()['rosgraph_msgs/msg/Clock'](
+            clock=typestore.stamp(t_ns)))
+
+    def encode(self, samples: FloatArray,
+               t_ns: npt.NDArray[np.int64]) -> tuple[list[bytes], list[bytes], list[bytes]]:
+        """Return the joint_states, main_mass/accel and /clock payloads of every row."""
+        columns = {name: samples[:, int(name)]
+                   for name in (*self.joint_states.names, *self.accel.names)}
+        return (self.joint_states.encode(columns, t_ns), self.accel.encode(columns, t_ns),
+                self.clock.encode({}, t_ns))

@@ -27,7 +27,7 @@ import numpy.typing as npt
 from pendimpact_ros import __version__
 from pendimpact_ros.core.errors import RecorderError
 from pendimpact_ros.core.topics import resolve, Topic, TOPICS
-from pendimpact_ros.recording import msgdefs
+from pendimpact_ros.recording import typestore
 
 #: Uncompressed bytes per chunk. rosbag2's default is 768 KiB; smaller chunks cost a
 #: little compression and bound what a crash can lose when the data rate is high.
@@ -142,7 +142,7 @@ class McapLog:
         if known is not None:
             return int(known.id)
         topic = TOPICS[name]
-        definition = msgdefs.definition(topic.typename)
+        definition = typestore.definition(topic.typename)
         schema = self._schemas.get(topic.typename)
         if schema is None:
             schema = self._records.Schema(id=len(self._schemas) + 1, name=definition.name,

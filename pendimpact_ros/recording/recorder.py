@@ -2,9 +2,10 @@
 The MCAP recorder: the node's topics, as rosbag2 would record them, in one bare file.
 
 The file is laid out as rosbag2 Jazzy writes it (DESIGN.md section 4;
-:mod:`pendimpact_ros.recording.mcap_log`), with ``cdr`` payloads
-(:mod:`pendimpact_ros.recording.cdr`). Log and publish time are the simulated time in
-nanoseconds, and every header stamp is that time too.
+:mod:`pendimpact_ros.recording.mcap_log`), with CDR payloads encoded by rosbags
+(:mod:`pendimpact_ros.recording.typestore`; the state at every sample in bulk,
+:mod:`pendimpact_ros.recording.bulk_cdr`). Log and publish time are the simulated time
+in nanoseconds, and every header stamp is that time too.
 
 What goes in: the state at every sample (``joint_states``, ``main_mass/accel``),
 ``/tf`` computed from it as robot_state_publisher would (``/tf_static`` for fixed
@@ -12,9 +13,9 @@ joints; :mod:`pendimpact_ros.recording.tf`), ``/clock``, one ``impacts`` message
 impact, ``impacts/fields`` and ``robot_description`` once, and whatever else the node
 publishes or receives (``/diagnostics``, the ``excitation`` and ``external_force``
 commands), plus a ``pendimpact`` metadata record with every parameter, the package
-version and the impact fields. The messages are the ones
-:mod:`pendimpact_ros.node.messages` builds for the node's publishers, so a log holds
-what the topics carry.
+version and the impact fields. The messages have the content of those the node
+publishes (:mod:`pendimpact_ros.node.messages`; the tests compare them), so a log holds
+what the topics carry, and recording needs neither rclpy nor the ROS message packages.
 
 Two ways to run it:
 
@@ -35,21 +36,22 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
-from types import SimpleNamespace
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 import numpy.typing as npt
 
 from pendimpact_ros import __version__
+from pendimpact_ros.core import geometry
 from pendimpact_ros.core import records as R
 from pendimpact_ros.core.errors import RecorderError
 from pendimpact_ros.core.params import Params
 from pendimpact_ros.core.records import (
-    impact_fields_json, ImpactEvent, ImpactEvents, NS_PER_S, Output, to_nanoseconds)
+    impact_fields_json, ImpactEvent, ImpactEvents, NS_PER_S, Output, to_nanoseconds,
+    to_nanoseconds_array)
 from pendimpact_ros.core.topics import TOPICS
-from pendimpact_ros.recording import cdr
-from pendimpact_ros.recording.bulk_cdr import _MARK_BASE, FixedLayout
+from pendimpact_ros.recording import typestore
+from pendimpact_ros.recording.bulk_cdr import StateEncoder
 from pendimpact_ros.recording.mcap_log import McapLog
 from pendimpact_ros.recording.tf import TransformBuilder
 from pendimpact_ros.sinks.worker import (
@@ -60,82 +62,47 @@ FloatArray = npt.NDArray[np.float64]
 #: Name of the metadata record with the run's parameters.
 METADATA_NAME = 'pendimpact'
 
-# -- messages -------------------------------------------------------------------------
-
-
-def _sample_row(values: Mapping[str, float], t_ns: int) -> list[float]:
-    row = [0.0] * R.NS
-    row[R.S_T] = t_ns / NS_PER_S
-    for name, value in values.items():
-        row[int(name)] = value
-    return row
-
 
 class MessageFactory:
     """
-    The payloads of one run's log, built with :mod:`pendimpact_ros.node.messages`.
+    The payloads of one run's log: what the node publishes, encoded with rosbags.
 
-    The state messages are filled per sample by the node's own :class:`StateMessages`
-    once, to learn their layout, and then in bulk (:class:`FixedLayout`).
+    The state at every sample in bulk
+    (:class:`~pendimpact_ros.recording.bulk_cdr.StateEncoder`,
+    :class:`~pendimpact_ros.recording.tf.TransformBuilder`), the rest one message at a
+    time.
     """
 
     def __init__(self, params: Params, robot_description: str | None = None) -> None:
-        # The ROS message packages (not rclpy): a ROS install or the `ros` extra.
-        from pendimpact_ros.node import messages as ros_messages
-        from pendimpact_ros.core import geometry as urdf
-
-        self._ros = ros_messages
         self.params = params
-        self.robot_description = (urdf.robot_description(params)
+        self.robot_description = (geometry.robot_description(params)
                                   if robot_description is None else robot_description)
-        state = ros_messages.StateMessages(params.absorber_type)
-        columns = [str(c) for c in range(R.NS) if c != R.S_T]
-
-        def make(which: str) -> Callable[[Mapping[str, float], int], bytes]:
-            def encode(values: Mapping[str, float], t_ns: int) -> bytes:
-                state.fill(_sample_row(values, t_ns))
-                if which == 'joint_states':
-                    return cdr.joint_state(state.joint_state)
-                return cdr.imu(state.imu)
-            return encode
-
-        # A column the message does not carry is simply not found: keep those it does.
-        self.joint_states = self._layout(make('joint_states'), columns)
-        self.accel = self._layout(make('accel'), columns)
-        self.clock = FixedLayout(lambda values, t_ns: cdr.clock(
-            ros_messages.clock_message(t_ns / NS_PER_S)), [])
+        self.state_encoder = StateEncoder(params.absorber_type)
         self.tf = TransformBuilder(params)
-
-    @staticmethod
-    def _layout(make: Callable[[Mapping[str, float], int], bytes],
-                columns: Sequence[str]) -> FixedLayout:
-        reference = make({}, 0)
-        used = []
-        for name in columns:
-            # A column counts if marking it changes the payload.
-            probe = make({name: _MARK_BASE[0]}, 0)
-            if probe != reference:
-                used.append(name)
-        return FixedLayout(make, used)
 
     def state(self, samples: FloatArray, t_ns: npt.NDArray[np.int64]) -> list[list[bytes]]:
         """Return, per sample, the payloads of joint_states, main_mass/accel, /tf, /clock."""
-        cols = {name: samples[:, int(name)] for name in self.joint_states.names}
-        cols.update({name: samples[:, int(name)] for name in self.accel.names})
-        return [self.joint_states.encode(cols, t_ns), self.accel.encode(cols, t_ns),
-                self.tf.encode(samples, t_ns), self.clock.encode({}, t_ns)]
+        joint_states, accel, clock = self.state_encoder.encode(samples, t_ns)
+        return [joint_states, accel, self.tf.encode(samples, t_ns), clock]
 
     def impact(self, event: ImpactEvent) -> bytes:
-        """Return the ``impacts`` payload of one impact."""
-        return cdr.float64_multi_array(self._ros.impact_message(event))
+        """Return the ``impacts`` payload of one event: its eight message values."""
+        msg = typestore.types()
+        return typestore.encode(msg['std_msgs/msg/Float64MultiArray'](
+            layout=msg['std_msgs/msg/MultiArrayLayout'](dim=[], data_offset=0),
+            data=np.array(event.message_values(), dtype=np.float64)))
 
     def impact_fields(self) -> bytes:
         """Return the ``impacts/fields`` payload."""
-        return cdr.string(self._ros.impact_fields_message())
+        return _string(impact_fields_json())
 
     def description(self) -> bytes:
         """Return the ``robot_description`` payload."""
-        return cdr.string(SimpleNamespace(data=self.robot_description))
+        return _string(self.robot_description)
+
+
+def _string(text: str) -> bytes:
+    return typestore.encode(typestore.types()['std_msgs/msg/String'](data=text))
 
 
 def metadata(params: Params, *, sample_rate: float, namespace: str = '') -> dict[str, str]:
@@ -191,7 +158,7 @@ class _Writer:
             payloads.extend(data)
 
         if len(samples):
-            t_ns = np.rint(samples[:, R.S_T] * NS_PER_S).astype(np.int64)
+            t_ns = to_nanoseconds_array(samples[:, R.S_T])
             streams = self.factory.state(samples, t_ns)
             for rank, (cid, stream) in enumerate(zip(self._cids, streams)):
                 if cid > 0:
@@ -267,6 +234,9 @@ class Recorder:
         self._local: _WriterSink | None = None
         client: Client
         if background:
+            # Messages given to record_message are encoded here, in the caller's process:
+            # load the types now rather than in the node's timer, at its first message.
+            typestore.store()
             client = self._worker = WorkerClient('pendimpact_ros.recording.recorder:open_writer',
                                                  [str(self.path), params.to_flat(), options],
                                                  name='the recorder process')
@@ -310,7 +280,7 @@ class Recorder:
         if topic not in TOPICS:
             raise RecorderError(f'cannot record topic {topic!r}: not one of '
                                 + ', '.join(TOPICS))
-        payload = cdr.encode(TOPICS[topic].typename, msg)
+        payload = typestore.serialize(TOPICS[topic].typename, msg)
         self._handover.put(('message', to_nanoseconds(t), topic, payload))
 
     def record_parameters(self, params: Params, t: float) -> None:

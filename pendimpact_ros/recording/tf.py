@@ -11,8 +11,7 @@ column joint_states carries for it; fixed joints go to ``/tf_static``, once.
 
 from __future__ import annotations
 
-from types import SimpleNamespace
-from typing import Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -20,9 +19,8 @@ import numpy.typing as npt
 from pendimpact_ros.core import geometry
 from pendimpact_ros.core.errors import RecorderError
 from pendimpact_ros.core.params import Params
-from pendimpact_ros.core.records import NS_PER_S
 from pendimpact_ros.core.topics import JOINT_STATE_COLUMNS
-from pendimpact_ros.recording import cdr
+from pendimpact_ros.recording import typestore
 from pendimpact_ros.recording.bulk_cdr import FixedLayout
 
 FloatArray = npt.NDArray[np.float64]
@@ -33,15 +31,18 @@ _FIELDS = ('tx', 'ty', 'tz', 'qx', 'qy', 'qz', 'qw')
 
 
 def _transform(joint: geometry.Joint, t_ns: int, xyz: Sequence[float],
-               quat: Sequence[float]) -> SimpleNamespace:
-    sec, nsec = divmod(t_ns, NS_PER_S)
-    return SimpleNamespace(
-        header=SimpleNamespace(stamp=SimpleNamespace(sec=sec, nanosec=nsec),
-                               frame_id=joint.parent),
-        child_frame_id=joint.child,
-        transform=SimpleNamespace(
-            translation=SimpleNamespace(x=xyz[0], y=xyz[1], z=xyz[2]),
-            rotation=SimpleNamespace(x=quat[0], y=quat[1], z=quat[2], w=quat[3])))
+               quat: Sequence[float]) -> Any:
+    msg = typestore.types()
+    translation = msg['geometry_msgs/msg/Vector3'](x=xyz[0], y=xyz[1], z=xyz[2])
+    rotation = msg['geometry_msgs/msg/Quaternion'](x=quat[0], y=quat[1], z=quat[2], w=quat[3])
+    return msg['geometry_msgs/msg/TransformStamped'](
+        header=typestore.header(joint.parent, t_ns), child_frame_id=joint.child,
+        transform=msg['geometry_msgs/msg/Transform'](translation=translation,
+                                                     rotation=rotation))
+
+
+def _tf_message(transforms: list[Any]) -> bytes:
+    return typestore.encode(typestore.types()['tf2_msgs/msg/TFMessage'](transforms=transforms))
 
 
 class TransformBuilder:
@@ -80,14 +81,13 @@ class TransformBuilder:
             xyz = [values[f'{i}.{field}'] for field in _FIELDS[:3]]
             quat = [values[f'{i}.{field}'] for field in _FIELDS[3:]]
             transforms.append(_transform(joint, t_ns, xyz, quat))
-        return cdr.tf_message(SimpleNamespace(transforms=transforms))
+        return _tf_message(transforms)
 
     def static_message(self, t_ns: int) -> bytes | None:
         """Return the ``/tf_static`` payload of the fixed joints, or None if there are none."""
         if not self.fixed:
             return None
-        return cdr.tf_message(SimpleNamespace(transforms=[
-            _transform(j, t_ns, j.xyz, _IDENTITY) for j in self.fixed]))
+        return _tf_message([_transform(j, t_ns, j.xyz, _IDENTITY) for j in self.fixed])
 
     def encode(self, samples: FloatArray, t_ns: npt.NDArray[np.int64]) -> list[bytes]:
         """Return the ``/tf`` payload of every sample row (columns ``records.S_*``)."""

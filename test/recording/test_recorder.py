@@ -22,11 +22,15 @@ from pendimpact_ros.core.params import Params
 from pendimpact_ros.core.records import ImpactEvent, Output
 from pendimpact_ros.core.simulator import Simulator
 from pendimpact_ros.core.topics import TOPICS
-from pendimpact_ros.recording.bulk_cdr import FixedLayout
+from pendimpact_ros.recording import typestore
+from pendimpact_ros.recording.bulk_cdr import FixedLayout, StateEncoder
 from pendimpact_ros.recording.mcap_log import McapLog
 from pendimpact_ros.recording.recorder import MessageFactory, Recorder
 from pendimpact_ros.recording.tf import TransformBuilder
 import pytest
+from rosbags.typesys import get_typestore, Stores
+
+STORE = get_typestore(Stores.ROS2_JAZZY)
 
 RATE = 200.0
 DURATION = 12.0
@@ -129,10 +133,9 @@ def test_log_reads_back_completely(tmp_path: Path, single: tuple[Params, Output]
 
 
 def test_state_payloads_are_the_nodes_messages() -> None:
-    # The bulk encoding must give exactly what the node's own message builder and the
-    # generic encoder give, row by row.
+    # The bulk encoding must give exactly what the node publishes: its own message
+    # builder's messages, serialized one by one.
     ros_messages = pytest.importorskip('pendimpact_ros.node.messages')
-    from pendimpact_ros.recording import cdr
 
     rng = np.random.default_rng(7)
     for kind in ('single', 'double', 'classical', 'none'):
@@ -145,10 +148,31 @@ def test_state_payloads_are_the_nodes_messages() -> None:
         state = ros_messages.StateMessages(kind)
         for i, row in enumerate(rows.tolist()):
             state.fill(row)
-            assert joints[i] == cdr.joint_state(state.joint_state), kind
-            assert accel[i] == cdr.imu(state.imu), kind
-            assert clock[i] == cdr.clock(ros_messages.clock_message(row[R.S_T]))
+            assert joints[i] == typestore.serialize('sensor_msgs/msg/JointState',
+                                                    state.joint_state), kind
+            assert accel[i] == typestore.serialize('sensor_msgs/msg/Imu', state.imu), kind
+            assert clock[i] == typestore.serialize(
+                'rosgraph_msgs/msg/Clock', ros_messages.clock_message(row[R.S_T]))
         assert len(tf) == len(rows)
+
+
+def test_bulk_payloads_are_the_serializers() -> None:
+    # Row by row, the fast path gives the bytes rosbags gives for the same message.
+    rng = np.random.default_rng(11)
+    for kind in ('single', 'classical', 'none'):
+        encoder = StateEncoder(kind)
+        rows = rng.normal(size=(40, R.NS)) * 1e2
+        rows[:, R.S_T] = np.sort(rng.uniform(0.0, 1e4, size=40))
+        t_ns = np.rint(rows[:, R.S_T] * 1e9).astype(np.int64)
+        bulk = encoder.encode(rows, t_ns)
+        for i, row in enumerate(rows):
+            values = {str(c): float(row[c]) for c in range(R.NS)}
+            t = int(t_ns[i])
+            assert bulk[0][i] == encoder.joint_state_message(values, t), kind
+            assert bulk[1][i] == encoder.accel_message(values, t), kind
+            assert bulk[2][i] == encoder.clock_message(values, t), kind
+        decoded = STORE.deserialize_cdr(bulk[0][0], 'sensor_msgs/msg/JointState')
+        assert list(decoded.position) == [rows[0, R.S_X], rows[0, R.S_S]][:len(decoded.name)]
 
 
 def test_fixed_layout_refuses_a_variable_payload() -> None:
@@ -198,9 +222,7 @@ def test_tf_puts_the_links_where_the_model_has_them(kind: str) -> None:
     limit = 0.1 if kind == 'double' else 1.0 if kind == 'classical' else 0.8
     rows[:, R.S_S] = [rng.uniform(0 if kind == 'single' else -limit, limit) for _ in range(20)]
     payloads = builder.encode(rows, np.rint(rows[:, R.S_T] * 1e9).astype(np.int64))
-    from rosbags.typesys import get_typestore, Stores
-
-    store = get_typestore(Stores.ROS2_JAZZY)
+    store = STORE
     static = builder.static_message(0)
     fixed = [] if static is None else store.deserialize_cdr(
         static, 'tf2_msgs/msg/TFMessage').transforms
@@ -299,6 +321,49 @@ def test_a_parameter_change_seen_without_samples_is_noted_with_the_next(tmp_path
     note = metadata['pendimpact.parameters']
     assert float(note['t']) == later.samples.t[0]
     assert json.loads(note['parameters'])['excitation.frequency'] == 1.2
+
+
+# Records samples and a command with ROS and numba unimportable: recording/ needs neither
+# (in this process; a background writer is a process of its own, not watched).
+WITHOUT_ROS = textwrap.dedent("""
+    import importlib.abc, sys
+    BLOCKED = {'rclpy', 'numba', 'std_msgs', 'sensor_msgs', 'geometry_msgs', 'tf2_msgs',
+               'builtin_interfaces', 'rosgraph_msgs', 'diagnostic_msgs'}
+    class Block(importlib.abc.MetaPathFinder):
+        def find_spec(self, name, path=None, target=None):
+            if name.split('.')[0] in BLOCKED:
+                raise ImportError(name + ' is blocked')
+    sys.meta_path.insert(0, Block())
+    from types import SimpleNamespace as NS
+    import numpy as np
+    from pendimpact_ros.core import records as R
+    from pendimpact_ros.core.params import Params
+    from pendimpact_ros.recording.recorder import Recorder
+    rows = np.zeros((100, R.NS))
+    rows[:, R.S_T] = np.arange(100) / 100.0
+    rows[:, R.S_X] = np.sin(rows[:, R.S_T])
+    output = R.Output(R.Samples(rows), R.ImpactEvents.empty())
+    with Recorder(sys.argv[1], Params({'absorber.type': 'double'}), sample_rate=100.0,
+                  background=sys.argv[2] == 'background') as recorder:
+        recorder.record_output(output)
+        recorder.record_message('excitation', NS(layout=NS(dim=[], data_offset=0),
+                                                 data=[0.3, 1.1]), 0.5)
+    # An optional import fails quietly: being blocked is not enough, none may be loaded.
+    loaded = BLOCKED & {name.split('.')[0] for name in sys.modules}
+    sys.exit(f'loaded: {sorted(loaded)}' if loaded else 0)
+""")
+
+
+@pytest.mark.parametrize('background', [False, True], ids=['in-process', 'writer-process'])
+def test_records_without_ros_or_numba(tmp_path: Path, background: bool) -> None:
+    path = tmp_path / 'run.mcap'
+    done = subprocess.run([sys.executable, '-P', '-c', WITHOUT_ROS, str(path),
+                           'background' if background else 'here'],
+                          capture_output=True, text=True, timeout=120, check=False)
+    assert done.returncode == 0, done.stderr
+    content = mcap_readers.read_rosbags(path)
+    assert content.counts()['/joint_states'] == 100
+    assert list(content.messages['/excitation'][0].data) == [0.3, 1.1]
 
 
 WRITER = textwrap.dedent("""

@@ -1,15 +1,24 @@
-"""The CDR encoder against rosbags' serializer and rclpy's deserializer, and the schemas."""
+"""
+The message types of the logs (recording/typestore.py), against what ROS itself says.
+
+rosbags writes the payloads and the schemas; the checks are rclpy's own deserializer
+(which reads what we write and gives back the message), the type hashes rosidl wrote into
+the installed message packages, and the type descriptions there.
+"""
 
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 import random
+import sys
+from types import SimpleNamespace
 from typing import Any, Callable
 
 import numpy as np
-from pendimpact_ros.recording import cdr
-from pendimpact_ros.recording import msgdefs
+from pendimpact_ros.core.topics import TOPICS
+from pendimpact_ros.recording import typestore
 import pytest
 
 typesys = pytest.importorskip('rosbags.typesys')
@@ -110,57 +119,96 @@ MAKERS: dict[str, Callable[[random.Random], Any]] = {
 }
 
 
-def test_every_encoder_is_tested() -> None:
-    assert set(MAKERS) == set(cdr.ENCODERS) == set(msgdefs.TYPES)
+def _installed(typename: str, suffix: str) -> Path | None:
+    """Return the file rosidl installed for ``typename`` (``.json``, ``.msg``), or None."""
+    package, _, name = typename.split('/')
+    prefixes = [p for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]
+    for prefix in [*prefixes, sys.prefix]:
+        path = Path(prefix) / 'share' / package / 'msg' / f'{name}{suffix}'
+        if path.is_file():
+            return path
+    return None
+
+
+def _rclpy_class(typename: str) -> Any:
+    package, _, name = typename.split('/')
+    module = pytest.importorskip(f'{package}.msg')
+    return getattr(module, name)
+
+
+def _namespace(message: Any) -> Any:
+    """Return a rosbags message as a SimpleNamespace tree with lists for arrays."""
+    if hasattr(message, '__msgtype__'):
+        return SimpleNamespace(**{name: _namespace(getattr(message, name))
+                                  for name in message.__dataclass_fields__})
+    if isinstance(message, np.ndarray):
+        return message.tolist()
+    if isinstance(message, list):
+        return [_namespace(item) for item in message]
+    return message
+
+
+def test_every_topic_type_is_tested() -> None:
+    assert set(MAKERS) == {topic.typename for topic in TOPICS.values()}
 
 
 @pytest.mark.parametrize('typename', sorted(MAKERS))
-def test_bytes_equal_rosbags(typename: str) -> None:
+def test_any_message_with_the_fields_gives_rosbags_bytes(typename: str) -> None:
     rng = random.Random(typename)
-    for _ in range(300):
+    for _ in range(200):
         msg = MAKERS[typename](rng)
-        assert cdr.encode(typename, msg) == bytes(STORE.serialize_cdr(msg, typename))
+        expected = bytes(STORE.serialize_cdr(msg, typename))
+        assert typestore.serialize(typename, msg) == expected
+        assert typestore.serialize(typename, _namespace(msg)) == expected
 
 
-def test_rclpy_reads_what_we_write() -> None:
+@pytest.mark.parametrize('typename', sorted(set(MAKERS) - {'tf2_msgs/msg/TFMessage'}))
+def test_rclpy_reads_what_we_write_and_we_write_what_rclpy_has(typename: str) -> None:
+    serialization = pytest.importorskip('rclpy.serialization')
+    cls = _rclpy_class(typename)
+    rng = random.Random(typename)
+    for _ in range(100):
+        data = typestore.serialize(typename, MAKERS[typename](rng))
+        back = serialization.deserialize_message(data, cls)
+        # rclpy's message (array.array, bytes for `byte`) encodes to the same bytes.
+        assert typestore.serialize(typename, back) == data
+
+
+def test_rclpy_pads_where_we_do_not() -> None:
     serialization = pytest.importorskip('rclpy.serialization')
     sensor_msgs = pytest.importorskip('sensor_msgs.msg')
     # The case rclpy's own serializer pads wrongly: empty float64[] at the end.
     msg = sensor_msgs.JointState(name=['a'], position=[1.0])
     msg.header.stamp.sec = 3
-    data = cdr.joint_state(msg)
+    data = typestore.serialize('sensor_msgs/msg/JointState', msg)
     assert len(data) == 52 < len(serialization.serialize_message(msg))
-    back = serialization.deserialize_message(data, sensor_msgs.JointState)
-    assert back == msg
+    assert serialization.deserialize_message(data, sensor_msgs.JointState) == msg
 
 
-@pytest.mark.parametrize('typename', msgdefs.TYPES)
+@pytest.mark.parametrize('typename', sorted(MAKERS))
 def test_schema_texts_give_the_type_hashes(typename: str) -> None:
-    # rosbags parses the shipped text and hashes the definitions it finds: the same hash
-    # must come out, so the text is complete and the hash belongs to it.
-    definition = msgdefs.definition(typename)
-    assert definition.encoding == 'ros2msg'
-    assert definition.type_hash == STORE.hash_rihs01(typename)
+    # The text, parsed again on its own, must describe the types the hash is of: then it
+    # is complete, and a reader decodes with it what we encode.
+    definition = typestore.definition(typename)
+    assert definition.name == typename and definition.encoding == 'ros2msg'
     types = typesys.get_types_from_msg(definition.text, typename)
     store = typesys.get_typestore(typesys.Stores.EMPTY)
     store.register(types)
     assert store.hash_rihs01(typename) == definition.type_hash
 
 
-def test_shipped_schemas_match_the_installed_packages() -> None:
-    missing = [t for t in msgdefs.TYPES if t != 'tf2_msgs/msg/TFMessage' and not any(
-        (d / t.split('/')[0] / 'msg').is_dir() for d in msgdefs.share_dirs())]
-    if missing:
-        pytest.skip(f'message packages not installed here: {missing}')
-    shipped = json.loads(Path(msgdefs.DATA_FILE).read_text(encoding='utf-8'))
-    assert shipped == msgdefs.build()
-
-
-def test_schema_layout_is_rosbag2s() -> None:
-    text = msgdefs.definition('sensor_msgs/msg/Imu').text
-    separator = '\n' + '=' * 80 + '\n'
-    # Dependencies in sorted order, each once, introduced by 80 '=' and MSG: pkg/Type.
-    sections = text.split(separator)
-    assert [s.split('\n', 1)[0] for s in sections[1:]] == [
-        'MSG: geometry_msgs/Quaternion', 'MSG: geometry_msgs/Vector3', 'MSG: std_msgs/Header',
-        'MSG: builtin_interfaces/Time']
+@pytest.mark.parametrize('typename', sorted(set(MAKERS) - {'tf2_msgs/msg/TFMessage'}))
+def test_hashes_and_dependencies_are_those_rosidl_installed(typename: str) -> None:
+    # tf2_msgs has no wheel: its hash is checked above, from the text alone.
+    path = _installed(typename, '.json')
+    if path is None:
+        pytest.skip(f'{typename} is not installed here')
+    installed = json.loads(path.read_text(encoding='utf-8'))
+    definition = typestore.definition(typename)
+    assert definition.type_hash == installed['type_hashes'][0]['hash_string']
+    # The schema holds each type it depends on once, after 80 '=' and MSG: pkg/Type.
+    sections = definition.text.split('=' * 80 + '\n')[1:]
+    named = [s.split('\n', 1)[0] for s in sections]
+    referenced = [r['type_name'] for r in
+                  installed['type_description_msg']['referenced_type_descriptions']]
+    assert sorted(named) == sorted(f'MSG: {t.replace("/msg/", "/")}' for t in referenced)

@@ -1,0 +1,164 @@
+"""
+The message types of the logs, from rosbags' typestore of ROS 2 Jazzy.
+
+rosbags ships the definitions of the standard message packages (tf2_msgs among them,
+which has no wheel here) and serialises them to CDR, little endian, as rosbag2 does. From
+it come, for each type, what an MCAP channel needs (:func:`definition`: the ``ros2msg``
+schema text with the texts of its dependencies, and the RIHS01 type hash) and the
+payloads (:func:`serialize`). So a recorder needs neither rclpy nor the ROS message
+packages.
+
+rclpy's ``serialize_message`` is not used: on the Jazzy wheels it leaves 4 or 8 bytes of
+padding after a message whose last ``float64[]`` is empty, which rosbags' reader
+rejects (DESIGN.md section 3), and it would make every log need rclpy.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from typing import Any, TYPE_CHECKING
+
+import numpy as np
+
+from pendimpact_ros.core.records import NS_PER_S
+
+if TYPE_CHECKING:
+    from rosbags.typesys.store import Typestore
+
+# numpy types of the primitive elements of arrays and sequences, of the size CDR gives
+# them (rosbags writes an array's buffer as it is).
+_DTYPES = {
+    'bool': np.bool_, 'byte': np.uint8, 'char': np.uint8, 'int8': np.int8,
+    'uint8': np.uint8, 'int16': np.int16, 'uint16': np.uint16, 'int32': np.int32,
+    'uint32': np.uint32, 'int64': np.int64, 'uint64': np.uint64, 'float32': np.float32,
+    'float64': np.float64,
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class MessageDefinition:
+    """
+    What an MCAP file needs to describe one message type.
+
+    Attributes
+    ----------
+    name
+        Full type name, ``pkg/msg/Type``: the schema name.
+    encoding
+        Schema encoding, ``'ros2msg'``.
+    text
+        The schema data: the type's definition, then each type it depends on, each
+        introduced by a line of 80 ``=`` and ``MSG: pkg/Type``.
+    type_hash
+        ``RIHS01_<64 hex>``, the channel metadata ``topic_type_hash``.
+
+    """
+
+    name: str
+    encoding: str
+    text: str
+    type_hash: str
+
+
+@functools.lru_cache(maxsize=None)
+def store() -> Typestore:
+    """Return the typestore of ROS 2 Jazzy (loaded once; about 0.1 s)."""
+    from rosbags.typesys import get_typestore, Stores
+
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+@functools.lru_cache(maxsize=None)
+def definition(typename: str) -> MessageDefinition:
+    """
+    Return the schema text and type hash of ``typename`` (e.g. ``'tf2_msgs/msg/TFMessage'``).
+
+    Raises
+    ------
+    rosbags.typesys.TypesysError
+        If the type is not in the store.
+
+    """
+    text, _ = store().generate_msgdef(typename, ros_version=2)
+    return MessageDefinition(name=typename, encoding='ros2msg', text=text,
+                             type_hash=store().hash_rihs01(typename))
+
+
+def types() -> dict[str, Any]:
+    """Return the store's message classes, by full type name."""
+    return store().types
+
+
+def stamp(t_ns: int) -> Any:
+    """Return simulated time ``t_ns`` [ns] as a builtin_interfaces/msg/Time."""
+    sec, nanosec = divmod(t_ns, NS_PER_S)
+    return types()['builtin_interfaces/msg/Time'](sec=sec, nanosec=nanosec)
+
+
+def header(frame: str, t_ns: int) -> Any:
+    """Return a std_msgs/msg/Header of ``frame`` stamped ``t_ns`` [ns]."""
+    return types()['std_msgs/msg/Header'](stamp=stamp(t_ns), frame_id=frame)
+
+
+def encode(message: Any) -> bytes:
+    """Return the CDR payload of a message of the store's own classes."""
+    return bytes(store().serialize_cdr(message, message.__msgtype__, little_endian=True))
+
+
+def serialize(typename: str, message: Any) -> bytes:
+    """
+    Return the CDR payload of ``message``, any object with the fields of ``typename``.
+
+    The fields are read by their ROS names, so an rclpy message, a rosbags message and a
+    :class:`types.SimpleNamespace` tree all do; sequences may be lists, arrays or numpy
+    arrays, ``byte`` fields bytes of length 1 (as rclpy has them) or integers.
+
+    Raises
+    ------
+    KeyError
+        If ``typename`` is not in the store.
+    AttributeError
+        If ``message`` lacks a field of its type.
+
+    """
+    return encode(convert(typename, message))
+
+
+def convert(typename: str, message: Any) -> Any:
+    """Return ``message`` (fields read by name) as an instance of the store's class."""
+    fields = store().fielddefs[typename][1]
+    return store().types[typename](**{
+        name: _value(desc, getattr(message, name)) for name, desc in fields})
+
+
+def _value(desc: Any, value: Any) -> Any:
+    from rosbags.interfaces import Nodetype
+
+    kind, arg = desc
+    if kind == Nodetype.BASE:
+        return _scalar(arg[0], value)
+    if kind == Nodetype.NAME:
+        return convert(arg, value)
+    (element_kind, element), _ = arg
+    if element_kind == Nodetype.NAME:
+        return [convert(element, item) for item in value]
+    if element[0] == 'string':
+        return [str(item) for item in value]
+    return np.asarray(value, dtype=_DTYPES[element[0]])
+
+
+def _scalar(kind: str, value: Any) -> Any:
+    if kind == 'string':
+        return str(value)
+    if kind in ('float32', 'float64'):
+        return float(value)
+    if kind == 'bool':
+        return bool(value)
+    if isinstance(value, bytes):
+        value = value[0]
+    elif isinstance(value, str):
+        value = ord(value)
+    number = int(value)
+    # rosbags packs `byte` as a signed char: the same bits for 128..255.
+    return number - 256 if kind == 'byte' and number > 127 else number
