@@ -168,7 +168,14 @@ class McapLog:
 
     def write_batch(self, t_ns: npt.NDArray[np.int64], channels: npt.NDArray[np.int64],
                     payloads: Sequence[bytes]) -> None:
-        """Write messages: log time [ns], channel id and payload of each, in time order."""
+        """
+        Write messages: log time [ns], channel id and payload of each, in time order.
+
+        A chunk that fills up ends between two log times, never among the messages of
+        one time (a sample's joint_states, accel, /tf and /clock), so that whatever a
+        crash leaves whole holds whole samples; only one time's messages that exceed a
+        chunk on their own are split.
+        """
         n = len(payloads)
         if n == 0:
             return
@@ -178,15 +185,22 @@ class McapLog:
         while start < n:
             room = self._chunk_size - self._chunk_bytes
             base = int(ends[start - 1]) if start else 0
-            fit = int(np.searchsorted(ends, base + room, side='right')) - start
-            if fit == 0 and self._chunk_bytes:
-                self._finish_chunk()
-                continue
-            stop = start + max(fit, 1)
+            stop = int(np.searchsorted(ends, base + room, side='right'))
+            full = stop < n
+            if full:
+                # The last change of time among the messages that fit (stop > start).
+                changes = np.flatnonzero(t_ns[start:stop] != t_ns[start + 1:stop + 1])
+                if len(changes):
+                    stop = start + int(changes[-1]) + 1
+                elif self._chunk_bytes:
+                    self._finish_chunk()
+                    continue
+                else:
+                    stop = max(stop, start + 1)
             self._append(t_ns[start:stop], channels[start:stop], payloads[start:stop],
                          sizes[start:stop])
             start = stop
-            if self._chunk_bytes >= self._chunk_size:
+            if full or self._chunk_bytes >= self._chunk_size:
                 self._finish_chunk()
         self.messages += n
 
