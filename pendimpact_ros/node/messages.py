@@ -19,6 +19,7 @@ from pendimpact_ros.core import records as R
 from pendimpact_ros.core.geometry import joint_names, MAIN_MASS_LINK
 from pendimpact_ros.core.records import (
     impact_fields_json, ImpactEvent, NS_PER_S, to_nanoseconds)
+from pendimpact_ros.core.topics import ACCEL_COLUMN, JOINT_STATE_COLUMNS
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray, String
@@ -65,7 +66,7 @@ class StateMessages:
         self.imu.header.frame_id = ACCEL_FRAME
         self.imu.orientation_covariance[0] = -1.0
         self.imu.angular_velocity_covariance[0] = -1.0
-        self._two = len(names) == 2
+        self._columns = JOINT_STATE_COLUMNS[:len(names)]
         # Bound once: attribute look-ups through the generated message classes cost
         # more than the arithmetic they feed.
         self._position = self.joint_state.position
@@ -84,14 +85,12 @@ class StateMessages:
         stamp = self._imu_stamp
         stamp.sec = sec
         stamp.nanosec = nanosec
-        self._position[0] = row[R.S_X]
-        self._velocity[0] = row[R.S_XD]
-        self._effort[0] = row[R.S_FORCE]
-        if self._two:
-            self._position[1] = row[R.S_S]
-            self._velocity[1] = row[R.S_SD]
-            self._effort[1] = row[R.S_CONTACT]
-        self._accel.x = row[R.S_XDD]
+        position, velocity, effort = self._position, self._velocity, self._effort
+        for i, (p, v, e) in enumerate(self._columns):
+            position[i] = row[p]
+            velocity[i] = row[v]
+            effort[i] = row[e]
+        self._accel.x = row[ACCEL_COLUMN]
 
 
 def impact_message(event: ImpactEvent) -> Float64MultiArray:

@@ -26,7 +26,7 @@ from pendimpact_ros.core import records as R
 from pendimpact_ros.core.errors import RecorderError
 from pendimpact_ros.core.params import Params
 from pendimpact_ros.core.records import ImpactEvents, NS_PER_S, Output, Samples
-from pendimpact_ros.core.topics import resolve
+from pendimpact_ros.core.topics import ACCEL_COLUMN, JOINT_STATE_COLUMNS, resolve
 from pendimpact_ros.recording.recorder import METADATA_NAME
 
 FloatArray = npt.NDArray[np.float64]
@@ -120,9 +120,9 @@ def read(path: str | os.PathLike[str]) -> Run:
                                 'short by a crash: try mcap-recover)') from None
     samples = np.full((len(joints), R.NS), np.nan)
     if joints:
-        samples[:, [R.S_T, R.S_X, R.S_XD, R.S_FORCE, R.S_S, R.S_SD, R.S_CONTACT]] = [
+        samples[:, [R.S_T, *(c for joint in JOINT_STATE_COLUMNS for c in joint)]] = [
             row for _, row in joints]
-        samples[:, R.S_XDD] = [accel.get(t_ns, np.nan) for t_ns, _ in joints]
+        samples[:, ACCEL_COLUMN] = [accel.get(t_ns, np.nan) for t_ns, _ in joints]
     times = samples[:, R.S_T]
     # A time that does not move on is a reset: the node publishes the reset state again.
     episodes = np.concatenate([[0], np.cumsum(np.diff(times) <= 0.0)]).astype(np.int64) \
@@ -135,14 +135,13 @@ def read(path: str | os.PathLike[str]) -> Run:
 
 
 def _joint_row(msg: Any) -> list[float]:
-    t = msg.header.stamp.sec + msg.header.stamp.nanosec / NS_PER_S
-    position, velocity, effort = list(msg.position), list(msg.velocity), list(msg.effort)
-
-    def second(values: list[float]) -> float:
-        return float(values[1]) if len(values) > 1 else 0.0
-
-    return [t, float(position[0]), float(velocity[0]), float(effort[0]), second(position),
-            second(velocity), second(effort)]
+    # Time, then position, velocity and effort of each joint of JOINT_STATE_COLUMNS; a
+    # joint the message lacks (no absorber) reads 0.
+    row = [msg.header.stamp.sec + msg.header.stamp.nanosec / NS_PER_S]
+    for i in range(len(JOINT_STATE_COLUMNS)):
+        for values in (msg.position, msg.velocity, msg.effort):
+            row.append(float(values[i]) if len(values) > i else 0.0)
+    return row
 
 
 def outputs(run: Run) -> Iterator[tuple[Output, Params, int]]:
