@@ -6,9 +6,9 @@ fixed joint names, Imu, Clock, TFMessage with fixed frames) has a fixed layout: 
 bytes of one message, with the values written at known offsets. :class:`FixedLayout`
 finds those offsets by encoding two messages of marker values with rosbags' serializer
 and then fills a whole batch with numpy, giving the bytes the serializer gives for each
-row. It is there for speed: ``bench/bench_cdr.py`` compares it with the serializer
-message by message (the writer has about 5 us a sample, four messages, when the node
-runs free).
+row. It is there for speed: ``bench/bench_cdr.py`` measures it about a hundred times
+faster than building and serializing each message, which takes several times the 17 us
+a sample a free-running node leaves the writer.
 
 :class:`StateEncoder` gives the payloads of joint_states, main_mass/accel and /clock of
 sample rows, with the content the node publishes (:mod:`pendimpact_ros.node.messages`;

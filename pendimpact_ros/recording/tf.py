@@ -72,10 +72,11 @@ class TransformBuilder:
                 raise RecorderError(f'joint {joint.name} is {joint.kind}: only prismatic, '
                                     'revolute and fixed joints are supported')
         self._columns = [column[j.name] for j in self.moving]
-        self.layout = FixedLayout(self._make, [f'{i}.{field}' for i in range(len(self.moving))
-                                               for field in _FIELDS]) if self.moving else None
+        names = [f'{i}.{field}' for i in range(len(self.moving)) for field in _FIELDS]
+        self.layout = FixedLayout(self.message, names) if self.moving else None
 
-    def _make(self, values: Mapping[str, float], t_ns: int) -> bytes:
+    def message(self, values: Mapping[str, float], t_ns: int) -> bytes:
+        """Return one ``/tf`` payload of transform values (the keys of :meth:`columns`)."""
         transforms = []
         for i, joint in enumerate(self.moving):
             xyz = [values[f'{i}.{field}'] for field in _FIELDS[:3]]
@@ -89,10 +90,8 @@ class TransformBuilder:
             return None
         return _tf_message([_transform(j, t_ns, j.xyz, _IDENTITY) for j in self.fixed])
 
-    def encode(self, samples: FloatArray, t_ns: npt.NDArray[np.int64]) -> list[bytes]:
-        """Return the ``/tf`` payload of every sample row (columns ``records.S_*``)."""
-        if self.layout is None:
-            return []
+    def columns(self, samples: FloatArray) -> dict[str, FloatArray]:
+        """Return the transform values of every row, ``'<joint>.<field>'`` -> column."""
         n = len(samples)
         columns: dict[str, FloatArray] = {}
         for i, (joint, col) in enumerate(zip(self.moving, self._columns)):
@@ -108,4 +107,10 @@ class TransformBuilder:
                 quat[:, 3] = np.cos(0.5 * q)
             for k, field in enumerate(_FIELDS):
                 columns[f'{i}.{field}'] = (xyz[:, k] if k < 3 else quat[:, k - 3])
-        return self.layout.encode(columns, t_ns)
+        return columns
+
+    def encode(self, samples: FloatArray, t_ns: npt.NDArray[np.int64]) -> list[bytes]:
+        """Return the ``/tf`` payload of every sample row (columns ``records.S_*``)."""
+        if self.layout is None:
+            return []
+        return self.layout.encode(self.columns(samples), t_ns)
