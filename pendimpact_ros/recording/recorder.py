@@ -15,7 +15,8 @@ publishes or receives (``/diagnostics``, the ``excitation`` and ``external_force
 commands), plus a ``pendimpact`` metadata record with every parameter, the package
 version and the impact fields. The messages have the content of those the node
 publishes (:mod:`pendimpact_ros.node.messages`; the tests compare them), so a log holds
-what the topics carry, and recording needs neither rclpy nor the ROS message packages.
+what the topics carry, and recording needs neither rclpy nor the ROS message packages
+(nor, in the node's process, rosbags: the writer encodes).
 
 Two ways to run it:
 
@@ -234,9 +235,6 @@ class Recorder:
         self._local: _WriterSink | None = None
         client: Client
         if background:
-            # Messages given to record_message are encoded here, in the caller's process:
-            # load the types now rather than in the node's timer, at its first message.
-            typestore.store()
             client = self._worker = WorkerClient('pendimpact_ros.recording.recorder:open_writer',
                                                  [str(self.path), params.to_flat(), options],
                                                  name='the recorder process')
@@ -280,8 +278,8 @@ class Recorder:
         if topic not in TOPICS:
             raise RecorderError(f'cannot record topic {topic!r}: not one of '
                                 + ', '.join(TOPICS))
-        payload = typestore.serialize(TOPICS[topic].typename, msg)
-        self._handover.put(('message', to_nanoseconds(t), topic, payload))
+        # Encoded where the file is written: here it is only copied (see typestore.plain).
+        self._handover.put(('message', to_nanoseconds(t), topic, typestore.plain(msg)))
 
     def record_parameters(self, params: Params, t: float) -> None:
         """Record that a new parameter set is in force from simulated time ``t`` [s] on."""
@@ -315,7 +313,7 @@ class Recorder:
         """Write out (or hand to the writer process) everything recorded so far."""
         self._handover.hand_over()
         if self._local is not None:
-            self._local.log.flush()
+            self._local.tick()
 
     def close(self) -> None:
         """Write what is left and finish the file; calling it again does nothing."""
@@ -352,7 +350,8 @@ def _apply(writer: _Writer, items: Sequence[tuple[Any, ...]]) -> None:
             samples.append(item[1])
             impacts.append(item[2])
         elif kind == 'message':
-            extra.append((item[1], item[2], item[3]))
+            _, t_ns, topic, message = item
+            extra.append((t_ns, topic, typestore.serialize(TOPICS[topic].typename, message)))
         elif kind == 'parameters':
             write()
             writer.parameters(Params(item[1]), item[2])
@@ -363,30 +362,44 @@ def _apply(writer: _Writer, items: Sequence[tuple[Any, ...]]) -> None:
 
 
 class _WriterSink:
-    """The end of the recorder that writes: a :class:`pendimpact_ros.sinks.worker.ChildSink`."""
+    """
+    The end of the recorder that writes: a :class:`pendimpact_ros.sinks.worker.ChildSink`.
+
+    The file is created here, so that a refused path fails the recorder's constructor;
+    the rest (the message types, the metadata and the latched messages) waits for the
+    first data or tick, because the node waits for this constructor and loading the
+    message types takes about a tenth of a second.
+    """
 
     def __init__(self, path: str, params: Params, options: Mapping[str, Any]) -> None:
-        options = dict(options)
-        self.log = McapLog(path, overwrite=options.pop('overwrite'),
-                           namespace=options['namespace'])
-        try:
-            self.writer = _Writer(self.log, params, **options)
-        except BaseException:
-            self.log.close()
-            raise
+        self._options = dict(options)
+        self.log = McapLog(path, overwrite=self._options.pop('overwrite'),
+                           namespace=self._options['namespace'])
+        self._params = params
+        self._writer: _Writer | None = None
+
+    def writer(self) -> _Writer:
+        """Return the writer of this file, starting it (metadata, latched messages) once."""
+        if self._writer is None:
+            self._writer = _Writer(self.log, self._params, **self._options)
+        return self._writer
 
     def handle(self, items: Sequence[tuple[Any, ...]]) -> None:
-        _apply(self.writer, items)
+        _apply(self.writer(), items)
 
     def timeout(self) -> float:
         # Wake up to flush when the node is quiet (paused), not only when data comes.
         return self.log.seconds_to_flush()
 
     def tick(self) -> None:
+        self.writer()  # a node paused from the start still gets its latched messages out
         self.log.flush()
 
     def close(self) -> None:
-        self.log.close()
+        try:
+            self.writer()  # a run without data still gets its metadata
+        finally:
+            self.log.close()
 
 
 def open_writer(path: str, flat: Mapping[str, Any], options: Mapping[str, Any]) -> _WriterSink:

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+from types import SimpleNamespace
 from typing import Any, TYPE_CHECKING
 
 import numpy as np
@@ -130,6 +131,29 @@ def convert(typename: str, message: Any) -> Any:
     fields = store().fielddefs[typename][1]
     return store().types[typename](**{
         name: _value(desc, getattr(message, name)) for name, desc in fields})
+
+
+def plain(message: Any) -> Any:
+    """
+    Return ``message`` as a tree of :class:`types.SimpleNamespace`, with the same fields.
+
+    What :func:`serialize` takes, copied out of an rclpy (or rosbags) message: it pickles
+    without the message packages and without rosbags, so the node hands its messages to
+    the writer process, which encodes them, and loads neither. Sequences of messages
+    become lists; every other value (numbers, strings, arrays) is kept as it is.
+    """
+    fields = getattr(type(message), 'get_fields_and_field_types', None)  # rclpy
+    if fields is not None:
+        names: Any = fields()
+    elif dataclasses.is_dataclass(message):  # rosbags
+        names = [f.name for f in dataclasses.fields(message)]
+    elif isinstance(message, SimpleNamespace):
+        names = list(vars(message))
+    elif isinstance(message, (list, tuple)):
+        return [plain(item) for item in message]
+    else:
+        return message
+    return SimpleNamespace(**{name: plain(getattr(message, name)) for name in names})
 
 
 def _value(desc: Any, value: Any) -> Any:

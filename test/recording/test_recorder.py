@@ -324,11 +324,14 @@ def test_a_parameter_change_seen_without_samples_is_noted_with_the_next(tmp_path
 
 
 # Records samples and a command with ROS and numba unimportable: recording/ needs neither
-# (in this process; a background writer is a process of its own, not watched).
+# (in this process; a background writer is a process of its own, not watched), and with a
+# background writer this process needs no rosbags either.
 WITHOUT_ROS = textwrap.dedent("""
     import importlib.abc, sys
     BLOCKED = {'rclpy', 'numba', 'std_msgs', 'sensor_msgs', 'geometry_msgs', 'tf2_msgs',
                'builtin_interfaces', 'rosgraph_msgs', 'diagnostic_msgs'}
+    if sys.argv[2] == 'background':
+        BLOCKED.add('rosbags')  # the writer process encodes: the node's needs no rosbags
     class Block(importlib.abc.MetaPathFinder):
         def find_spec(self, name, path=None, target=None):
             if name.split('.')[0] in BLOCKED:

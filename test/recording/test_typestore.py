@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+import pickle
 import random
 import sys
 from types import SimpleNamespace
@@ -170,8 +171,12 @@ def test_rclpy_reads_what_we_write_and_we_write_what_rclpy_has(typename: str) ->
     for _ in range(100):
         data = typestore.serialize(typename, MAKERS[typename](rng))
         back = serialization.deserialize_message(data, cls)
-        # rclpy's message (array.array, bytes for `byte`) encodes to the same bytes.
+        # rclpy's message (array.array, bytes for `byte`) encodes to the same bytes, and
+        # so does its plain copy, which pickles without the message package.
         assert typestore.serialize(typename, back) == data
+        copied = pickle.dumps(typestore.plain(back))
+        assert typename.split('/')[0].encode() not in copied
+        assert typestore.serialize(typename, pickle.loads(copied)) == data
 
 
 def test_rclpy_pads_where_we_do_not() -> None:
