@@ -1,5 +1,5 @@
 """
-The node's topics as data: name, message type and offered QoS (DESIGN.md section 4).
+The node's topics as data: name, message type and offered QoS (docs/node.md).
 
 One table, read by the node (:mod:`pendimpact_ros.node.qos` builds its rclpy profiles
 from it) and by the MCAP recorder (which writes the type and the profile into each

@@ -1,7 +1,7 @@
 """
 The MCAP recorder: the node's topics, as rosbag2 would record them, in one bare file.
 
-The file is laid out as rosbag2 Jazzy writes it (DESIGN.md section 4;
+The file is laid out as rosbag2 Jazzy writes it (docs/recording.md;
 :mod:`pendimpact_ros.recording.mcap_log`), with CDR payloads encoded by rosbags
 (:mod:`pendimpact_ros.recording.typestore`; the state at every sample in bulk,
 :mod:`pendimpact_ros.recording.bulk_cdr`). Log and publish time are the simulated time

@@ -10,7 +10,7 @@ packages.
 
 rclpy's ``serialize_message`` is not used: on the Jazzy wheels it leaves 4 or 8 bytes of
 padding after a message whose last ``float64[]`` is empty, which rosbags' reader
-rejects (DESIGN.md section 3), and it would make every log need rclpy.
+rejects (docs/recording.md), and it would make every log need rclpy.
 """
 
 from __future__ import annotations

@@ -11,6 +11,17 @@ import pytest
 KINDS = ('none', 'single', 'double', 'classical')
 
 
+def _attr(element: ElementTree.Element | None, name: str) -> str:
+    assert element is not None
+    value = element.get(name)
+    assert value is not None, name
+    return value
+
+
+def _numbers(text: str) -> tuple[float, ...]:
+    return tuple(float(v) for v in text.split())
+
+
 @pytest.mark.parametrize('kind', KINDS)
 def test_moving_joints_are_joint_states_names_in_order(kind: str) -> None:
     joints = geometry.joints(Params({'absorber.type': kind}))
@@ -36,12 +47,12 @@ def test_the_urdf_has_exactly_these_joints(kind: str) -> None:
     for element in robot.iter('joint'):
         axis, limit = element.find('axis'), element.find('limit')
         written.append((
-            element.get('name'), element.get('type'), element.find('parent').get('link'),
-            element.find('child').get('link'),
-            tuple(float(v) for v in element.find('origin').get('xyz').split()),
-            None if axis is None else tuple(float(v) for v in axis.get('xyz').split()),
-            None if limit is None else (float(limit.get('lower')),
-                                        float(limit.get('upper')))))
+            _attr(element, 'name'), _attr(element, 'type'),
+            _attr(element.find('parent'), 'link'), _attr(element.find('child'), 'link'),
+            _numbers(_attr(element.find('origin'), 'xyz')),
+            None if axis is None else _numbers(_attr(axis, 'xyz')),
+            None if limit is None else (float(_attr(limit, 'lower')),
+                                        float(_attr(limit, 'upper')))))
     expected = [(j.name, j.kind, j.parent, j.child, j.xyz, j.axis, j.limits)
                 for j in geometry.joints(params)]
     # The URDF writes 9 significant digits.

@@ -1,5 +1,5 @@
 """
-The event-driven integrator against closed forms and invariants (DESIGN.md section 1).
+The event-driven integrator against closed forms and invariants (docs/engine.md).
 
 No expected number here comes from an earlier run of this code: each is a closed form,
 a conservation law, or a limit the physics must reach.
@@ -11,13 +11,15 @@ import json
 import math
 import os
 from pathlib import Path
+import pickle
 import subprocess
 import sys
+from typing import Any
 
 import numpy as np
 from pendimpact_ros.core import model
 from pendimpact_ros.core.errors import ConfigError, IntegrationError
-from pendimpact_ros.core.integrator import kernel
+from pendimpact_ros.core.integrator import events
 from pendimpact_ros.core.integrator import tableau
 from pendimpact_ros.core.metrics import bare_amplitude
 from pendimpact_ros.core.params import Params
@@ -125,7 +127,7 @@ def test_bounces_and_their_accumulation_end_in_contact(r: float) -> None:
     # shortest resolved flight, t_min, which leaves at most t_min / (1 - r) of it.
     t_inf = t1 + 2 * r * v1 / (ACC * (1 - r))
     assert out.impacts.contact_begins[-1] and not out.impacts.contact_begins[:-1].any()
-    t_min = kernel.MIN_FLIGHT_FRACTION * 2 * math.pi / 1.5
+    t_min = events.MIN_FLIGHT_FRACTION * 2 * math.pi / 1.5
     assert 0 <= t_inf - times[-1] <= t_min / (1 - r)
     assert 2 * r * abs(out.impacts.v_before[-1]) / ACC <= t_min
     assert out.impacts.v_after[-1] == 0.0
@@ -252,7 +254,7 @@ def test_classical_absorber_strikes_four_times_a_period() -> None:
 
 # -- invariants over long runs --------------------------------------------------------
 
-LONG_CASES = {
+LONG_CASES: dict[str, dict[str, Any]] = {
     'single': {},
     'double': {'absorber.type': 'double'},
     'classical': {'absorber.type': 'classical'},
@@ -349,7 +351,7 @@ def test_work_per_simulated_second_is_bounded(values: dict[str, object]) -> None
     # 1e-12 rad gives ~3e5 impacts per simulated second, growing as the gap shrinks.)
     duration = 100.0
     p = Params(values)
-    t_min = kernel.MIN_FLIGHT_FRACTION * kernel.time_scale(model.pack(p))
+    t_min = events.MIN_FLIGHT_FRACTION * events.time_scale(model.pack(p))
     baseline = Simulator(Params()).run(duration).rhs_evaluations
     result = Simulator(p).run(duration)
     assert result.impacts <= duration / t_min
@@ -410,9 +412,42 @@ def test_failure_stops_the_simulator_until_reset() -> None:
     with pytest.raises(IntegrationError, match='reset'):
         sim.advance_to(3.0)
     sim.reset()
-    assert sim.status is Status.OK and sim.episode == 1
+    # mypy keeps sim.status narrowed to FAILED across the reset() that changes it.
+    assert sim.status is Status.OK and sim.episode == 1  # type: ignore[comparison-overlap]
     out = sim.advance_to(3.0)
     assert out.samples.t[0] > 1.0 and np.all(np.isfinite(out.samples.x))
+
+
+# Explicit Euler with lambda dt = 10 is unstable: x grows tenfold a step until it overflows.
+DIVERGING = {'model.integrator': 'euler', 'model.euler_step': 0.1,
+             'structure.natural_frequency': 100.0}
+
+
+def test_a_failure_carries_the_output_up_to_it_and_its_time() -> None:
+    sim = Simulator(Params(DIVERGING), sample_rate=10)
+    sim.advance_to(0.5)
+    with pytest.raises(IntegrationError, match='non-finite') as caught:
+        sim.advance_to(1000.0)
+    error = caught.value
+    assert error.t == sim.t and 0.5 < error.t < 1000.0
+    assert f'{error.t:.9g}' in str(error)
+    # What the failing call produced: the samples after 0.5 s on the grid, all finite,
+    # up to the last grid point before the step that overflowed.
+    samples = error.output.samples
+    assert len(samples) > 10
+    np.testing.assert_array_equal(samples.t, np.arange(6, 6 + len(samples)) / 10)
+    assert np.all(np.isfinite(samples.x)) and np.max(np.abs(samples.x)) > 1e100
+    assert 0.0 <= error.t - samples.t[-1] <= 0.2 + 1e-9
+    # It pickles with its attributes, as an error sent from a worker process must.
+    again = pickle.loads(pickle.dumps(error))
+    assert isinstance(again, IntegrationError) and str(again) == str(error)
+    assert again.t == error.t
+    np.testing.assert_array_equal(again.output.samples.data, samples.data)
+    # A simulator that failed before produces nothing, at the time it stopped.
+    with pytest.raises(IntegrationError, match='reset') as later:
+        sim.advance_to(1001.0)
+    assert later.value.t == error.t and len(later.value.output.samples) == 0
+    assert len(later.value.output.impacts) == 0
 
 
 def test_reset_restores_the_initial_state_and_keeps_time() -> None:
