@@ -15,7 +15,6 @@ from pathlib import Path
 import random
 import signal
 import subprocess
-import time
 from typing import Any
 
 from helpers import mcap_readers
@@ -27,9 +26,14 @@ RATE = 200.0
 PERIOD_NS = 5_000_000
 
 
-def _publish_commands(namespace: str, domain: int) -> None:
+def _drive(namespace: str, domain: int) -> None:
+    """Send the commands, then wait until the node has run 1.5 s and sent a /diagnostics."""
+    from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import WrenchStamped
+    from helpers.spinning import spin_until
     from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Float64MultiArray
 
     context = Context()
@@ -37,18 +41,24 @@ def _publish_commands(namespace: str, domain: int) -> None:
     try:
         node = rclpy.create_node('recorder_test_commander', namespace=namespace,
                                  context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
         excitation = node.create_publisher(Float64MultiArray, 'excitation', 10)
         force = node.create_publisher(WrenchStamped, 'external_force', 10)
-        deadline = time.monotonic() + 20.0
-        while (excitation.get_subscription_count() == 0
-               or force.get_subscription_count() == 0) and time.monotonic() < deadline:
-            time.sleep(0.05)
-        assert excitation.get_subscription_count() > 0, 'the node never subscribed'
+        clock: list[float] = [0.0]
+        diagnostics: list[Any] = []
+        node.create_subscription(
+            Clock, '/clock', lambda m: clock.append(m.clock.sec + m.clock.nanosec * 1e-9), 10)
+        node.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, 10)
+        # Waited for on the node's own clock, not for a time of this process: a loaded
+        # machine can take seconds to start it.
+        spin_until(executor, lambda: excitation.get_subscription_count() > 0
+                   and force.get_subscription_count() > 0, timeout=60.0)
         excitation.publish(Float64MultiArray(data=[0.5, 1.4]))
         message = WrenchStamped()
         message.wrench.force.x = 0.25
         force.publish(message)
-        time.sleep(0.5)
+        spin_until(executor, lambda: clock[-1] >= 1.5 and bool(diagnostics), timeout=60.0)
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)
@@ -67,8 +77,7 @@ def test_a_stopped_node_leaves_a_complete_log(tmp_path: Path, stop: signal.Signa
          '-p', f'sim.publish_rate:={RATE}'],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
     try:
-        _publish_commands(namespace, domain)
-        time.sleep(2.0)  # at least one /diagnostics, at 1 Hz of wall time
+        _drive(namespace, domain)
     finally:
         node.send_signal(stop)
         try:
