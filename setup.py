@@ -21,6 +21,7 @@ PROGRAMS = {
     'sweep': 'pendimpact_ros.cli.sweep:main',
     'mcap-recover': 'pendimpact_ros.cli.mcap_recover:main',
     'review': 'pendimpact_ros.cli.review:main',
+    'optimize': 'pendimpact_ros.cli.optimize:main',
 }
 
 INSTALL_REQUIRES = [
@@ -68,6 +69,10 @@ EXTRAS_REQUIRE = {
     'dask': [
         'dask[distributed]>=2024.8',
     ],
+    # `optimize`: scipy's differential evolution (1.15 renamed its seed argument rng).
+    'optimize': [
+        'scipy>=1.15',
+    ],
     'test': [
         'pytest>=8',
         # A reader of our logs that we did not write; bare .mcap files need 0.11.
@@ -114,6 +119,7 @@ def data_files():
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/config', files('config/*.yaml')),
         ('share/' + PACKAGE + '/config/sweeps', files('config/sweeps/*.yaml')),
+        ('share/' + PACKAGE + '/config/designs', files('config/designs/*.yaml')),
         ('share/' + PACKAGE + '/launch', files('launch/*.py')),
     ]
     return [(folder, paths) for folder, paths in mapping if paths]
