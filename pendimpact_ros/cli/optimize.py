@@ -7,6 +7,7 @@ Example: ``optimize config/designs/paper_single_speed_limit.yaml --out out/desig
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib.util
 from pathlib import Path
 import signal
@@ -106,6 +107,19 @@ def _interrupt(signum: int, frame: FrameType | None) -> None:
     raise KeyboardInterrupt
 
 
+@dataclasses.dataclass(frozen=True)
+class _Found:
+    """What the searches of one invocation found, and what it cost."""
+
+    optimum: search.Optimum
+    base: search.Judged
+    response: list[list[sw.Outcome]]
+    bounds: list[float]
+    points: list[search.Optimum]
+    computed: int
+    wall_time: float
+
+
 def _optimize(prog: str, args: argparse.Namespace,
               front: tuple[float, float, int] | None) -> int:
     problem = prob.load_problem(args.file)
@@ -118,68 +132,70 @@ def _optimize(prog: str, args: argparse.Namespace,
         raise ConfigError('the plots need matplotlib: install the plot extra, pip install '
                           "'pendimpact_ros[plot]', or pass --no-plots")
     signal.signal(signal.SIGTERM, _interrupt)
-    hist.prepare_output(args.out, problem)
-    history = hist.History(args.out / hist.HISTORY_FILE, problem.names)
     jobs = 1 if args.dask else (args.jobs if args.jobs is not None else sw.default_jobs())
     where = f'on the Dask cluster at {args.dask}' if args.dask else (
         f'{jobs} job{"s" if jobs > 1 else ""}')
-    progress = search.Progress()
-    start = time.monotonic()
-    resumed = len(history)
-    evaluator: search.Evaluator | None = None
-    try:
-        if jobs > 1:
-            # Forked workers inherit the engine loaded here.
-            sw.warm_up(problem.tasks(problem.base_design())[:1])
-        with evaluate.open_executor(jobs, args.dask, timeout=args.connect_timeout) as pool:
-            evaluator = search.Evaluator(problem, history, pool)
-
-            def report(generation: int, best: search.Judged, done: int) -> None:
-                rate = evaluator.computed / max(time.monotonic() - start, 1e-9) if (
-                    evaluator is not None) else 0.0
-                state = 'feasible' if best.feasible else f'violation {best.violation:.3g}'
-                progress.show(f'{prog}: generation {generation}, {done} designs, best '
-                              f'{problem.objective.column} = {best.objective:.5g} '
-                              f'({state}), {rate:.1f} designs/s')
-
-            optimum = search.optimize(problem, evaluator, on_generation=report)
-            base = search.judge_design(problem, evaluator, problem.base_design())
-            response = list(evaluate.evaluate_many(
-                outputs.response_tasks(problem, optimum.best, base), pool))
-            points: list[search.Optimum] = []
-            bounds: list[float] = []
-            if front is not None:
-                bounds = search.front_bounds(*front)
-                points = search.front(problem, evaluator, bounds, on_point=lambda b, o:
-                                      progress.show(f'{prog}: front: limit {b:g} done'))
-    except KeyboardInterrupt:
-        progress.close()
-        history.close()
-        print(f'{prog}: interrupted after {len(history)} designs; they are in '
-              f'{args.out / hist.HISTORY_FILE}: run the same command again to resume',
-              file=sys.stderr)
-        return cli.EXIT_INTERRUPTED
-    finally:
-        progress.close()
-        history.close()
-    wall = time.monotonic() - start
+    # The scheduler is reached, and the folder checked, before anything is written.
+    with evaluate.open_executor(jobs, args.dask, timeout=args.connect_timeout) as pool:
+        hist.prepare_output(args.out, problem)
+        history = hist.History(args.out / hist.HISTORY_FILE, problem.names)
+        resumed = len(history)
+        try:
+            if jobs > 1:
+                # The local workers fork at the first design: they inherit the engine.
+                sw.warm_up(problem.tasks(problem.base_design())[:1])
+            found = _search(prog, problem, history, pool, front)
+        except KeyboardInterrupt:
+            history.close()
+            print(f'{prog}: interrupted after {len(history)} designs; they are in '
+                  f'{args.out / hist.HISTORY_FILE}: run the same command again to resume',
+                  file=sys.stderr)
+            return cli.EXIT_INTERRUPTED
+        finally:
+            history.close()
+    optimum = found.optimum
     outputs.write_best(args.out, optimum)
-    outputs.write_result(args.out, optimum, base)
-    outputs.write_response(args.out, problem, response)
+    outputs.write_result(args.out, optimum, found.base)
+    outputs.write_response(args.out, problem, found.response)
     if front is not None:
-        outputs.write_front(args.out, problem, bounds, points)
-    plots = 0
-    if not args.no_plots:
-        plots = _plot(args.out, optimum, base, problem, bounds, points, history)
-    computed = evaluator.computed if evaluator is not None else 0
-    runs = computed * problem.runs_per_design
-    rate = runs / wall if wall > 0 else 0.0
+        outputs.write_front(args.out, problem, found.bounds, found.points)
+    plots = 0 if args.no_plots else _plot(args.out, found, history)
+    runs = found.computed * problem.runs_per_design
+    rate = runs / found.wall_time if found.wall_time > 0 else 0.0
     before = f', {resumed} in the history before' if resumed else ''
     print(f'{prog}: {outputs.summary(optimum)}; {optimum.evaluations} designs judged, '
-          f'{computed} computed ({runs} runs in {wall:.1f} s, {rate:.3g} runs/s, {where})'
-          f'{before}; {args.out / outputs.RESULT_FILE}'
+          f'{found.computed} computed ({runs} runs in {found.wall_time:.1f} s, {rate:.3g} '
+          f'runs/s, {where}){before}; {args.out / outputs.RESULT_FILE}'
           + (f', {plots} plots' if plots else ''), file=sys.stderr)
     return cli.EXIT_OK
+
+
+def _search(prog: str, problem: prob.Problem, history: hist.History,
+            pool: evaluate.Executor | None, front: tuple[float, float, int] | None) -> _Found:
+    """Run the search (and the front), the base design and the response runs."""
+    progress = search.Progress()
+    start = time.monotonic()
+    evaluator = search.Evaluator(problem, history, pool)
+
+    def report(generation: int, best: search.Judged, done: int) -> None:
+        rate = evaluator.computed / max(time.monotonic() - start, 1e-9)
+        state = 'feasible' if best.feasible else f'violation {best.violation:.3g}'
+        progress.show(f'{prog}: generation {generation}, {done} designs, best '
+                      f'{problem.objective.column} = {best.objective:.5g} ({state}), '
+                      f'{rate:.1f} designs/s')
+
+    try:
+        optimum = search.optimize(problem, evaluator, on_generation=report)
+        base = search.judge_design(problem, evaluator, problem.base_design())
+        response = list(evaluate.evaluate_many(
+            outputs.response_tasks(problem, optimum.best, base), pool))
+        bounds = search.front_bounds(*front) if front is not None else []
+        points = search.front(problem, evaluator, bounds, on_point=lambda bound, _: (
+            progress.show(f'{prog}: front: the limit {bound:g} is done')))
+    finally:
+        progress.close()
+    return _Found(optimum, base, response, bounds, points, evaluator.computed,
+                  time.monotonic() - start)
 
 
 def _check_front(problem: prob.Problem) -> None:
@@ -192,14 +208,15 @@ def _check_front(problem: prob.Problem) -> None:
                           f'but {first.metric} has both min and max: keep one')
 
 
-def _plot(out: Path, optimum: search.Optimum, base: search.Judged, problem: prob.Problem,
-          bounds: list[float], points: list[search.Optimum], history: hist.History) -> int:
+def _plot(out: Path, found: _Found, history: hist.History) -> int:
     # matplotlib is imported only when plotting.
     from pendimpact_ros.optimize import plots
-    written = [plots.plot_convergence(out, optimum, base),
-               plots.plot_response(out, optimum, base)]
-    if points:
-        written.append(plots.plot_front(out, problem, bounds, points, history))
+
+    written = [plots.plot_convergence(out, found.optimum, found.base),
+               plots.plot_response(out, found.optimum, found.base)]
+    if found.points:
+        written.append(plots.plot_front(out, found.optimum.problem, found.bounds,
+                                        found.points, history))
     return len(written)
 
 

@@ -24,6 +24,9 @@ from pendimpact_ros.core.metrics import METRIC_NAMES
 from pendimpact_ros.optimize.problem import column, REDUCES
 from pendimpact_ros.sweep import sweep as sw
 
+#: Where designs run: local worker processes or a Dask cluster's executor.
+Executor = futures.Executor
+
 
 @dataclasses.dataclass(frozen=True)
 class DesignResult:
@@ -81,7 +84,7 @@ def _ignore_interrupt() -> None:
 
 @contextlib.contextmanager
 def open_executor(jobs: int = 1, dask: str | None = None, *,
-                  timeout: float = 10.0) -> Iterator[futures.Executor | None]:
+                  timeout: float = 10.0) -> Iterator[Executor | None]:
     """
     Yield where :func:`evaluate_many` runs designs; None means in this process.
 
@@ -134,7 +137,7 @@ def open_executor(jobs: int = 1, dask: str | None = None, *,
 
 
 def evaluate_many(designs: Sequence[Sequence[sw.Task]],
-                  executor: futures.Executor | None) -> Iterator[list[sw.Outcome]]:
+                  executor: Executor | None) -> Iterator[list[sw.Outcome]]:
     """
     Run the tasks of each design; yield each design's outcomes, in the order given.
 

@@ -536,9 +536,9 @@ def _check_extremes(problem: Problem, where: str) -> None:
             except ConfigError as exc:
                 label = ', '.join(f'{v.name} = {x:g}'
                                   for v, x in zip(problem.variables, design))
-                detuned = (' (detuned by ' + ', '.join(
-                    f'{name} x {1 + s * d:g}' for name, d in problem.detuning.items()
-                    for s in (-1, 1)) + ')') if problem.detuning else ''
+                detuned = (' with ' + ', '.join(f'{name} detuned by +-{d:.3g}'
+                                                for name, d in problem.detuning.items())
+                           if problem.detuning else '')
                 raise ConfigError(f'{where}the design {label}{detuned} gives an invalid '
                                   f'run: {exc}') from None
 

@@ -28,7 +28,6 @@ values themselves, once every member of the population is feasible.
 
 from __future__ import annotations
 
-from concurrent import futures
 import dataclasses
 import math
 import sys
@@ -36,7 +35,8 @@ import time
 from typing import Any, Callable, IO, Iterable, Sequence
 
 import numpy as np
-from pendimpact_ros.optimize.evaluate import DesignResult, evaluate_many, reduce_outcomes
+from pendimpact_ros.optimize.evaluate import DesignResult, evaluate_many, Executor
+from pendimpact_ros.optimize.evaluate import reduce_outcomes
 from pendimpact_ros.optimize.history import History
 from pendimpact_ros.optimize.problem import Design, Problem
 
@@ -131,7 +131,7 @@ class Evaluator:
     """
 
     def __init__(self, problem: Problem, history: History,
-                 executor: futures.Executor | None, progress: Progress | None = None) -> None:
+                 executor: Executor | None, progress: Progress | None = None) -> None:
         self.problem = problem
         self.history = history
         self.executor = executor
