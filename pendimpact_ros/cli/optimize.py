@@ -216,7 +216,7 @@ def _plot(out: Path, found: _Found, history: hist.History) -> int:
                plots.plot_response(out, found.optimum, found.base)]
     if found.points:
         written.append(plots.plot_front(out, found.optimum.problem, found.bounds,
-                                        found.points, history))
+                                        found.points, history, found.base))
     return len(written)
 
 

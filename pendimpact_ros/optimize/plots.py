@@ -20,7 +20,7 @@ from pendimpact_ros.core.metrics import METRIC_UNITS
 from pendimpact_ros.core.params import spec
 from pendimpact_ros.optimize.evaluate import reduce_values
 from pendimpact_ros.optimize.history import History
-from pendimpact_ros.optimize.outputs import read_response, RESPONSE_DESIGNS
+from pendimpact_ros.optimize.outputs import read_response, RESPONSE_DESIGNS, RESPONSE_FILE
 from pendimpact_ros.optimize.problem import Constraint, Problem
 from pendimpact_ros.optimize.search import judge, Judged, Optimum
 from pendimpact_ros.sweep.plots import axis_label, BARE_METRICS, SYMBOLS
@@ -111,7 +111,7 @@ def plot_response(out: Path, optimum: Optimum, base: Judged, *, dpi: int = 100) 
     """
     matplotlib.use('Agg')
     problem = optimum.problem
-    rows = read_response(out / 'response.csv')
+    rows = read_response(out / RESPONSE_FILE)
     x_name = problem.case_columns[0] if problem.case_columns else None
     numeric = x_name is not None and spec(x_name).kind in ('float', 'int')
     panels: list[tuple[str, str, Constraint | None]] = [
@@ -119,6 +119,8 @@ def plot_response(out: Path, optimum: Optimum, base: Judged, *, dpi: int = 100) 
     panels += [(c.metric, c.reduce, c) for c in problem.constraints]
     figure = _figure(2.0 + 2.2 * len(panels), dpi)
     categories = list(dict.fromkeys(row[x_name] for row in rows)) if x_name else ['']
+    # Several runs at one x (other load case parameters, detuning): say how they reduce.
+    shared = len(problem.run_labels()) > len(categories)
     labels = {'best': f'best design ({_design_label(problem, optimum.best)})',
               'base': f'base design ({_design_label(problem, base)})',
               'bare': 'bare structure (no absorber)'}
@@ -143,8 +145,8 @@ def plot_response(out: Path, optimum: Optimum, base: Judged, *, dpi: int = 100) 
                 if bound is not None:
                     ax.axhline(bound, color='firebrick', ls=':', lw=1.2,
                                label=f'limit {constraint.describe()}')
-        extra = f' ({how} over the other runs)' if len(rows) > 3 * len(categories) else ''
         ax.set_ylabel(f'{metric} [{METRIC_UNITS[metric]}]')
+        extra = f', {how} over the runs at each value' if shared else ''
         ax.set_title(f'{metric}{extra}', fontsize=8)
         ax.grid(True, lw=0.4, alpha=0.5)
         ax.legend(fontsize=7, loc='best', framealpha=0.85)
@@ -158,7 +160,8 @@ def plot_response(out: Path, optimum: Optimum, base: Judged, *, dpi: int = 100) 
 
 
 def plot_front(out: Path, problem: Problem, bounds: Sequence[float],
-               points: Sequence[Optimum], history: History, *, dpi: int = 100) -> Path:
+               points: Sequence[Optimum], history: History, base: Judged, *,
+               dpi: int = 100) -> Path:
     """
     Draw the trade-off front: the best objective for each bound of the first constraint.
 
@@ -196,21 +199,28 @@ def plot_front(out: Path, problem: Problem, bounds: Sequence[float],
     feasible = [(b, o.best.objective) for b, o in zip(bounds, points) if o.best.feasible]
     infeasible = [b for b, o in zip(bounds, points) if not o.best.feasible]
     if feasible:
-        ax.plot(*zip(*feasible), 'o-', color='C0', lw=1.5, ms=5,
+        # A looser limit can only do better: between two limits the front is at most
+        # the value at the tighter one (a step, not a straight line).
+        ax.step(*zip(*feasible), where='post' if first.high is not None else 'pre',
+                color='C0', lw=1.0, alpha=0.6)
+        ax.plot(*zip(*feasible), 'o', color='C0', ms=5,
                 label='optimum for the limit (differential evolution)')
     for b in infeasible:
         ax.axvline(b, color='firebrick', ls=':', lw=0.8)
     if infeasible:
         ax.plot([], [], color='firebrick', ls=':', lw=0.8, label='limit no design met')
+    if base.result.ok:
+        ax.plot([base.constraints[first.metric]], [base.objective], 's', color='C1', ms=6,
+                label=f'base design ({_design_label(problem, base)})')
     ax.set_xlabel(f'limit on {first.column} [{METRIC_UNITS[first.metric]}]')
     ax.set_ylabel(f'{goal.column} [{METRIC_UNITS[goal.metric]}]')
-    ax.set_title(f'{_title(problem)}: trade-off front ({goal.sense} {goal.column} '
-                 f'under {first.column} {"<=" if first.high is not None else ">="} limit)',
-                 fontsize=9)
+    relation = '<=' if first.high is not None else '>='
+    ax.set_title(f'{_title(problem)}\ntrade-off front: {goal.sense} {goal.column} under '
+                 f'{first.column} {relation} limit', fontsize=9)
     ax.grid(True, lw=0.4, alpha=0.5)
     ax.legend(fontsize=7, loc='best', framealpha=0.85)
     lo, hi = min(bounds), max(bounds)
     margin = 0.1 * (hi - lo) if hi > lo else 1.0
     ax.set_xlim(lo - margin, hi + margin)
-    figure.subplots_adjust(left=0.11, right=0.97, bottom=0.11, top=0.91)
+    figure.subplots_adjust(left=0.11, right=0.97, bottom=0.11, top=0.89)
     return _save(figure, out / FRONT_PLOT)
