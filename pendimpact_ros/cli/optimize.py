@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import importlib.util
+import math
 from pathlib import Path
 import signal
 import sys
@@ -76,7 +77,7 @@ def parse_front(text: str) -> tuple[float, float, int]:
         steps = int(parts[2])
     except ValueError:
         raise ValueError(f'--front {text}: LO and HI are numbers, STEPS an integer') from None
-    if not (abs(low) < float('inf') and abs(high) < float('inf')):
+    if not (math.isfinite(low) and math.isfinite(high)):
         raise ValueError(f'--front {text}: LO and HI must be finite')
     if steps < 1 or (steps > 1 and low == high):
         raise ValueError(f'--front {text}: STEPS must be >= 1, and LO != HI for more '
@@ -126,7 +127,7 @@ def _optimize(prog: str, args: argparse.Namespace,
     if front is not None:
         _check_front(problem)
     if args.check:
-        print(prob.describe(problem))
+        print(prob.plan(problem))
         return cli.EXIT_OK
     if not args.no_plots and importlib.util.find_spec('matplotlib') is None:
         raise ConfigError('the plots need matplotlib: install the plot extra, pip install '

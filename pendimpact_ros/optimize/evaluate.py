@@ -52,12 +52,11 @@ def reduce_outcomes(outcomes: Sequence[sw.Outcome],
     """Reduce the outcomes of a design's runs; the first failed run fails the design."""
     for outcome in outcomes:
         if outcome.status != sw.OK or outcome.metrics is None:
-            where = ''
-            if outcome.index < len(labels):
-                where = ' (' + ', '.join(f'{k} = {v:g}' if isinstance(v, float) else
-                                         f'{k} = {v}' for k, v in
-                                         labels[outcome.index].items()) + ')'
-            return DesignResult({}, f'run {outcome.index}{where}: {outcome.status}')
+            label = labels[outcome.index] if outcome.index < len(labels) else {}
+            where = ', '.join(f'{name} = {sw.format_value(value)}'
+                              for name, value in label.items())
+            return DesignResult({}, f'run {outcome.index}' + (f' ({where})' if where else '')
+                                + f': {outcome.status}')
     table = np.array([outcome.metrics for outcome in outcomes], dtype=float)
     values = {}
     for j, metric in enumerate(METRIC_NAMES):

@@ -551,7 +551,7 @@ def _jsonable(value: Any) -> Any:
     return value
 
 
-def describe(problem: Problem) -> str:
+def plan(problem: Problem) -> str:
     """Say in a few lines what an optimization would do (for ``--check``)."""
     cases = len(problem.load_cases)
     lines = [f'{problem.path}: {problem.objective.sense} {problem.objective.column} over '

@@ -8,9 +8,10 @@ speed jump where the motion changes its impacts per period, see the Fig. 7 sweep
 gradient method has nothing to hold on to; differential evolution (Storn & Price, J.
 Global Optim. 11, 1997) needs only comparisons and searches the whole box. It runs with
 ``updating='deferred'``: a whole generation of trial designs is judged at once, through
-the ``workers`` map (:meth:`Evaluator.map`), which runs their simulations in parallel and
-keeps every design in the cache. The random numbers are drawn in this process only, from
-``seed``, so the designs asked for (and the answer) do not depend on ``--jobs``.
+scipy's ``workers`` map, which hands them to :meth:`Evaluator.results`: their runs go
+to the workers in parallel, and every design into the cache. The random numbers are
+drawn in this process only, from ``seed``, so the designs asked for (and the answer) do
+not depend on ``--jobs``.
 
 One simulation of a design gives all its metrics, objective and constraints alike, but
 scipy evaluates a ``NonlinearConstraint`` design by design in this process, before the
@@ -31,7 +32,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import sys
-import time
 from typing import Any, Callable, IO, Iterable, Sequence
 
 import numpy as np
@@ -86,18 +86,12 @@ def energy(problem: Problem, objective: float, violation: float) -> float:
     return f / (1.0 + abs(f))
 
 
-def _objective_of(value: float) -> float:
-    """Invert :func:`energy` for a feasible design: the (sign-adjusted) objective."""
-    return value / (1.0 - abs(value))
-
-
 class Progress:
     """A one-line progress report on a terminal: designs, best so far, rate."""
 
     def __init__(self, stream: IO[str] | None = None, live: bool | None = None) -> None:
         self.stream = stream if stream is not None else sys.stderr
         self.live = self.stream.isatty() if live is None else live
-        self.start = time.monotonic()
         self._drawn = False
 
     def show(self, text: str) -> None:
@@ -131,11 +125,10 @@ class Evaluator:
     """
 
     def __init__(self, problem: Problem, history: History,
-                 executor: Executor | None, progress: Progress | None = None) -> None:
+                 executor: Executor | None) -> None:
         self.problem = problem
         self.history = history
         self.executor = executor
-        self.progress = progress
         self.computed = 0
         self._labels = problem.run_labels()
 
@@ -217,6 +210,7 @@ def optimize(problem: Problem, evaluator: Evaluator, *,
             on_generation(generation, _best(trace), len(trace))
         energies = np.asarray(intermediate_result.population_energies, dtype=float)
         if problem.tol > 0 and np.all(energies < 1.0):
+            # Every member feasible: their objectives, inverting energy().
             values = energies / (1.0 - np.abs(energies))
             return bool(np.std(values) <= problem.tol * abs(float(np.mean(values))))
         return False

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 from pathlib import Path
+import subprocess
+import sys
 
 from helpers.files import CONFIG, REPO, SINGLE
 from pendimpact_ros.core.errors import ConfigError
@@ -155,3 +157,12 @@ def test_every_shipped_design_file_loads() -> None:
     for path in files:
         assert yaml.safe_load(path.read_text())['budget'] >= 1
         load_problem(path)
+
+
+def test_the_program_loads_without_the_engine_scipy_or_plots() -> None:
+    # Checking a file (--check, a refusal) needs none of them: they load when used.
+    script = ('import sys, pendimpact_ros.cli.optimize; print(sorted({n.split(".")[0] for n '
+              'in sys.modules} & {"scipy", "matplotlib", "numba", "rclpy", "distributed"}))')
+    done = subprocess.run([sys.executable, '-P', '-c', script], capture_output=True,
+                          text=True, check=True)
+    assert done.stdout.strip() == '[]'

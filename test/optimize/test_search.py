@@ -143,3 +143,26 @@ def test_detuning_judges_the_worst_of_the_detuned_runs(tmp_path: Path) -> None:
     assert optimum.best.objective == max(amplitudes.values())
     nominal = max(v for (om, lam), v in amplitudes.items() if lam == 1.5)
     assert optimum.best.objective > nominal
+
+
+def test_a_design_whose_run_fails_is_kept_and_never_the_answer(tmp_path: Path) -> None:
+    # Explicit Euler with a 0.1 s step is unstable for a stiff structure: the upper part
+    # of the box fails with a non-finite state.
+    problem, optimum = solve(tmp_path, f"""\
+        base: {SINGLE}
+        set: {{model.integrator: euler, model.euler_step: 0.1}}
+        duration: 20
+        steady_periods: 2
+        vary: {{structure.natural_frequency: [1.0, 100.0]}}
+        over: {{excitation.frequency: [1.5]}}
+        minimize: a_max
+        popsize: 5
+        budget: 20
+        """)
+    history = History(tmp_path / 'out' / HISTORY_FILE, problem.names)
+    failed = [r for r in history.results.values() if not r.ok]
+    assert failed and len(failed) < len(history)
+    assert failed[0].status.startswith('run 0 (excitation.frequency = 1.5): ')
+    assert 'non-finite' in failed[0].status
+    assert optimum.best.result.ok and optimum.best.feasible
+    assert all(j.energy == FAILED_ENERGY for j in optimum.trace if not j.result.ok)
