@@ -164,9 +164,11 @@ def _optimize(prog: str, args: argparse.Namespace,
     runs = found.computed * problem.runs_per_design
     rate = runs / found.wall_time if found.wall_time > 0 else 0.0
     before = f', {resumed} in the history before' if resumed else ''
-    print(f'{prog}: {outputs.summary(optimum)}; {optimum.evaluations} designs judged, '
-          f'{found.computed} computed ({runs} runs in {found.wall_time:.1f} s, {rate:.3g} '
-          f'runs/s, {where}){before}; {args.out / outputs.RESULT_FILE}'
+    searches = (f' (and {len(found.points)} searches of the front, '
+                f'{args.out / outputs.FRONT_FILE})' if front is not None else '')
+    print(f'{prog}: {outputs.summary(optimum)}; {optimum.evaluations} designs judged'
+          f'{searches}, {found.computed} computed ({runs} runs in {found.wall_time:.1f} s, '
+          f'{rate:.3g} runs/s, {where}){before}; {args.out / outputs.RESULT_FILE}'
           + (f', {plots} plots' if plots else ''), file=sys.stderr)
     return cli.EXIT_OK
 
