@@ -26,6 +26,7 @@ import json
 import os
 from pathlib import Path
 import re
+import resource
 import shutil
 import subprocess
 import sys
@@ -64,18 +65,31 @@ def uptime() -> str:
     return subprocess.run(['uptime'], capture_output=True, text=True, check=False).stdout.strip()
 
 
-def run(name: str, *args: str | Path) -> tuple[float, int, float, str]:
-    """Run an installed program; return (wall time [s], runs, their time [s], stderr)."""
+def cpu_time() -> float:
+    """Return the CPU time [s] of the finished child processes and theirs, so far."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def run(name: str, *args: str | Path) -> tuple[float, float, int, float, str]:
+    """
+    Run an installed program; return (wall, CPU time, runs, their time [s], stderr).
+
+    The CPU time includes the program's worker processes. On a loaded machine it is the
+    steadier figure: half of it is what the command would take on two idle cores.
+    """
+    cpu = cpu_time()
     start = time.perf_counter()
     done = subprocess.run([str(program(name)), *map(str, args)], env=environment(),
                           capture_output=True, text=True, check=False)
     wall = time.perf_counter() - start
+    cpu = cpu_time() - cpu
     if done.returncode != 0:
         sys.exit(f'{name} failed ({done.returncode}): {done.stderr}')
     found = RATE.search(done.stderr)
     if found is None:
         sys.exit(f'{name}: no "N runs in T s" in its output: {done.stderr}')
-    return wall, int(found.group(1)), float(found.group(2)), done.stderr.strip()
+    return wall, cpu, int(found.group(1)), float(found.group(2)), done.stderr.strip()
 
 
 def sweep_file(folder: Path, history: Path, designs: int) -> Path:
@@ -107,12 +121,13 @@ def main() -> int:
     try:
         load_before = uptime()
         # Load the numba cache (the first run after an engine change compiles it).
-        run('simulate', BASE, '--duration', '1')
-        wall, runs, phase, line = run('optimize', STUDY, '--out', folder / 'study',
-                                      '--jobs', '2')
+        subprocess.run([str(program('simulate')), str(BASE), '--duration', '1'],
+                       env=environment(), capture_output=True, check=True)
+        wall, cpu, runs, phase, line = run('optimize', STUDY, '--out', folder / 'study',
+                                           '--jobs', '2')
         same = sweep_file(folder, folder / 'study' / 'history.csv', args.sweep_designs)
-        sweep_wall, sweep_runs, sweep_phase, _ = run('sweep', same, '--out', folder / 'sweep',
-                                                     '--jobs', '2', '--no-plots')
+        sweep_wall, sweep_cpu, sweep_runs, sweep_phase, _ = run(
+            'sweep', same, '--out', folder / 'sweep', '--jobs', '2', '--no-plots')
         load_after = uptime()
         result = json.loads((folder / 'study' / 'result.json').read_text())
     finally:
@@ -120,7 +135,8 @@ def main() -> int:
     rate = runs / phase
     sweep_rate = sweep_runs / sweep_phase
     report = {
-        'study': str(STUDY.relative_to(REPO)), 'wall': wall, 'runs': runs,
+        'study': str(STUDY.relative_to(REPO)), 'wall': wall, 'cpu': cpu, 'runs': runs,
+        'cpu_per_run': cpu / runs, 'sweep_cpu_per_run': sweep_cpu / sweep_runs,
         'search_phase': phase, 'rate': rate, 'designs_per_s': runs / 21 / phase,
         'sweep_runs': sweep_runs, 'sweep_phase': sweep_phase, 'sweep_wall': sweep_wall,
         'sweep_rate': sweep_rate, 'rate_over_sweep': rate / sweep_rate,
@@ -135,9 +151,13 @@ def main() -> int:
           f'{"met" if wall <= TARGET_WALL else "NOT met"})')
     print(f'  search phase:   {phase:.1f} s, {rate:.0f} runs/s, '
           f'{report["designs_per_s"]:.1f} designs/s')
+    print(f'  CPU time:       {cpu:.1f} s ({1e3 * cpu / runs:.2f} ms per run; on two idle '
+          f'cores the command would take about {cpu / 2:.0f} s)')
     print(f'  sweep of {args.sweep_designs} of its designs x 21 load cases '
           f'({sweep_runs} runs, --jobs 2): {sweep_rate:.0f} runs/s')
-    print(f'  optimize / sweep rate: {rate / sweep_rate:.2f}')
+    print(f'  optimize / sweep rate: {rate / sweep_rate:.2f}; CPU per run: '
+          f'{1e3 * report["sweep_cpu_per_run"]:.2f} ms in the sweep, '
+          f'ratio {report["cpu_per_run"] / report["sweep_cpu_per_run"]:.2f}')
     print(f'  answer: {line.split(": ", 1)[1].split(";")[0]}')
     print(f'  load before: {load_before}')
     print(f'  load after:  {load_after}')
