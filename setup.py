@@ -22,6 +22,7 @@ PROGRAMS = {
     'mcap-recover': 'pendimpact_ros.cli.mcap_recover:main',
     'review': 'pendimpact_ros.cli.review:main',
     'analyze': 'pendimpact_ros.cli.analyze:main',
+    'optimize': 'pendimpact_ros.cli.optimize:main',
 }
 
 INSTALL_REQUIRES = [
@@ -77,6 +78,10 @@ EXTRAS_REQUIRE = {
     'dask': [
         'dask[distributed]>=2024.8',
     ],
+    # `optimize`: scipy's differential evolution (1.15 renamed its seed argument rng).
+    'optimize': [
+        'scipy>=1.15',
+    ],
     'test': [
         'pytest>=8',
         # A reader of our logs that we did not write; bare .mcap files need 0.11.
@@ -123,6 +128,7 @@ def data_files():
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/config', files('config/*.yaml')),
         ('share/' + PACKAGE + '/config/sweeps', files('config/sweeps/*.yaml')),
+        ('share/' + PACKAGE + '/config/designs', files('config/designs/*.yaml')),
         ('share/' + PACKAGE + '/launch', files('launch/*.py')),
     ]
     return [(folder, paths) for folder, paths in mapping if paths]
