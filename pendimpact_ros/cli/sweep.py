@@ -17,7 +17,7 @@ from typing import Sequence
 
 from pendimpact_ros.cli import common as cli
 from pendimpact_ros.core.errors import ConfigError
-from pendimpact_ros.sweep import sweep as sw
+from pendimpact_ros.sweep import schema as sw
 
 DESCRIPTION = """\
 Run every parameter set of a sweep file (DESIGN.md section 4) and write DIR/results.csv:

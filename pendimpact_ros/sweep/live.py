@@ -33,7 +33,7 @@ import numpy as np
 from pendimpact_ros.core.errors import ConfigError, PendimpactError
 from pendimpact_ros.core.metrics import compute_metrics, SeriesExtrema
 from pendimpact_ros.core.params import Params, SPEC_BY_NAME, SPECS
-from pendimpact_ros.sweep import sweep as sw
+from pendimpact_ros.sweep import schema as sw
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.srv import GetParameters, SetParametersAtomically
 import rclpy

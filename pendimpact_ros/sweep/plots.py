@@ -20,7 +20,7 @@ from matplotlib.figure import Figure
 from pendimpact_ros.core.errors import PendimpactError
 from pendimpact_ros.core.metrics import METRIC_DESCRIPTIONS, METRIC_NAMES, METRIC_UNITS
 from pendimpact_ros.core.params import spec
-from pendimpact_ros.sweep import sweep as sw
+from pendimpact_ros.sweep import schema as sw
 
 #: Metrics that have a value for the structure alone.
 BARE_METRICS = ('a_max', 'a_ss', 'suppression', 'damping_loss_per_period')
@@ -64,7 +64,7 @@ def plot_sweep(sweep: sw.Sweep, out: Path, *, dpi: int = 100, jobs: int = 1,
     sweep
         The sweep the table belongs to; it gives the axes, the curves and their order.
     out
-        The output folder of :func:`pendimpact_ros.sweep.sweep.execute`.
+        The output folder of :func:`pendimpact_ros.sweep.schema.execute`.
     dpi
         Resolution [dots per inch] of the 7 x 4.2 inch figures.
     jobs

@@ -20,7 +20,7 @@ from pendimpact_ros.core.errors import ConfigError
 from pendimpact_ros.core.metrics import METRIC_NAMES
 from pendimpact_ros.core.params import Params
 from pendimpact_ros.core.simulator import run
-from pendimpact_ros.sweep import sweep as sw
+from pendimpact_ros.sweep import schema as sw
 import pytest
 
 
