@@ -18,6 +18,9 @@ from typing import Sequence
 from pendimpact_ros.cli import common as cli
 from pendimpact_ros.core.errors import ConfigError
 from pendimpact_ros.sweep import schema as sw
+from pendimpact_ros.sweep.backends import Backend, DaskBackend, default_jobs, ForkBackend
+from pendimpact_ros.sweep.backends import SerialBackend
+from pendimpact_ros.sweep.execution import execute
 
 DESCRIPTION = """\
 Run every parameter set of a sweep file (DESIGN.md section 4) and write DIR/results.csv:
@@ -45,7 +48,7 @@ def build_parser(prog: str) -> cli.ArgumentParser:
                              'an existing one of the same sweep is resumed')
     parser.add_argument('--jobs', '-j', type=int, default=None, metavar='N',
                         help='worker processes for offline runs (default: all cores, '
-                             f'{sw.default_jobs()} here)')
+                             f'{default_jobs()} here)')
     parser.add_argument('--executor', choices=('local', 'dask'), default='local',
                         help='where offline runs go: local processes (default) or a Dask '
                              'distributed cluster (--scheduler)')
@@ -105,7 +108,7 @@ def _sweep(prog: str, args: argparse.Namespace) -> int:
         print(describe(sweep))
         return cli.EXIT_OK
     signal.signal(signal.SIGTERM, _interrupt)
-    backend: sw.Backend
+    backend: Backend
     mode = 'offline'
     if args.live:
         # Imported only here: rclpy is not needed for offline sweeps.
@@ -126,18 +129,18 @@ def _sweep(prog: str, args: argparse.Namespace) -> int:
         mode = 'live'
         what = f'live on {args.node}'
     elif args.executor == 'dask':
-        backend = sw.DaskBackend(args.scheduler, timeout=args.connect_timeout)
+        backend = DaskBackend(args.scheduler, timeout=args.connect_timeout)
         what = f'on the Dask cluster at {args.scheduler} ({backend.slots} threads)'
     else:
-        jobs = args.jobs if args.jobs is not None else sw.default_jobs()
+        jobs = args.jobs if args.jobs is not None else default_jobs()
         jobs = max(1, min(jobs, len(sweep) + len(sw.bare_runs(sweep))))
-        backend = sw.SerialBackend() if jobs == 1 else sw.ForkBackend(jobs)
+        backend = SerialBackend() if jobs == 1 else ForkBackend(jobs)
         what = f'{jobs} job{"s" if jobs > 1 else ""}'
     importer = _Importer('pendimpact_ros.sweep.plots')
-    forked = isinstance(backend, sw.ForkBackend)
-    summary = sw.execute(sweep, args.out, backend, bare=not args.no_plots, mode=mode,
-                         preload=forked or isinstance(backend, sw.SerialBackend),
-                         on_start=importer.start if forked and not args.no_plots else None)
+    forked = isinstance(backend, ForkBackend)
+    summary = execute(sweep, args.out, backend, bare=not args.no_plots, mode=mode,
+                      preload=forked or isinstance(backend, SerialBackend),
+                      on_start=importer.start if forked and not args.no_plots else None)
     results = args.out / sw.RESULTS_FILE
     failed = f', {summary.failed} failed' if summary.failed else ''
     before = f' ({summary.resumed} done before)' if summary.resumed else ''

@@ -21,6 +21,9 @@ from pendimpact_ros.core.metrics import METRIC_NAMES
 from pendimpact_ros.core.params import Params
 from pendimpact_ros.core.simulator import run
 from pendimpact_ros.sweep import schema as sw
+from pendimpact_ros.sweep.backends import chunk_size, ForkBackend, SerialBackend
+from pendimpact_ros.sweep.execution import execute
+from pendimpact_ros.sweep.progress import format_duration, Progress
 import pytest
 
 
@@ -267,7 +270,7 @@ def test_outputs_go_to_the_writer_per_run(tmp_path: Path,
                         ('fake_recorder', 'Recorder', '.mcap', 'record'))
     FakeRecorder.made.clear()
     sweep = sw.load_sweep(small(tmp_path, 'record: runs/r{index:02d}.mcap\n'))
-    summary = sw.execute(sweep, tmp_path / 'out', sw.SerialBackend(), bare=False)
+    summary = execute(sweep, tmp_path / 'out', SerialBackend(), bare=False)
     assert summary.failed == 0
     made = FakeRecorder.made
     assert [m[0] for m in made] == [tmp_path / 'out' / 'runs' / f'r{i:02d}.mcap'
@@ -280,7 +283,7 @@ def test_outputs_go_to_the_writer_per_run(tmp_path: Path,
 
 def test_record_writes_an_mcap_per_run(tmp_path: Path) -> None:
     sweep = sw.load_sweep(small(tmp_path, 'record: true\n', duration=5.0))
-    summary = sw.execute(sweep, tmp_path / 'out', sw.SerialBackend(), bare=False)
+    summary = execute(sweep, tmp_path / 'out', SerialBackend(), bare=False)
     assert summary.failed == 0, [row['status'] for row in sw.read_results(
         tmp_path / 'out' / 'results.csv').rows]
     for index in range(6):
@@ -377,7 +380,7 @@ def test_output_folder_of_another_sweep_is_refused(tmp_path: Path) -> None:
 
 def test_metrics_equal_direct_runs(tmp_path: Path) -> None:
     sweep = sw.load_sweep(small(tmp_path))
-    sw.execute(sweep, tmp_path / 'out', sw.SerialBackend(), bare=False)
+    execute(sweep, tmp_path / 'out', SerialBackend(), bare=False)
     table = sw.read_results(tmp_path / 'out' / 'results.csv')
     for run_, row in zip(sweep.runs, table.rows):
         direct = run(run_.params, 20.0, steady_periods=3).metrics.to_dict()
@@ -387,8 +390,8 @@ def test_metrics_equal_direct_runs(tmp_path: Path) -> None:
 
 def test_fork_backend_gives_the_serial_table(tmp_path: Path) -> None:
     sweep = sw.load_sweep(small(tmp_path))
-    serial = sw.execute(sweep, tmp_path / 'serial', sw.SerialBackend())
-    forked = sw.execute(sweep, tmp_path / 'forked', sw.ForkBackend(2), preload=True)
+    serial = execute(sweep, tmp_path / 'serial', SerialBackend())
+    forked = execute(sweep, tmp_path / 'forked', ForkBackend(2), preload=True)
     assert serial.ran == forked.ran == 6 and forked.complete
     for name in ('results.csv', 'bare.csv'):
         assert (tmp_path / 'serial' / name).read_bytes() == (
@@ -404,7 +407,7 @@ def test_a_failing_set_is_a_row_and_the_sweep_goes_on(tmp_path: Path) -> None:
              structure.natural_frequency: 100.0}
         """)
     sweep = sw.load_sweep(path)
-    summary = sw.execute(sweep, tmp_path / 'out', sw.ForkBackend(2), bare=False)
+    summary = execute(sweep, tmp_path / 'out', ForkBackend(2), bare=False)
     assert summary.ran == 12 and summary.failed == 6 and summary.complete
     rows = sw.read_results(tmp_path / 'out' / 'results.csv').rows
     assert [row['status'] == 'ok' for row in rows] == [True] * 6 + [False] * 6
@@ -422,7 +425,7 @@ def test_a_worker_that_dies_is_replaced(tmp_path: Path, monkeypatch: pytest.Monk
     # The forked workers inherit the patched module.
     monkeypatch.setattr(sw, 'run_task', deadly)
     sweep = sw.load_sweep(small(tmp_path))
-    summary = sw.execute(sweep, tmp_path / 'out', sw.ForkBackend(2), bare=False)
+    summary = execute(sweep, tmp_path / 'out', ForkBackend(2), bare=False)
     rows = sw.read_results(tmp_path / 'out' / 'results.csv').rows
     assert summary.ran == 6
     assert [row['status'] for row in rows].count('ok') == 5
@@ -435,7 +438,7 @@ def test_bare_runs_share_absorber_variations(tmp_path: Path) -> None:
     assert sw.bare_columns(sweep) == ('excitation.frequency',)
     assert [run.values for run in bare] == [(1.2,), (1.5,), (1.8,)]
     assert all(run.params.absorber_type == 'none' for run in bare)
-    sw.execute(sweep, tmp_path / 'out', sw.SerialBackend())
+    execute(sweep, tmp_path / 'out', SerialBackend())
     rows = sw.read_results(tmp_path / 'out' / 'bare.csv').rows
     direct = run(bare[1].params, 20.0, steady_periods=3).metrics
     assert rows[1]['a_max'] == direct.a_max
@@ -449,14 +452,14 @@ def test_the_formulation_does_not_make_another_bare_run(tmp_path: Path) -> None:
 
 
 def test_chunks_are_few_and_not_too_big() -> None:
-    assert sw.chunk_size(1005, 2) == 32
-    assert sw.chunk_size(100, 2) == 4
-    assert sw.chunk_size(3, 8) == 1
+    assert chunk_size(1005, 2) == 32
+    assert chunk_size(100, 2) == 4
+    assert chunk_size(3, 8) == 1
 
 
 def test_progress_bar_on_a_terminal_only(tmp_path: Path) -> None:
     stream = io.StringIO()
-    progress = sw.Progress(10, stream=stream, live=True)
+    progress = Progress(10, stream=stream, live=True)
     progress.update([sw.Outcome('results', i, None, 'ok') for i in range(4)])
     progress.update([sw.Outcome('results', 4, None, 'bad')])
     text = stream.getvalue()
@@ -465,16 +468,16 @@ def test_progress_bar_on_a_terminal_only(tmp_path: Path) -> None:
     progress.update([sw.Outcome('results', 5, None, 'bad')])
     assert '6/10 runs, 2 failed' in stream.getvalue()
     quiet = io.StringIO()
-    sw.Progress(10, stream=quiet, live=False).update(
+    Progress(10, stream=quiet, live=False).update(
         [sw.Outcome('results', 0, None, 'ok')])
     assert quiet.getvalue() == ''
 
 
 def test_format_duration() -> None:
-    assert sw.format_duration(2.44) == '2.4 s'
-    assert sw.format_duration(190) == '3 min 10 s'
-    assert sw.format_duration(3900) == '1 h 05 min'
-    assert sw.format_duration(math.inf) == '?'
+    assert format_duration(2.44) == '2.4 s'
+    assert format_duration(190) == '3 min 10 s'
+    assert format_duration(3900) == '1 h 05 min'
+    assert format_duration(math.inf) == '?'
 
 
 def test_fig7_file_as_shipped() -> None:

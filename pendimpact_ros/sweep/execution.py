@@ -1,0 +1,148 @@
+"""
+The driver of a sweep: run what is not in the results table yet, append as runs finish.
+
+:func:`execute` runs a validated sweep with a backend
+(:mod:`pendimpact_ros.sweep.backends`) and appends each finished run to ``results.csv``
+(:class:`~pendimpact_ros.sweep.results.ResultsTable`), so that a second call with the
+same output folder resumes. It imports no ROS and no plotting library.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+from pathlib import Path
+import time
+from typing import Callable, IO, Iterable, Iterator
+
+from pendimpact_ros.sweep.backends import Backend, chunk_size
+from pendimpact_ros.sweep.progress import Progress
+from pendimpact_ros.sweep.schema import bare_columns, BARE_FILE, bare_runs, OK
+from pendimpact_ros.sweep.schema import prepare_output, RESULTS_FILE, ResultsTable, Run
+from pendimpact_ros.sweep.schema import Sweep, Task, warm_up
+
+
+@dataclasses.dataclass(frozen=True)
+class Summary:
+    """
+    What :func:`execute` did.
+
+    ``ran`` runs (and ``bare_ran`` bare-structure runs) were done now, ``resumed`` were
+    in the table before, ``failed`` rows of the table (old and new) have an error
+    status; ``complete`` is False if the sweep was interrupted (Ctrl-C), with what was
+    done kept. ``startup_time`` [s] is spent loading
+    the engine and starting the workers, ``wall_time`` [s] running (the bare-structure
+    runs included).
+    """
+
+    runs: int
+    ran: int
+    bare_ran: int
+    resumed: int
+    failed: int
+    wall_time: float
+    startup_time: float
+    complete: bool
+
+
+def tasks_for(sweep: Sweep, out: Path, runs: Iterable[Run], table: str) -> Iterator[Task]:
+    """Turn runs into tasks; per-run output files are named inside ``out``."""
+    for run in runs:
+        outputs = ({key: str(out / pattern.format(index=run.index))
+                    for key, pattern in sweep.outputs.items()} if table == 'results'
+                   else {})
+        yield Task(table, run.index, run.params.to_flat(), sweep.duration,
+                   sweep.steady_periods, outputs)
+
+
+def _chunks(tasks: Iterable[Task], size: int) -> Iterator[list[Task]]:
+    iterator = iter(tasks)
+    while True:
+        chunk = list(itertools.islice(iterator, size))
+        if not chunk:
+            return
+        yield chunk
+
+
+def execute(sweep: Sweep, out: Path, backend: Backend, *, bare: bool = True,
+            stream: IO[str] | None = None, bar: bool | None = None,
+            mode: str = 'offline', preload: bool = False,
+            on_start: Callable[[], None] | None = None) -> Summary:
+    """
+    Run the runs of ``sweep`` not yet in ``out/results.csv`` and append their rows.
+
+    Parameters
+    ----------
+    sweep
+        A validated sweep.
+    out
+        The output folder: ``results.csv``, ``bare.csv`` (the bare-structure runs the
+        plots compare with, if ``bare``) and ``sweep.json`` (the fingerprint).
+    backend
+        Where the runs are done.
+    bare
+        Also run the bare structure for the plots.
+    stream, bar
+        Where the progress bar goes (default stderr) and whether to draw it (default:
+        when ``stream`` is a terminal).
+    mode
+        'offline' or 'live', part of the fingerprint: rows of one are not rows of the
+        other.
+    preload
+        Load the engine in this process before the backend starts its workers (for
+        :class:`ForkBackend`, whose workers then inherit it).
+    on_start
+        Called once the backend's workers run, to do something meanwhile in this
+        process (``sweep`` imports matplotlib then).
+
+    Returns
+    -------
+    Summary
+        Counts and time; ``complete`` is False if the sweep was interrupted.
+
+    """
+    prepare_output(out, sweep, mode=mode)
+    results = ResultsTable(out / RESULTS_FILE, sweep.columns, sweep.runs)
+    tables = {'results': results}
+    reference = bare_runs(sweep) if bare else ()
+    if reference:
+        tables['bare'] = ResultsTable(out / BARE_FILE, bare_columns(sweep), reference)
+    work: list[Task] = []
+    for name, table in tables.items():
+        work.extend(tasks_for(sweep, out, table.pending, name))
+    resumed = len(results.done)
+    progress = Progress(len(work), stream=stream, live=bar)
+    ran = bare_ran = 0
+    start = started = time.monotonic()
+    complete = False
+    try:
+        if work:
+            if preload:
+                warm_up(work)
+            backend.start()
+            started = time.monotonic()
+            progress.start = started
+            if on_start is not None:
+                on_start()
+            size = chunk_size(len(work), backend.slots)
+            for outcomes in backend.run(_chunks(work, size)):
+                for outcome in outcomes:
+                    tables[outcome.table].append(outcome)
+                    ran += outcome.table == 'results'
+                    bare_ran += outcome.table == 'bare'
+                for table in tables.values():
+                    table.flush()
+                progress.update(outcomes)
+        complete = True
+    except KeyboardInterrupt:
+        # What is done is in the tables; the caller says how to resume.
+        pass
+    finally:
+        progress.close()
+        backend.close()
+        for table in tables.values():
+            table.close()
+    failed = sum(1 for row in results.done.values() if row[-1] != OK)
+    return Summary(runs=len(sweep), ran=ran, bare_ran=bare_ran, resumed=resumed,
+                   failed=failed, wall_time=time.monotonic() - started,
+                   startup_time=started - start, complete=complete)
