@@ -20,7 +20,9 @@ from pendimpact_ros.core.errors import ConfigError
 from pendimpact_ros.sweep import schema as sw
 from pendimpact_ros.sweep.backends import Backend, DaskBackend, default_jobs, ForkBackend
 from pendimpact_ros.sweep.backends import SerialBackend
+from pendimpact_ros.sweep.bare import bare_runs
 from pendimpact_ros.sweep.execution import execute
+from pendimpact_ros.sweep.results import RESULTS_FILE
 
 DESCRIPTION = """\
 Run every parameter set of a sweep file (DESIGN.md section 4) and write DIR/results.csv:
@@ -133,7 +135,7 @@ def _sweep(prog: str, args: argparse.Namespace) -> int:
         what = f'on the Dask cluster at {args.scheduler} ({backend.slots} threads)'
     else:
         jobs = args.jobs if args.jobs is not None else default_jobs()
-        jobs = max(1, min(jobs, len(sweep) + len(sw.bare_runs(sweep))))
+        jobs = max(1, min(jobs, len(sweep) + len(bare_runs(sweep))))
         backend = SerialBackend() if jobs == 1 else ForkBackend(jobs)
         what = f'{jobs} job{"s" if jobs > 1 else ""}'
     importer = _Importer('pendimpact_ros.sweep.plots')
@@ -141,7 +143,7 @@ def _sweep(prog: str, args: argparse.Namespace) -> int:
     summary = execute(sweep, args.out, backend, bare=not args.no_plots, mode=mode,
                       preload=forked or isinstance(backend, SerialBackend),
                       on_start=importer.start if forked and not args.no_plots else None)
-    results = args.out / sw.RESULTS_FILE
+    results = args.out / RESULTS_FILE
     failed = f', {summary.failed} failed' if summary.failed else ''
     before = f' ({summary.resumed} done before)' if summary.resumed else ''
     if not summary.complete:
@@ -207,7 +209,7 @@ def describe(sweep: sw.Sweep) -> str:
         shown = ', '.join(values[:3]) + (f', ... {values[-1]}' if len(values) > 4 else
                                          ''.join(f', {v}' for v in values[3:]))
         lines.append(f'  {name}: {len(values)} values: {shown}')
-    bare = sw.bare_runs(sweep)
+    bare = bare_runs(sweep)
     if bare:
         lines.append(f'  and {len(bare)} bare-structure run{"s" if len(bare) > 1 else ""} '
                      'for the plots')

@@ -16,10 +16,10 @@ import time
 from typing import Callable, IO, Iterable, Iterator
 
 from pendimpact_ros.sweep.backends import Backend, chunk_size
+from pendimpact_ros.sweep.bare import bare_columns, bare_runs
 from pendimpact_ros.sweep.progress import Progress
-from pendimpact_ros.sweep.schema import bare_columns, BARE_FILE, bare_runs, OK
-from pendimpact_ros.sweep.schema import prepare_output, RESULTS_FILE, ResultsTable, Run
-from pendimpact_ros.sweep.schema import Sweep, Task, warm_up
+from pendimpact_ros.sweep.results import BARE_FILE, prepare_output, RESULTS_FILE, ResultsTable
+from pendimpact_ros.sweep.schema import OK, Run, Sweep, Task, warm_up
 
 
 @dataclasses.dataclass(frozen=True)

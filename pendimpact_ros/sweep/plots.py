@@ -21,6 +21,8 @@ from pendimpact_ros.core.errors import PendimpactError
 from pendimpact_ros.core.metrics import METRIC_DESCRIPTIONS, METRIC_NAMES, METRIC_UNITS
 from pendimpact_ros.core.params import spec
 from pendimpact_ros.sweep import schema as sw
+from pendimpact_ros.sweep.bare import bare_key
+from pendimpact_ros.sweep.results import BARE_FILE, read_results, RESULTS_FILE, STATUS
 
 #: Metrics that have a value for the structure alone.
 BARE_METRICS = ('a_max', 'a_ss', 'suppression', 'damping_loss_per_period')
@@ -64,7 +66,7 @@ def plot_sweep(sweep: sw.Sweep, out: Path, *, dpi: int = 100, jobs: int = 1,
     sweep
         The sweep the table belongs to; it gives the axes, the curves and their order.
     out
-        The output folder of :func:`pendimpact_ros.sweep.schema.execute`.
+        The output folder of :func:`pendimpact_ros.sweep.execution.execute`.
     dpi
         Resolution [dots per inch] of the 7 x 4.2 inch figures.
     jobs
@@ -113,9 +115,9 @@ class _Plotter:
         self.sweep = sweep
         self.out = out
         self.dpi = dpi
-        self.rows = sw.read_results(out / sw.RESULTS_FILE).by_key()
-        bare_file = out / sw.BARE_FILE
-        self.bare = sw.read_results(bare_file).by_key() if bare_file.exists() else {}
+        self.rows = read_results(out / RESULTS_FILE).by_key()
+        bare_file = out / BARE_FILE
+        self.bare = read_results(bare_file).by_key() if bare_file.exists() else {}
         self.x_name = sweep.columns[0]
         self.numeric = spec(self.x_name).kind in ('float', 'int')
         self.categories = list(dict.fromkeys(run.values[0] for run in sweep.runs))
@@ -127,7 +129,7 @@ class _Plotter:
             for runs in self.curves.values():
                 runs.sort(key=lambda run: float(run.values[0]))
         # Computed once: each key costs a validated parameter set.
-        self.bare_keys = ({run.index: sw.bare_key(sweep, run) for run in sweep.runs}
+        self.bare_keys = ({run.index: bare_key(sweep, run) for run in sweep.runs}
                           if self.bare else {})
 
     def x_of(self, run: sw.Run) -> float:
@@ -190,7 +192,7 @@ def _metric(row: Mapping[str, Any] | None, metric: str) -> float:
 
 
 def _failed(row: Mapping[str, Any] | None) -> bool:
-    return row is not None and row.get(sw.STATUS) != sw.OK
+    return row is not None and row.get(STATUS) != sw.OK
 
 
 def _colors(n: int) -> list[Any]:

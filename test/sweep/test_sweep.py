@@ -22,8 +22,10 @@ from pendimpact_ros.core.params import Params
 from pendimpact_ros.core.simulator import run
 from pendimpact_ros.sweep import schema as sw
 from pendimpact_ros.sweep.backends import chunk_size, ForkBackend, SerialBackend
+from pendimpact_ros.sweep.bare import bare_columns, bare_runs
 from pendimpact_ros.sweep.execution import execute
 from pendimpact_ros.sweep.progress import format_duration, Progress
+from pendimpact_ros.sweep.results import prepare_output, read_results, ResultsTable
 import pytest
 
 
@@ -284,7 +286,7 @@ def test_outputs_go_to_the_writer_per_run(tmp_path: Path,
 def test_record_writes_an_mcap_per_run(tmp_path: Path) -> None:
     sweep = sw.load_sweep(small(tmp_path, 'record: true\n', duration=5.0))
     summary = execute(sweep, tmp_path / 'out', SerialBackend(), bare=False)
-    assert summary.failed == 0, [row['status'] for row in sw.read_results(
+    assert summary.failed == 0, [row['status'] for row in read_results(
         tmp_path / 'out' / 'results.csv').rows]
     for index in range(6):
         data = (tmp_path / 'out' / 'runs' / f'{index:04d}.mcap').read_bytes()
@@ -305,7 +307,7 @@ def test_values_round_trip_exactly(name: str, value: Any) -> None:
 
 def test_results_table_appends_and_sorts_when_complete(tmp_path: Path) -> None:
     sweep = sw.load_sweep(small(tmp_path))
-    table = sw.ResultsTable(tmp_path / 'r.csv', sweep.columns, sweep.runs)
+    table = ResultsTable(tmp_path / 'r.csv', sweep.columns, sweep.runs)
     for index in (4, 1, 0, 5, 2):
         table.append(sw.Outcome('results', index, tuple(range(7)), 'ok'))
     table.flush()
@@ -314,11 +316,11 @@ def test_results_table_appends_and_sorts_when_complete(tmp_path: Path) -> None:
     # Not complete: in the order the runs finished.
     assert [line.split(',')[:2] for line in lines[1:]] == [
         ['1.8', '0.4'], ['1.2', '0.8'], ['1.2', '0.4'], ['1.8', '0.8'], ['1.5', '0.4']]
-    again = sw.ResultsTable(tmp_path / 'r.csv', sweep.columns, sweep.runs)
+    again = ResultsTable(tmp_path / 'r.csv', sweep.columns, sweep.runs)
     assert [run.index for run in again.pending] == [3]
     again.append(sw.Outcome('results', 3, None, 'it blew up, badly'))
     again.close()
-    table_read = sw.read_results(tmp_path / 'r.csv')
+    table_read = read_results(tmp_path / 'r.csv')
     assert table_read.columns == sweep.columns
     assert [(row['excitation.frequency'], row['absorber.restitution'])
             for row in table_read.rows] == [run.values for run in sweep.runs]
@@ -330,12 +332,12 @@ def test_results_table_appends_and_sorts_when_complete(tmp_path: Path) -> None:
 def test_a_row_cut_short_is_dropped(tmp_path: Path) -> None:
     sweep = sw.load_sweep(small(tmp_path))
     path = tmp_path / 'r.csv'
-    table = sw.ResultsTable(path, sweep.columns, sweep.runs)
+    table = ResultsTable(path, sweep.columns, sweep.runs)
     table.append(sw.Outcome('results', 0, tuple(range(7)), 'ok'))
     table.close()
     with open(path, 'a') as f:
         f.write('1.2,0.8,0.123')  # a kill in the middle of a row
-    again = sw.ResultsTable(path, sweep.columns, sweep.runs)
+    again = ResultsTable(path, sweep.columns, sweep.runs)
     assert sorted(again.done) == [0]
     assert path.read_text().endswith('ok\n')
 
@@ -348,31 +350,31 @@ def test_rows_of_another_sweep_are_refused(tmp_path: Path) -> None:
         writer.writerow([*sweep.columns, *METRIC_NAMES, 'status'])
         writer.writerow(['1.3', '0.4', *['1.0'] * 7, 'ok'])
     with pytest.raises(ConfigError, match=r'r.csv:2: the row excitation.frequency = 1.3'):
-        sw.ResultsTable(path, sweep.columns, sweep.runs)
+        ResultsTable(path, sweep.columns, sweep.runs)
     path.write_text('a,b,status\n')
     with pytest.raises(ConfigError, match='its columns'):
-        sw.ResultsTable(path, sweep.columns, sweep.runs)
+        ResultsTable(path, sweep.columns, sweep.runs)
 
 
 def test_output_folder_of_another_sweep_is_refused(tmp_path: Path) -> None:
     out = tmp_path / 'out'
-    sw.prepare_output(out, sw.load_sweep(small(tmp_path)))
+    prepare_output(out, sw.load_sweep(small(tmp_path)))
     # More points: the old rows stay valid.
     more = small(tmp_path).read_text().replace('[0.4, 0.8]', '[0.4, 0.8, 0.9]')
-    sw.prepare_output(out, sw.load_sweep(write(tmp_path, more, 'more.yaml')))
+    prepare_output(out, sw.load_sweep(write(tmp_path, more, 'more.yaml')))
     longer = small(tmp_path).read_text().replace('duration: 20.0', 'duration: 30')
     with pytest.raises(ConfigError, match='duration was 20.0, now 30.0'):
-        sw.prepare_output(out, sw.load_sweep(write(tmp_path, longer, 'longer.yaml')))
+        prepare_output(out, sw.load_sweep(write(tmp_path, longer, 'longer.yaml')))
     heavier = small(tmp_path, 'set: {absorber.mass_ratio: 0.05}\n')
     with pytest.raises(ConfigError, match='absorber.mass_ratio was 0.04, now 0.05'):
-        sw.prepare_output(out, sw.load_sweep(heavier))
+        prepare_output(out, sw.load_sweep(heavier))
     with pytest.raises(ConfigError, match='mode was'):
-        sw.prepare_output(out, sw.load_sweep(small(tmp_path)), mode='live')
+        prepare_output(out, sw.load_sweep(small(tmp_path)), mode='live')
     stranger = tmp_path / 'stranger'
     stranger.mkdir()
     (stranger / 'results.csv').write_text('x\n')
     with pytest.raises(ConfigError, match='not written by sweep'):
-        sw.prepare_output(stranger, sw.load_sweep(small(tmp_path)))
+        prepare_output(stranger, sw.load_sweep(small(tmp_path)))
 
 
 # -- running ------------------------------------------------------------------------
@@ -381,7 +383,7 @@ def test_output_folder_of_another_sweep_is_refused(tmp_path: Path) -> None:
 def test_metrics_equal_direct_runs(tmp_path: Path) -> None:
     sweep = sw.load_sweep(small(tmp_path))
     execute(sweep, tmp_path / 'out', SerialBackend(), bare=False)
-    table = sw.read_results(tmp_path / 'out' / 'results.csv')
+    table = read_results(tmp_path / 'out' / 'results.csv')
     for run_, row in zip(sweep.runs, table.rows):
         direct = run(run_.params, 20.0, steady_periods=3).metrics.to_dict()
         assert {name: row[name] for name in METRIC_NAMES} == direct
@@ -409,7 +411,7 @@ def test_a_failing_set_is_a_row_and_the_sweep_goes_on(tmp_path: Path) -> None:
     sweep = sw.load_sweep(path)
     summary = execute(sweep, tmp_path / 'out', ForkBackend(2), bare=False)
     assert summary.ran == 12 and summary.failed == 6 and summary.complete
-    rows = sw.read_results(tmp_path / 'out' / 'results.csv').rows
+    rows = read_results(tmp_path / 'out' / 'results.csv').rows
     assert [row['status'] == 'ok' for row in rows] == [True] * 6 + [False] * 6
     assert 'the state became non-finite' in rows[-1]['status']
 
@@ -426,7 +428,7 @@ def test_a_worker_that_dies_is_replaced(tmp_path: Path, monkeypatch: pytest.Monk
     monkeypatch.setattr(sw, 'run_task', deadly)
     sweep = sw.load_sweep(small(tmp_path))
     summary = execute(sweep, tmp_path / 'out', ForkBackend(2), bare=False)
-    rows = sw.read_results(tmp_path / 'out' / 'results.csv').rows
+    rows = read_results(tmp_path / 'out' / 'results.csv').rows
     assert summary.ran == 6
     assert [row['status'] for row in rows].count('ok') == 5
     assert rows[3]['status'] == 'the worker process died during this run (signal 9)'
@@ -434,12 +436,12 @@ def test_a_worker_that_dies_is_replaced(tmp_path: Path, monkeypatch: pytest.Monk
 
 def test_bare_runs_share_absorber_variations(tmp_path: Path) -> None:
     sweep = sw.load_sweep(small(tmp_path))
-    bare = sw.bare_runs(sweep)
-    assert sw.bare_columns(sweep) == ('excitation.frequency',)
+    bare = bare_runs(sweep)
+    assert bare_columns(sweep) == ('excitation.frequency',)
     assert [run.values for run in bare] == [(1.2,), (1.5,), (1.8,)]
     assert all(run.params.absorber_type == 'none' for run in bare)
     execute(sweep, tmp_path / 'out', SerialBackend())
-    rows = sw.read_results(tmp_path / 'out' / 'bare.csv').rows
+    rows = read_results(tmp_path / 'out' / 'bare.csv').rows
     direct = run(bare[1].params, 20.0, steady_periods=3).metrics
     assert rows[1]['a_max'] == direct.a_max
 
@@ -448,7 +450,7 @@ def test_the_formulation_does_not_make_another_bare_run(tmp_path: Path) -> None:
     sweep = sw.load_sweep(small(tmp_path, 'sets: [{model.formulation: exact}, '
                                           '{model.formulation: paper}]\n'))
     assert len(sweep) == 12
-    assert [run.values for run in sw.bare_runs(sweep)] == [(1.2,), (1.5,), (1.8,)]
+    assert [run.values for run in bare_runs(sweep)] == [(1.2,), (1.5,), (1.8,)]
 
 
 def test_chunks_are_few_and_not_too_big() -> None:
