@@ -17,12 +17,12 @@ from typing import Sequence
 
 from pendimpact_ros.cli import common as cli
 from pendimpact_ros.core.errors import ConfigError
-from pendimpact_ros.sweep import schema as sw
 from pendimpact_ros.sweep.backends import Backend, DaskBackend, default_jobs, ForkBackend
 from pendimpact_ros.sweep.backends import SerialBackend
 from pendimpact_ros.sweep.bare import bare_runs
 from pendimpact_ros.sweep.execution import execute
 from pendimpact_ros.sweep.results import RESULTS_FILE
+from pendimpact_ros.sweep.schema import load_sweep, Sweep
 
 DESCRIPTION = """\
 Run every parameter set of a sweep file (DESIGN.md section 4) and write DIR/results.csv:
@@ -105,7 +105,7 @@ def _interrupt(signum: int, frame: FrameType | None) -> None:
 
 
 def _sweep(prog: str, args: argparse.Namespace) -> int:
-    sweep = sw.load_sweep(args.file)
+    sweep = load_sweep(args.file)
     if args.check:
         print(describe(sweep))
         return cli.EXIT_OK
@@ -198,7 +198,7 @@ class _Importer:
             self._thread = None
 
 
-def describe(sweep: sw.Sweep) -> str:
+def describe(sweep: Sweep) -> str:
     """Say in a few lines what a sweep would run (for ``--check``)."""
     lines = [f'{sweep.path}: {len(sweep)} runs of {sweep.duration:g} s '
              f'(steady window: the last {sweep.steady_periods} periods)']

@@ -18,7 +18,7 @@ import signal
 from typing import Any, Iterator, Protocol, Sequence
 
 from pendimpact_ros.core.errors import ConfigError, PendimpactError
-from pendimpact_ros.sweep.schema import Outcome, run_task, run_tasks, Task
+from pendimpact_ros.sweep.tasks import Outcome, run_task, run_tasks, Task
 
 
 class Backend(Protocol):

@@ -9,7 +9,8 @@ structure alone (the absorber's parameters, the formulation) share one.
 from __future__ import annotations
 
 from pendimpact_ros.core.params import Params
-from pendimpact_ros.sweep.schema import format_value, Run, Sweep
+from pendimpact_ros.sweep.schema import Sweep
+from pendimpact_ros.sweep.tasks import format_value, Run
 
 #: Parameters that do not change the structure without absorber: the absorber's, and the
 #: formulation (the two differ only in the absorber's mass on x).

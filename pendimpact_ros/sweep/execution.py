@@ -19,7 +19,8 @@ from pendimpact_ros.sweep.backends import Backend, chunk_size
 from pendimpact_ros.sweep.bare import bare_columns, bare_runs
 from pendimpact_ros.sweep.progress import Progress
 from pendimpact_ros.sweep.results import BARE_FILE, prepare_output, RESULTS_FILE, ResultsTable
-from pendimpact_ros.sweep.schema import OK, Run, Sweep, Task, warm_up
+from pendimpact_ros.sweep.schema import Sweep
+from pendimpact_ros.sweep.tasks import OK, Run, Task, warm_up
 
 
 @dataclasses.dataclass(frozen=True)

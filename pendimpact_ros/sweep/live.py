@@ -33,7 +33,8 @@ import numpy as np
 from pendimpact_ros.core.errors import ConfigError, PendimpactError
 from pendimpact_ros.core.metrics import compute_metrics, SeriesExtrema
 from pendimpact_ros.core.params import Params, SPEC_BY_NAME, SPECS
-from pendimpact_ros.sweep import schema as sw
+from pendimpact_ros.sweep.schema import NODE_ONLY_PREFIXES, Sweep
+from pendimpact_ros.sweep.tasks import OK, Outcome, run_task, Task
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.srv import GetParameters, SetParametersAtomically
 import rclpy
@@ -49,10 +50,10 @@ from std_srvs.srv import SetBool, Trigger
 
 #: Parameters a run sets on the node: the physical ones it accepts while running.
 SETTABLE = tuple(spec.name for spec in SPECS
-                 if not spec.read_only and not spec.name.startswith(sw.NODE_ONLY_PREFIXES))
+                 if not spec.read_only and not spec.name.startswith(NODE_ONLY_PREFIXES))
 #: Parameters a run needs the node to have already (it cannot change them).
 FIXED = tuple(spec.name for spec in SPECS
-              if spec.read_only and not spec.name.startswith(sw.NODE_ONLY_PREFIXES))
+              if spec.read_only and not spec.name.startswith(NODE_ONLY_PREFIXES))
 
 # Fields of the impacts message (DESIGN.md section 4).
 _IMPACT_T, _IMPACT_VB, _IMPACT_LOST = 0, 2, 5
@@ -65,7 +66,7 @@ _READER = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100_000,
 _RESET_TIME = re.compile(r'at t = ([-+0-9.eE]+) s')
 
 
-def check_sweep(sweep: sw.Sweep) -> None:
+def check_sweep(sweep: Sweep) -> None:
     """Refuse a sweep that varies what a running node cannot change."""
     for name in sweep.columns:
         if name in FIXED:
@@ -114,7 +115,7 @@ class LiveBackend:
 
     slots = 1
 
-    def __init__(self, node: str, *, sweep: sw.Sweep, timeout: float = 60.0,
+    def __init__(self, node: str, *, sweep: Sweep, timeout: float = 60.0,
                  real_time_factor: float | None = None,
                  domain_id: int | None = None) -> None:
         if real_time_factor is not None:
@@ -230,7 +231,7 @@ class LiveBackend:
 
     # -- runs ---------------------------------------------------------------------
 
-    def run(self, chunks: Iterator[list[sw.Task]]) -> Iterator[list[sw.Outcome]]:
+    def run(self, chunks: Iterator[list[Task]]) -> Iterator[list[Outcome]]:
         """
         Run every task on the node, in order.
 
@@ -240,16 +241,16 @@ class LiveBackend:
         self.start()
         for chunk in chunks:
             for task in chunk:
-                yield [self._run(task) if task.table == 'results' else sw.run_task(task)]
+                yield [self._run(task) if task.table == 'results' else run_task(task)]
 
-    def _run(self, task: sw.Task) -> sw.Outcome:
+    def _run(self, task: Task) -> Outcome:
         try:
             metrics, status = self._measure(task)
         except PendimpactError as exc:
-            return sw.Outcome(task.table, task.index, None, ' '.join(str(exc).split()))
-        return sw.Outcome(task.table, task.index, metrics, status)
+            return Outcome(task.table, task.index, None, ' '.join(str(exc).split()))
+        return Outcome(task.table, task.index, metrics, status)
 
-    def _measure(self, task: sw.Task) -> tuple[tuple[float, ...], str]:
+    def _measure(self, task: Task) -> tuple[tuple[float, ...], str]:
         params = Params(task.params)
         deadline = time.monotonic() + self.timeout
         self._call('pause', SetBool.Request(data=True), deadline)
@@ -324,7 +325,7 @@ class LiveBackend:
                             'sim.real_time_factor)')
         if not all(math.isfinite(v) for v in values):
             return values, 'non-finite metrics from the samples'
-        return values, sw.OK
+        return values, OK
 
     def close(self) -> None:
         """Leave the node running; leave the ROS graph (idempotent)."""

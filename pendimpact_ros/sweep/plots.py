@@ -20,9 +20,10 @@ from matplotlib.figure import Figure
 from pendimpact_ros.core.errors import PendimpactError
 from pendimpact_ros.core.metrics import METRIC_DESCRIPTIONS, METRIC_NAMES, METRIC_UNITS
 from pendimpact_ros.core.params import spec
-from pendimpact_ros.sweep import schema as sw
 from pendimpact_ros.sweep.bare import bare_key
 from pendimpact_ros.sweep.results import BARE_FILE, read_results, RESULTS_FILE, STATUS
+from pendimpact_ros.sweep.schema import Sweep
+from pendimpact_ros.sweep.tasks import OK, Run
 
 #: Metrics that have a value for the structure alone.
 BARE_METRICS = ('a_max', 'a_ss', 'suppression', 'damping_loss_per_period')
@@ -56,7 +57,7 @@ def value_label(name: str, value: Any) -> str:
     return f'{symbol} = {shown}' + (f' {unit}' if unit and unit != '-' else '')
 
 
-def plot_sweep(sweep: sw.Sweep, out: Path, *, dpi: int = 100, jobs: int = 1,
+def plot_sweep(sweep: Sweep, out: Path, *, dpi: int = 100, jobs: int = 1,
                metrics: Sequence[str] = METRIC_NAMES) -> list[Path]:
     """
     Draw one PNG per metric from ``out/results.csv`` (and ``out/bare.csv``).
@@ -111,7 +112,7 @@ def _draw_forked(jobs: int, metrics: Sequence[str],
 class _Plotter:
     """The data of a sweep's plots, read once, and the drawing of one metric."""
 
-    def __init__(self, sweep: sw.Sweep, out: Path, dpi: int) -> None:
+    def __init__(self, sweep: Sweep, out: Path, dpi: int) -> None:
         self.sweep = sweep
         self.out = out
         self.dpi = dpi
@@ -122,7 +123,7 @@ class _Plotter:
         self.numeric = spec(self.x_name).kind in ('float', 'int')
         self.categories = list(dict.fromkeys(run.values[0] for run in sweep.runs))
         # Curves: the runs grouped by the values of every varied parameter but the first.
-        self.curves: dict[tuple[Any, ...], list[sw.Run]] = {}
+        self.curves: dict[tuple[Any, ...], list[Run]] = {}
         for run in sweep.runs:
             self.curves.setdefault(run.values[1:], []).append(run)
         if self.numeric:
@@ -132,7 +133,7 @@ class _Plotter:
         self.bare_keys = ({run.index: bare_key(sweep, run) for run in sweep.runs}
                           if self.bare else {})
 
-    def x_of(self, run: sw.Run) -> float:
+    def x_of(self, run: Run) -> float:
         """Return the x coordinate of a run: its value, or its category's position."""
         if self.numeric:
             return float(run.values[0])
@@ -192,7 +193,7 @@ def _metric(row: Mapping[str, Any] | None, metric: str) -> float:
 
 
 def _failed(row: Mapping[str, Any] | None) -> bool:
-    return row is not None and row.get(STATUS) != sw.OK
+    return row is not None and row.get(STATUS) != OK
 
 
 def _colors(n: int) -> list[Any]:

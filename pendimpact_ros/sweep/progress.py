@@ -8,7 +8,7 @@ import sys
 import time
 from typing import IO, Sequence
 
-from pendimpact_ros.sweep.schema import OK, Outcome
+from pendimpact_ros.sweep.tasks import OK, Outcome
 
 
 class Progress:

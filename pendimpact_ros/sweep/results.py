@@ -25,7 +25,8 @@ from typing import Any, IO, Mapping, Sequence
 
 from pendimpact_ros.core.errors import ConfigError
 from pendimpact_ros.core.metrics import METRIC_NAMES
-from pendimpact_ros.sweep.schema import format_value, Outcome, parse_value, Run, Sweep
+from pendimpact_ros.sweep.schema import Sweep
+from pendimpact_ros.sweep.tasks import Outcome, parse_value, result_row, Run
 
 #: File names in the output folder.
 RESULTS_FILE = 'results.csv'
@@ -97,10 +98,7 @@ class ResultsTable:
     def append(self, outcome: Outcome) -> None:
         """Write the row of a finished run (flushed by :meth:`flush`)."""
         run = self.runs[outcome.index]
-        metrics = outcome.metrics or ()
-        row = [*run.key, *(format_value(m) for m in metrics)]
-        row += [''] * (len(self.columns) + len(METRIC_NAMES) - len(row))
-        row.append(outcome.status)
+        row = result_row(run, outcome)
         if self._file is None:
             new = not self.path.exists() or self.path.stat().st_size == 0
             self._file = open(self.path, 'a', encoding='utf-8', newline='')

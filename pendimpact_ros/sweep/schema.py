@@ -20,11 +20,8 @@ A sweep file (DESIGN.md section 4) names a parameter file, overrides, and what v
 :class:`~pendimpact_ros.core.errors.ConfigError` naming the file, the key and the reason.
 The module imports no ROS and no plotting library.
 
-Per-run outputs go through the writers of ``simulate --record/--rerun``, written apart
-from the sweep: ``record`` gives each run's output (sampled at ``sim.publish_rate``) to a
-``pendimpact_ros.recording.recorder.Recorder``, ``rerun`` to a ``pendimpact_ros.viz.visualiser
-.Visualiser`` saving an .rrd file. :data:`OUTPUT_WRITERS` names them; a sweep file that
-asks for one that this installation cannot import is refused, naming the extra to install.
+The per-run outputs (``record``, ``rerun``) are checked here, their writers are in
+:mod:`pendimpact_ros.sweep.outputs`.
 """
 
 from __future__ import annotations
@@ -32,20 +29,20 @@ from __future__ import annotations
 import collections
 import dataclasses
 import hashlib
-import importlib
-import importlib.util
 import itertools
 import json
 import math
 import os
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Iterable, Mapping
 
 import numpy as np
 from pendimpact_ros import __version__
-from pendimpact_ros.core.errors import ConfigError, PendimpactError
+from pendimpact_ros.core.errors import ConfigError
 from pendimpact_ros.core.params import flatten, Params, read_param_file, spec
 from pendimpact_ros.core.params import read_yaml_file, SPEC_BY_NAME, unknown_name_message
+from pendimpact_ros.sweep.outputs import output_writer, OUTPUT_WRITERS
+from pendimpact_ros.sweep.tasks import format_value, Run
 
 #: Keys a sweep file may have.
 SWEEP_KEYS = ('base', 'title', 'set', 'duration', 'steady_periods', 'vary', 'sets',
@@ -62,47 +59,11 @@ DEFAULT_STEADY_PERIODS = 20
 #: them (they are read-only or belong to the node), so a sweep file may not set them.
 NODE_ONLY_PREFIXES = ('sim.', 'record.', 'rerun.', 'external_force.')
 
-#: The status of a run that went well.
-OK = 'ok'
-
-#: Per-run output kinds: sweep-file key -> (module, writer class, file suffix, the
-#: package extra its imports need).
-OUTPUT_WRITERS = {
-    'record': ('pendimpact_ros.recording.recorder', 'Recorder', '.mcap', 'record'),
-    'rerun': ('pendimpact_ros.viz.visualiser', 'Visualiser', '.rrd', 'viz'),
-}
-
 #: Version of the output folder's layout, part of the fingerprint.
 _LAYOUT = 1
 
 
 # -- the sweep file ------------------------------------------------------------------
-
-
-@dataclasses.dataclass(frozen=True)
-class Run:
-    """
-    One parameter set of a sweep.
-
-    Attributes
-    ----------
-    index
-        Position in the sweep, from 0.
-    values
-        Values of the sweep's varied parameters (``Sweep.columns``), as validated.
-    params
-        The complete parameter set of the run.
-
-    """
-
-    index: int
-    values: tuple[Any, ...]
-    params: Params
-
-    @property
-    def key(self) -> tuple[str, ...]:
-        """Return the values as written in the table: what identifies the run there."""
-        return tuple(format_value(v) for v in self.values)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -425,58 +386,6 @@ def _output_pattern(value: Any, where: str, key: str) -> str:
     return value
 
 
-def output_writer(key: str) -> Any:
-    """
-    Return the class that writes the per-run output ``key`` ('record' or 'rerun').
-
-    Raises
-    ------
-    ConfigError
-        If the module that writes it is not installed (yet), cannot be imported (its
-        extra is missing), or lacks the class.
-
-    """
-    module_name, class_name, suffix, extra = OUTPUT_WRITERS[key]
-    if importlib.util.find_spec(module_name) is None:
-        raise ConfigError(f'per-run {suffix} files are not available: this '
-                          f'installation has no {module_name}')
-    try:
-        module = importlib.import_module(module_name)
-    except ImportError as exc:
-        raise ConfigError(f'per-run {suffix} files need {module_name}, which cannot be '
-                          f"imported here ({exc}): install the package's {extra!r} extra, "
-                          f"e.g. pip install 'pendimpact_ros[{extra}]'") from None
-    writer = getattr(module, class_name, None)
-    if writer is None:
-        raise ConfigError(f'per-run {suffix} files are not available: '
-                          f'{module_name} has no {class_name}')
-    return writer
-
-
-def write_output(key: str, path: Path, params: Params, result: Any) -> None:
-    """
-    Write one run's output (a :class:`~pendimpact_ros.core.simulator.RunResult`) to ``path``.
-
-    The file is the sweep's own, inside its output folder: one left by an interrupted
-    run is replaced.
-    """
-    writer_class = output_writer(key)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if key == 'record':
-        writer = writer_class(path, params, overwrite=True,
-                              sample_rate=float(params['sim.publish_rate']))
-        try:
-            writer.record_output(result.output)
-        finally:
-            writer.close()
-    else:
-        writer = writer_class(params, mode='save', path=str(path), overwrite=True)
-        try:
-            writer.log_output(result.output)
-        finally:
-            writer.close()
-
-
 def _number(value: Any, where: str, allowed: str, *, positive: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(
             value) or (positive and value <= 0):
@@ -501,112 +410,3 @@ def _fmt(value: Any) -> str:
 
 def _jsonable(value: Any) -> Any:
     return list(value) if isinstance(value, tuple) else value
-
-
-def format_value(value: Any) -> str:
-    """
-    Return a parameter or metric value as a results table writes it.
-
-    Floats use Python's shortest round-trip form, so ``float(text) == value`` exactly
-    (``nan``, ``inf`` included); lists are JSON; booleans ``true``/``false``.
-    """
-    if isinstance(value, bool):
-        return 'true' if value else 'false'
-    if isinstance(value, float):
-        return repr(value)
-    if isinstance(value, (tuple, list)):
-        return json.dumps([float(v) for v in value])
-    return str(value)
-
-
-def parse_value(name: str, text: str) -> Any:
-    """Read back a value of parameter ``name`` written by :func:`format_value`."""
-    kind = spec(name).kind
-    if kind == 'float':
-        return float(text)
-    if kind == 'int':
-        return int(text)
-    if kind == 'bool':
-        return text == 'true'
-    if kind == 'float[]':
-        return tuple(float(v) for v in json.loads(text))
-    return text
-
-
-# -- running ------------------------------------------------------------------------
-
-
-@dataclasses.dataclass(frozen=True)
-class Task:
-    """
-    One run as sent to a worker: plain data that pickles small.
-
-    ``table`` is 'results' or 'bare'; ``outputs`` maps per-run output kinds to file
-    paths.
-    """
-
-    table: str
-    index: int
-    params: Mapping[str, Any]
-    duration: float
-    steady_periods: int
-    outputs: Mapping[str, str] = dataclasses.field(default_factory=dict)
-
-
-@dataclasses.dataclass(frozen=True)
-class Outcome:
-    """
-    The result of one task.
-
-    ``metrics`` holds the values of :data:`~pendimpact_ros.core.metrics.METRIC_NAMES` in
-    order, or None when the run failed; ``status`` is 'ok' or the error, one line.
-    """
-
-    table: str
-    index: int
-    metrics: tuple[float, ...] | None
-    status: str
-
-
-def run_task(task: Task) -> Outcome:
-    """Simulate one task; any error becomes the outcome's status, never an exception."""
-    # Imported here so that the sweep file can be checked without loading the engine.
-    from pendimpact_ros.core.simulator import run as simulate
-
-    try:
-        params = Params(task.params)
-        rate = float(params['sim.publish_rate']) if task.outputs else 0.0
-        result = simulate(params, task.duration, steady_periods=task.steady_periods,
-                          sample_rate=rate)
-        for key, file_name in task.outputs.items():
-            write_output(key, Path(file_name), params, result)
-        metrics = tuple(result.metrics.to_dict().values())
-        return Outcome(task.table, task.index, metrics, OK)
-    except PendimpactError as exc:
-        status = ' '.join(str(exc).split())
-    except Exception as exc:  # noqa: B902 - one bad run must not end the sweep
-        status = f'{type(exc).__name__}: {" ".join(str(exc).split())}'
-    return Outcome(task.table, task.index, None, status or 'failed')
-
-
-def run_tasks(tasks: Sequence[Task]) -> list[Outcome]:
-    """Simulate a chunk of tasks: the unit of work sent to a worker process."""
-    return [run_task(task) for task in tasks]
-
-
-def warm_up(tasks: Iterable[Task]) -> None:
-    """
-    Load the engine's compiled code by a short run of each integrator the tasks use.
-
-    Done in the parent before worker processes are forked, so that they inherit the
-    loaded code instead of each loading the on-disk cache again (about 0.5 s each).
-    """
-    seen = set()
-    for task in tasks:
-        integrator = task.params.get('model.integrator')
-        if integrator in seen:
-            continue
-        seen.add(integrator)
-        short = dataclasses.replace(task, duration=min(task.duration, 1.0),
-                                    steady_periods=1, outputs={})
-        run_task(short)

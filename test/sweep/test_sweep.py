@@ -20,12 +20,14 @@ from pendimpact_ros.core.errors import ConfigError
 from pendimpact_ros.core.metrics import METRIC_NAMES
 from pendimpact_ros.core.params import Params
 from pendimpact_ros.core.simulator import run
-from pendimpact_ros.sweep import schema as sw
+from pendimpact_ros.sweep import outputs, tasks
 from pendimpact_ros.sweep.backends import chunk_size, ForkBackend, SerialBackend
 from pendimpact_ros.sweep.bare import bare_columns, bare_runs
 from pendimpact_ros.sweep.execution import execute
 from pendimpact_ros.sweep.progress import format_duration, Progress
 from pendimpact_ros.sweep.results import prepare_output, read_results, ResultsTable
+from pendimpact_ros.sweep.schema import DEFAULT_DURATION, DEFAULT_STEADY_PERIODS, load_sweep
+from pendimpact_ros.sweep.tasks import format_value, Outcome, parse_value, Task
 import pytest
 
 
@@ -46,7 +48,7 @@ def small(folder: Path, extra: str = '', *, duration: float = 20.0) -> Path:
 
 
 def test_vary_is_a_cartesian_product_in_file_order(tmp_path: Path) -> None:
-    sweep = sw.load_sweep(small(tmp_path))
+    sweep = load_sweep(small(tmp_path))
     assert sweep.columns == ('excitation.frequency', 'absorber.restitution')
     assert [run.values for run in sweep.runs] == [
         (1.2, 0.4), (1.2, 0.8), (1.5, 0.4), (1.5, 0.8), (1.8, 0.4), (1.8, 0.8)]
@@ -61,7 +63,7 @@ def test_vary_is_a_cartesian_product_in_file_order(tmp_path: Path) -> None:
 
 
 def test_ranges_linear_and_log(tmp_path: Path) -> None:
-    sweep = sw.load_sweep(write(tmp_path, """\
+    sweep = load_sweep(write(tmp_path, """\
         vary:
           excitation.frequency: {start: 0.5, stop: 2.5, num: 5}
           absorber.mass_ratio: {start: 0.01, stop: 1.0, num: 3, spacing: log}
@@ -73,8 +75,8 @@ def test_ranges_linear_and_log(tmp_path: Path) -> None:
     assert mus[0] == 0.01 and mus[-1] == 1.0
     assert sweep.log_columns == {'absorber.mass_ratio'}
     assert sweep.base is None
-    assert sweep.duration == sw.DEFAULT_DURATION
-    assert sweep.steady_periods == sw.DEFAULT_STEADY_PERIODS
+    assert sweep.duration == DEFAULT_DURATION
+    assert sweep.steady_periods == DEFAULT_STEADY_PERIODS
 
 
 def test_base_is_relative_to_the_sweep_file(tmp_path: Path,
@@ -89,13 +91,13 @@ def test_base_is_relative_to_the_sweep_file(tmp_path: Path,
         vary: {excitation.frequency: [1.0]}
         """)
     monkeypatch.chdir('/')  # the base is found from the file, not the working directory
-    sweep = sw.load_sweep(path)
+    sweep = load_sweep(path)
     params = sweep.runs[0].params
     assert params['absorber.mass_ratio'] == 0.07 and params['absorber.restitution'] == 0.5
 
 
 def test_sets_combine_with_vary(tmp_path: Path) -> None:
-    sweep = sw.load_sweep(write(tmp_path, """\
+    sweep = load_sweep(write(tmp_path, """\
         set: {absorber.clearance_angle: 0.05}
         vary:
           absorber.mass_ratio: [0.02, 0.04]
@@ -111,7 +113,7 @@ def test_sets_combine_with_vary(tmp_path: Path) -> None:
 
 
 def test_sets_alone(tmp_path: Path) -> None:
-    sweep = sw.load_sweep(write(tmp_path, """\
+    sweep = load_sweep(write(tmp_path, """\
         sets:
           - {excitation.frequency: 1}
           - {excitation.frequency: 2, absorber: {type: classical}}
@@ -123,7 +125,7 @@ def test_sets_alone(tmp_path: Path) -> None:
 
 def test_numbers_read_as_in_parameter_files(tmp_path: Path) -> None:
     # YAML 1.1 makes 1e-10 a string; a ROS 2 parameter file, and so a sweep file, a number.
-    sweep = sw.load_sweep(write(tmp_path, """\
+    sweep = load_sweep(write(tmp_path, """\
         set: {model.rtol: 1e-10}
         vary:
           model.atol: [1e-12, 1E-13]
@@ -208,7 +210,7 @@ def test_bad_files_are_refused_with_file_key_and_reason(tmp_path: Path, text: st
                                                         words: list[str]) -> None:
     path = write(tmp_path, text)
     with pytest.raises(ConfigError) as caught:
-        sw.load_sweep(path)
+        load_sweep(path)
     message = str(caught.value)
     assert message.startswith(f'{path}: '), message
     for word in words:
@@ -217,32 +219,32 @@ def test_bad_files_are_refused_with_file_key_and_reason(tmp_path: Path, text: st
 
 def test_missing_sweep_file(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match='cannot read the sweep file'):
-        sw.load_sweep(tmp_path / 'nothing.yaml')
+        load_sweep(tmp_path / 'nothing.yaml')
 
 
 # -- per-run output hooks -----------------------------------------------------------
 
 
 def test_outputs_need_their_writer(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setitem(sw.OUTPUT_WRITERS, 'record',
+    monkeypatch.setitem(outputs.OUTPUT_WRITERS, 'record',
                         ('pendimpact_ros.no_such_recorder', 'Recorder', '.mcap', 'record'))
     path = small(tmp_path, 'record: true\n')
     with pytest.raises(ConfigError) as caught:
-        sw.load_sweep(path)
+        load_sweep(path)
     assert str(caught.value).startswith(f'{path}: record: ')
     assert 'not available' in str(caught.value)
     assert 'pendimpact_ros.no_such_recorder' in str(caught.value)
-    monkeypatch.setitem(sw.OUTPUT_WRITERS, 'rerun', ('json', 'Visualiser', '.rrd', 'viz'))
+    monkeypatch.setitem(outputs.OUTPUT_WRITERS, 'rerun', ('json', 'Visualiser', '.rrd', 'viz'))
     with pytest.raises(ConfigError, match='rerun: per-run .rrd files are not available: '
                                           'json has no Visualiser'):
-        sw.load_sweep(small(tmp_path, 'rerun: true\n'))
+        load_sweep(small(tmp_path, 'rerun: true\n'))
     # A writer whose imports are missing names the extra that brings them.
-    monkeypatch.setitem(sw.OUTPUT_WRITERS, 'rerun',
+    monkeypatch.setitem(outputs.OUTPUT_WRITERS, 'rerun',
                         ('pendimpact_ros.viz.visualiser', 'Visualiser', '.rrd', 'viz'))
     monkeypatch.setitem(sys.modules, 'rerun', None)      # as if rerun-sdk were absent
     monkeypatch.delitem(sys.modules, 'pendimpact_ros.viz.visualiser', raising=False)
     with pytest.raises(ConfigError, match=r"install the package's 'viz' extra"):
-        sw.load_sweep(small(tmp_path, 'rerun: true\n'))
+        load_sweep(small(tmp_path, 'rerun: true\n'))
 
 
 class FakeRecorder:
@@ -267,11 +269,11 @@ def test_outputs_go_to_the_writer_per_run(tmp_path: Path,
     module = types.ModuleType('fake_recorder')
     module.Recorder = FakeRecorder  # type: ignore[attr-defined]
     monkeypatch.setitem(sys.modules, 'fake_recorder', module)
-    monkeypatch.setattr(sw.importlib.util, 'find_spec', lambda name: object())
-    monkeypatch.setitem(sw.OUTPUT_WRITERS, 'record',
+    monkeypatch.setattr(outputs.importlib.util, 'find_spec', lambda name: object())
+    monkeypatch.setitem(outputs.OUTPUT_WRITERS, 'record',
                         ('fake_recorder', 'Recorder', '.mcap', 'record'))
     FakeRecorder.made.clear()
-    sweep = sw.load_sweep(small(tmp_path, 'record: runs/r{index:02d}.mcap\n'))
+    sweep = load_sweep(small(tmp_path, 'record: runs/r{index:02d}.mcap\n'))
     summary = execute(sweep, tmp_path / 'out', SerialBackend(), bare=False)
     assert summary.failed == 0
     made = FakeRecorder.made
@@ -284,7 +286,7 @@ def test_outputs_go_to_the_writer_per_run(tmp_path: Path,
 
 
 def test_record_writes_an_mcap_per_run(tmp_path: Path) -> None:
-    sweep = sw.load_sweep(small(tmp_path, 'record: true\n', duration=5.0))
+    sweep = load_sweep(small(tmp_path, 'record: true\n', duration=5.0))
     summary = execute(sweep, tmp_path / 'out', SerialBackend(), bare=False)
     assert summary.failed == 0, [row['status'] for row in read_results(
         tmp_path / 'out' / 'results.csv').rows]
@@ -302,14 +304,14 @@ def test_record_writes_an_mcap_per_run(tmp_path: Path) -> None:
     ('initial.state', (0.0, 0.1, 1e-3, -2.5)),
 ])
 def test_values_round_trip_exactly(name: str, value: Any) -> None:
-    assert sw.parse_value(name, sw.format_value(value)) == value
+    assert parse_value(name, format_value(value)) == value
 
 
 def test_results_table_appends_and_sorts_when_complete(tmp_path: Path) -> None:
-    sweep = sw.load_sweep(small(tmp_path))
+    sweep = load_sweep(small(tmp_path))
     table = ResultsTable(tmp_path / 'r.csv', sweep.columns, sweep.runs)
     for index in (4, 1, 0, 5, 2):
-        table.append(sw.Outcome('results', index, tuple(range(7)), 'ok'))
+        table.append(Outcome('results', index, tuple(range(7)), 'ok'))
     table.flush()
     table.close()
     lines = (tmp_path / 'r.csv').read_text().splitlines()
@@ -318,7 +320,7 @@ def test_results_table_appends_and_sorts_when_complete(tmp_path: Path) -> None:
         ['1.8', '0.4'], ['1.2', '0.8'], ['1.2', '0.4'], ['1.8', '0.8'], ['1.5', '0.4']]
     again = ResultsTable(tmp_path / 'r.csv', sweep.columns, sweep.runs)
     assert [run.index for run in again.pending] == [3]
-    again.append(sw.Outcome('results', 3, None, 'it blew up, badly'))
+    again.append(Outcome('results', 3, None, 'it blew up, badly'))
     again.close()
     table_read = read_results(tmp_path / 'r.csv')
     assert table_read.columns == sweep.columns
@@ -330,10 +332,10 @@ def test_results_table_appends_and_sorts_when_complete(tmp_path: Path) -> None:
 
 
 def test_a_row_cut_short_is_dropped(tmp_path: Path) -> None:
-    sweep = sw.load_sweep(small(tmp_path))
+    sweep = load_sweep(small(tmp_path))
     path = tmp_path / 'r.csv'
     table = ResultsTable(path, sweep.columns, sweep.runs)
-    table.append(sw.Outcome('results', 0, tuple(range(7)), 'ok'))
+    table.append(Outcome('results', 0, tuple(range(7)), 'ok'))
     table.close()
     with open(path, 'a') as f:
         f.write('1.2,0.8,0.123')  # a kill in the middle of a row
@@ -343,7 +345,7 @@ def test_a_row_cut_short_is_dropped(tmp_path: Path) -> None:
 
 
 def test_rows_of_another_sweep_are_refused(tmp_path: Path) -> None:
-    sweep = sw.load_sweep(small(tmp_path))
+    sweep = load_sweep(small(tmp_path))
     path = tmp_path / 'r.csv'
     with open(path, 'w', newline='') as f:
         writer = csv.writer(f, lineterminator='\n')
@@ -358,30 +360,30 @@ def test_rows_of_another_sweep_are_refused(tmp_path: Path) -> None:
 
 def test_output_folder_of_another_sweep_is_refused(tmp_path: Path) -> None:
     out = tmp_path / 'out'
-    prepare_output(out, sw.load_sweep(small(tmp_path)))
+    prepare_output(out, load_sweep(small(tmp_path)))
     # More points: the old rows stay valid.
     more = small(tmp_path).read_text().replace('[0.4, 0.8]', '[0.4, 0.8, 0.9]')
-    prepare_output(out, sw.load_sweep(write(tmp_path, more, 'more.yaml')))
+    prepare_output(out, load_sweep(write(tmp_path, more, 'more.yaml')))
     longer = small(tmp_path).read_text().replace('duration: 20.0', 'duration: 30')
     with pytest.raises(ConfigError, match='duration was 20.0, now 30.0'):
-        prepare_output(out, sw.load_sweep(write(tmp_path, longer, 'longer.yaml')))
+        prepare_output(out, load_sweep(write(tmp_path, longer, 'longer.yaml')))
     heavier = small(tmp_path, 'set: {absorber.mass_ratio: 0.05}\n')
     with pytest.raises(ConfigError, match='absorber.mass_ratio was 0.04, now 0.05'):
-        prepare_output(out, sw.load_sweep(heavier))
+        prepare_output(out, load_sweep(heavier))
     with pytest.raises(ConfigError, match='mode was'):
-        prepare_output(out, sw.load_sweep(small(tmp_path)), mode='live')
+        prepare_output(out, load_sweep(small(tmp_path)), mode='live')
     stranger = tmp_path / 'stranger'
     stranger.mkdir()
     (stranger / 'results.csv').write_text('x\n')
     with pytest.raises(ConfigError, match='not written by sweep'):
-        prepare_output(stranger, sw.load_sweep(small(tmp_path)))
+        prepare_output(stranger, load_sweep(small(tmp_path)))
 
 
 # -- running ------------------------------------------------------------------------
 
 
 def test_metrics_equal_direct_runs(tmp_path: Path) -> None:
-    sweep = sw.load_sweep(small(tmp_path))
+    sweep = load_sweep(small(tmp_path))
     execute(sweep, tmp_path / 'out', SerialBackend(), bare=False)
     table = read_results(tmp_path / 'out' / 'results.csv')
     for run_, row in zip(sweep.runs, table.rows):
@@ -391,7 +393,7 @@ def test_metrics_equal_direct_runs(tmp_path: Path) -> None:
 
 
 def test_fork_backend_gives_the_serial_table(tmp_path: Path) -> None:
-    sweep = sw.load_sweep(small(tmp_path))
+    sweep = load_sweep(small(tmp_path))
     serial = execute(sweep, tmp_path / 'serial', SerialBackend())
     forked = execute(sweep, tmp_path / 'forked', ForkBackend(2), preload=True)
     assert serial.ran == forked.ran == 6 and forked.complete
@@ -408,7 +410,7 @@ def test_a_failing_set_is_a_row_and_the_sweep_goes_on(tmp_path: Path) -> None:
           - {model.integrator: euler, model.euler_step: 0.1,
              structure.natural_frequency: 100.0}
         """)
-    sweep = sw.load_sweep(path)
+    sweep = load_sweep(path)
     summary = execute(sweep, tmp_path / 'out', ForkBackend(2), bare=False)
     assert summary.ran == 12 and summary.failed == 6 and summary.complete
     rows = read_results(tmp_path / 'out' / 'results.csv').rows
@@ -417,16 +419,16 @@ def test_a_failing_set_is_a_row_and_the_sweep_goes_on(tmp_path: Path) -> None:
 
 
 def test_a_worker_that_dies_is_replaced(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    real = sw.run_task
+    real = tasks.run_task
 
-    def deadly(task: sw.Task) -> sw.Outcome:
+    def deadly(task: Task) -> Outcome:
         if task.index == 3:
             os.kill(os.getpid(), signal.SIGKILL)
         return real(task)
 
     # The forked workers inherit the patched module.
-    monkeypatch.setattr(sw, 'run_task', deadly)
-    sweep = sw.load_sweep(small(tmp_path))
+    monkeypatch.setattr(tasks, 'run_task', deadly)
+    sweep = load_sweep(small(tmp_path))
     summary = execute(sweep, tmp_path / 'out', ForkBackend(2), bare=False)
     rows = read_results(tmp_path / 'out' / 'results.csv').rows
     assert summary.ran == 6
@@ -435,7 +437,7 @@ def test_a_worker_that_dies_is_replaced(tmp_path: Path, monkeypatch: pytest.Monk
 
 
 def test_bare_runs_share_absorber_variations(tmp_path: Path) -> None:
-    sweep = sw.load_sweep(small(tmp_path))
+    sweep = load_sweep(small(tmp_path))
     bare = bare_runs(sweep)
     assert bare_columns(sweep) == ('excitation.frequency',)
     assert [run.values for run in bare] == [(1.2,), (1.5,), (1.8,)]
@@ -447,8 +449,8 @@ def test_bare_runs_share_absorber_variations(tmp_path: Path) -> None:
 
 
 def test_the_formulation_does_not_make_another_bare_run(tmp_path: Path) -> None:
-    sweep = sw.load_sweep(small(tmp_path, 'sets: [{model.formulation: exact}, '
-                                          '{model.formulation: paper}]\n'))
+    sweep = load_sweep(small(tmp_path, 'sets: [{model.formulation: exact}, '
+                                       '{model.formulation: paper}]\n'))
     assert len(sweep) == 12
     assert [run.values for run in bare_runs(sweep)] == [(1.2,), (1.5,), (1.8,)]
 
@@ -462,16 +464,16 @@ def test_chunks_are_few_and_not_too_big() -> None:
 def test_progress_bar_on_a_terminal_only(tmp_path: Path) -> None:
     stream = io.StringIO()
     progress = Progress(10, stream=stream, live=True)
-    progress.update([sw.Outcome('results', i, None, 'ok') for i in range(4)])
-    progress.update([sw.Outcome('results', 4, None, 'bad')])
+    progress.update([Outcome('results', i, None, 'ok') for i in range(4)])
+    progress.update([Outcome('results', 4, None, 'bad')])
     text = stream.getvalue()
     assert '4/10 runs' in text and 'runs/s' in text and 'left' in text
     progress._drawn = 0.0
-    progress.update([sw.Outcome('results', 5, None, 'bad')])
+    progress.update([Outcome('results', 5, None, 'bad')])
     assert '6/10 runs, 2 failed' in stream.getvalue()
     quiet = io.StringIO()
     Progress(10, stream=quiet, live=False).update(
-        [sw.Outcome('results', 0, None, 'ok')])
+        [Outcome('results', 0, None, 'ok')])
     assert quiet.getvalue() == ''
 
 
@@ -483,7 +485,7 @@ def test_format_duration() -> None:
 
 
 def test_fig7_file_as_shipped() -> None:
-    sweep = sw.load_sweep(REPO / 'config' / 'sweeps' / 'fig7_frequency.yaml')
+    sweep = load_sweep(REPO / 'config' / 'sweeps' / 'fig7_frequency.yaml')
     assert len(sweep) == 1005
     assert sweep.columns == ('excitation.frequency', 'absorber.pendulum_frequency')
     omegas = sorted({run.values[0] for run in sweep.runs})
@@ -511,6 +513,6 @@ def test_the_readme_lists_every_shipped_sweep_file() -> None:
 
 @pytest.mark.parametrize('name', SHIPPED)
 def test_shipped_sweep_files_are_valid(name: str) -> None:
-    sweep = sw.load_sweep(REPO / 'config' / 'sweeps' / name)
+    sweep = load_sweep(REPO / 'config' / 'sweeps' / name)
     assert sweep.title
     assert len(sweep) == readme_runs().get(name), 'the README gives another number of runs'
