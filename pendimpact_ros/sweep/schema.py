@@ -1,5 +1,5 @@
 """
-Parameter sweeps: a sweep file becomes a list of runs, run offline, kept in a table.
+Sweep files: a sweep file becomes a typed :class:`Sweep` with its runs, or a clear error.
 
 A sweep file (DESIGN.md section 4) names a parameter file, overrides, and what varies::
 
@@ -18,23 +18,37 @@ A sweep file (DESIGN.md section 4) names a parameter file, overrides, and what v
 
 :func:`load_sweep` validates all of it before anything runs and raises
 :class:`~pendimpact_ros.core.errors.ConfigError` naming the file, the key and the reason.
-The module imports no ROS and no plotting library.
+The module imports no engine, no ROS and no plotting library.
 
-The per-run outputs (``record``, ``rerun``) are checked here, their writers are in
-:mod:`pendimpact_ros.sweep.outputs`.
+The pieces are for other files in the sweep file's style too (an optimizer's ``over:``
+load cases and ``vary:`` bounds, say); each takes ``where``, the text that starts its
+error messages (``'FILE: over: '``), and raises ConfigError:
+
+- :func:`check_keys`: a mapping with only the allowed keys (nearest one suggested);
+- :func:`parse_base`: the ``base`` parameter file, relative to the file naming it;
+- :func:`parse_parameters`: a ``set:``-style mapping of parameters to values;
+- :func:`parse_name`: a dotted parameter name a run may take (not a node-only one,
+  :func:`check_sweepable`);
+- :func:`parse_axes` / :func:`parse_axis`: ``vary:``-style values of parameters, each a
+  list or a ``{start, stop, num, spacing}`` range (:func:`parse_range`), as
+  :class:`Axis` objects; :func:`grid` is their cartesian product;
+- :func:`parse_sets`: a ``sets:`` list of parameter mappings;
+- :func:`parse_bounds`: ``[low, high]`` of a numeric parameter;
+- :func:`parse_duration`, :func:`parse_steady_periods`: the run settings.
 """
 
 from __future__ import annotations
 
 import collections
 import dataclasses
+import difflib
 import hashlib
 import itertools
 import json
 import math
 import os
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import Any, Collection, Iterable, Mapping
 
 import numpy as np
 from pendimpact_ros import __version__
@@ -61,9 +75,6 @@ NODE_ONLY_PREFIXES = ('sim.', 'record.', 'rerun.', 'external_force.')
 
 #: Version of the output folder's layout, part of the fingerprint.
 _LAYOUT = 1
-
-
-# -- the sweep file ------------------------------------------------------------------
 
 
 @dataclasses.dataclass(frozen=True)
@@ -151,63 +162,40 @@ def load_sweep(path: str | Path) -> Sweep:
 def parse_sweep(document: Any, *, path: Path) -> Sweep:
     """Validate the contents of a sweep file; ``path`` is where it came from."""
     where = f'{path}: '
-    if not isinstance(document, Mapping):
-        raise ConfigError(f'{where}expected a mapping with the keys '
-                          f'{", ".join(SWEEP_KEYS)}, got {_short(document)}')
-    for key in document:
-        if key not in SWEEP_KEYS:
-            raise ConfigError(f'{where}{key}: unknown key{_suggest(str(key), SWEEP_KEYS)}; '
-                              f'allowed are {", ".join(SWEEP_KEYS)}')
+    check_keys(document, SWEEP_KEYS, where)
     if 'vary' not in document and 'sets' not in document:
         raise ConfigError(f'{where}nothing to sweep: give `vary` (parameters and their '
                           'values) or `sets` (a list of parameter sets)')
-
-    base_path: Path | None = None
-    common: dict[str, Any] = {}
-    if document.get('base') is not None:
-        base = document['base']
-        if not isinstance(base, str) or not base:
-            raise ConfigError(f'{where}base: expected the path of a parameter file, got '
-                              f'{_short(base)}')
-        base_path = (path.parent / base) if not os.path.isabs(base) else Path(base)
-        if not base_path.is_file():
-            raise ConfigError(f'{where}base: no parameter file {base_path}')
-        try:
-            common.update(read_param_file(base_path))
-        except ConfigError as exc:
-            raise ConfigError(f'{where}base: {exc}') from None
-
-    overrides = _parameters(document.get('set') or {}, f'{where}set: ')
+    base_path, common = parse_base(document.get('base'), path, f'{where}base: ')
+    overrides = parse_parameters(document.get('set') or {}, f'{where}set: ')
     common.update(overrides)
     try:
         Params(common)
     except ConfigError as exc:
         raise ConfigError(f'{where}set: {exc}') from None
 
-    duration = _number(document.get('duration', DEFAULT_DURATION), f'{where}duration: ',
-                       'the simulated time per run, a finite number > 0 [s]',
-                       positive=True)
-    steady = document.get('steady_periods', DEFAULT_STEADY_PERIODS)
-    if isinstance(steady, bool) or not isinstance(steady, int) or steady < 1:
-        raise ConfigError(f'{where}steady_periods: {_short(steady)} is invalid: allowed is '
-                          'an integer >= 1 (excitation periods)')
+    duration = parse_duration(document.get('duration', DEFAULT_DURATION),
+                              f'{where}duration: ')
+    steady = parse_steady_periods(document.get('steady_periods', DEFAULT_STEADY_PERIODS),
+                                  f'{where}steady_periods: ')
     title = document.get('title', '')
     if not isinstance(title, str):
         raise ConfigError(f'{where}title: expected a string, got {_short(title)}')
 
-    axes, log_columns = _vary(document.get('vary'), where, set(overrides))
-    sets = _sets(document.get('sets'), where, set(axes))
+    vary = document.get('vary')
+    axes = parse_axes(vary, where, fixed=overrides) if vary is not None else {}
+    sets = parse_sets(document.get('sets'), where, set(axes))
     columns = tuple(axes) + tuple(dict.fromkeys(k for s in sets for k in s))
     outputs = {key: _output_pattern(document[key], f'{where}{key}: ', key)
                for key in OUTPUT_WRITERS if document.get(key) not in (None, False)}
 
     runs: list[Run] = []
     seen: dict[tuple[Any, ...], int] = {}
-    points = list(itertools.product(*axes.values()))
+    points = grid(axes)
     for chosen in sets:
         for point in points:
             values = dict(common)
-            values.update(zip(axes, point))
+            values.update(point)
             values.update(chosen)
             index = len(runs)
             try:
@@ -222,20 +210,99 @@ def parse_sweep(document: Any, *, path: Path) -> Sweep:
                                   f'parameter set ({label})')
             seen[run.key] = index
             runs.append(run)
+    log_columns = frozenset(name for name, axis in axes.items() if axis.log)
     return Sweep(path=path, base=base_path, common=common, columns=columns,
                  runs=tuple(runs), duration=duration, steady_periods=steady,
-                 log_columns=frozenset(log_columns), title=title, outputs=outputs)
+                 log_columns=log_columns, title=title, outputs=outputs)
 
 
-def _parameters(mapping: Any, where: str) -> dict[str, Any]:
-    """Validate a mapping of parameter values (nested or dotted names)."""
+# -- the pieces of a sweep file, for files in its style -------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class Axis:
+    """
+    The values one parameter takes, from a list or a range.
+
+    Attributes
+    ----------
+    name
+        The parameter's dotted name.
+    values
+        Its values, checked against its declaration (so typed as declared), distinct.
+    log
+        True if given as a log-spaced range (to plot on a log axis).
+
+    """
+
+    name: str
+    values: tuple[Any, ...]
+    log: bool = False
+
+
+def check_keys(document: Any, allowed: Collection[str], where: str) -> Mapping[str, Any]:
+    """Check that ``document`` is a mapping with only ``allowed`` keys; return it."""
+    if not isinstance(document, Mapping):
+        raise ConfigError(f'{where}expected a mapping with the keys '
+                          f'{", ".join(allowed)}, got {_short(document)}')
+    for key in document:
+        if key not in allowed:
+            raise ConfigError(f'{where}{key}: unknown key{_suggest(str(key), allowed)}; '
+                              f'allowed are {", ".join(allowed)}')
+    return document
+
+
+def parse_base(base: Any, path: Path, where: str) -> tuple[Path | None, dict[str, Any]]:
+    """
+    Read the parameter file ``base`` names, relative to the file ``path`` that names it.
+
+    Returns the file (None if ``base`` is None: the built-in defaults) and its
+    parameters, flat and not yet validated together (overrides come first).
+    """
+    if base is None:
+        return None, {}
+    if not isinstance(base, str) or not base:
+        raise ConfigError(f'{where}expected the path of a parameter file, got '
+                          f'{_short(base)}')
+    base_path = (path.parent / base) if not os.path.isabs(base) else Path(base)
+    if not base_path.is_file():
+        raise ConfigError(f'{where}no parameter file {base_path}')
+    try:
+        return base_path, dict(read_param_file(base_path))
+    except ConfigError as exc:
+        raise ConfigError(f'{where}{exc}') from None
+
+
+def parse_duration(value: Any, where: str) -> float:
+    """Check the simulated time per run [s]: a finite number > 0."""
+    return _number(value, where, 'the simulated time per run, a finite number > 0 [s]',
+                   positive=True)
+
+
+def parse_steady_periods(value: Any, where: str) -> int:
+    """Check the steady window: an integer number of excitation periods >= 1."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ConfigError(f'{where}{_short(value)} is invalid: allowed is an integer >= 1 '
+                          '(excitation periods)')
+    return value
+
+
+def check_sweepable(name: str, where: str) -> None:
+    """Refuse a parameter of the node alone (:data:`NODE_ONLY_PREFIXES`)."""
+    if name.startswith(NODE_ONLY_PREFIXES):
+        raise ConfigError(f'{where}{name} belongs to the node and has no effect on a sweep '
+                          'run; set it on the node (or in the base file) instead')
+
+
+def parse_parameters(mapping: Any, where: str) -> dict[str, Any]:
+    """Validate a mapping of parameter values (nested or dotted names), flat."""
     if not isinstance(mapping, Mapping):
         raise ConfigError(f'{where}expected a mapping of parameters to values, got '
                           f'{_short(mapping)}')
     flat = flatten(mapping, where=where)
     checked: dict[str, Any] = {}
     for name, value in flat.items():
-        _check_sweepable(name, f'{where.rstrip(": ")}.{name}: ')
+        check_sweepable(name, f'{where.rstrip(": ")}.{name}: ')
         try:
             checked[name] = spec(name).check(value)
         except ConfigError as exc:
@@ -243,108 +310,152 @@ def _parameters(mapping: Any, where: str) -> dict[str, Any]:
     return checked
 
 
-def _check_sweepable(name: str, where: str) -> None:
-    if name.startswith(NODE_ONLY_PREFIXES):
-        raise ConfigError(f'{where}{name} belongs to the node and has no effect on a sweep '
-                          'run; set it on the node (or in the base file) instead')
+def parse_name(name: Any, where: str, *, key: str = 'vary') -> str:
+    """Check that ``name``, under ``key`` in a file, is a parameter a run may take."""
+    text = str(name)
+    if text not in SPEC_BY_NAME:
+        raise ConfigError(where + unknown_name_message(text) + f' ({key} takes dotted '
+                          'names such as absorber.mass_ratio)')
+    check_sweepable(text, where)
+    return text
 
 
-def _vary(vary: Any, where: str, fixed: set[str]) -> tuple[dict[str, list[Any]], set[str]]:
-    """Validate ``vary``: parameter -> values; return the values and the log axes."""
-    if vary is None:
-        return {}, set()
-    if not isinstance(vary, Mapping) or not vary:
-        raise ConfigError(f'{where}vary: expected a mapping of parameter names to lists '
-                          'of values or {start, stop, num} ranges, got ' + _short(vary))
-    axes: dict[str, list[Any]] = {}
-    log_columns: set[str] = set()
-    for name, entry in vary.items():
-        key = f'{where}vary.{name}: '
-        name = str(name)
-        if name not in SPEC_BY_NAME:
-            raise ConfigError(key + unknown_name_message(name) + ' (vary takes dotted '
-                              'names such as absorber.mass_ratio)')
-        _check_sweepable(name, key)
+def parse_axes(mapping: Any, where: str, *, key: str = 'vary',
+               fixed: Collection[str] = ()) -> dict[str, Axis]:
+    """
+    Validate a mapping of parameters to their values: ``vary:`` of a sweep file.
+
+    Parameters
+    ----------
+    mapping
+        ``{name: [values] or {start, stop, num, spacing}}``, dotted names.
+    where
+        The start of error messages, e.g. ``'FILE: '``; each names ``key.name``.
+    key
+        The mapping's key in the file, for the messages.
+    fixed
+        Parameters given elsewhere (``set:``), which may not vary too.
+
+    Returns
+    -------
+    dict
+        The axes by parameter name, in the file's order.
+
+    """
+    if not isinstance(mapping, Mapping) or not mapping:
+        raise ConfigError(f'{where}{key}: expected a mapping of parameter names to lists '
+                          'of values or {start, stop, num} ranges, got ' + _short(mapping))
+    axes: dict[str, Axis] = {}
+    for raw, entry in mapping.items():
+        at = f'{where}{key}.{raw}: '
+        name = parse_name(raw, at, key=key)
         if name in fixed:
-            raise ConfigError(f'{key}{name} is both in `set` and in `vary`; the value in '
+            raise ConfigError(f'{at}{name} is both in `set` and in `{key}`; the value in '
                               '`set` would never be used: remove one')
-        declared = spec(name)
-        if isinstance(entry, Mapping):
-            values = _range(entry, key, name)
-            if entry.get('spacing') == 'log':
-                log_columns.add(name)
-        elif isinstance(entry, list) and (declared.kind != 'float[]' or (
-                entry and all(isinstance(e, list) for e in entry))):
-            if not entry:
-                raise ConfigError(f'{key}the list of values is empty')
-            values = []
-            for i, value in enumerate(entry):
-                try:
-                    values.append(declared.check(value))
-                except ConfigError as exc:
-                    raise ConfigError(f'{where}vary.{name}[{i}]: {exc}') from None
-        else:
-            raise ConfigError(f'{key}expected a list of values or a range {{start, stop, '
-                              f'num}}, got {_short(entry)} (a single value belongs in '
-                              '`set`)')
-        repeated = [v for v, n in collections.Counter(map(format_value, values)).items()
-                    if n > 1]
-        if repeated:
-            raise ConfigError(f'{key}the value {repeated[0]} is given more than once')
-        axes[name] = values
-    return axes, log_columns
+        axes[name] = parse_axis(name, entry, at)
+    return axes
 
 
-def _range(entry: Mapping[str, Any], key: str, name: str) -> list[Any]:
-    """Expand ``{start, stop, num, spacing}`` into values of parameter ``name``."""
+def parse_axis(name: str, entry: Any, where: str) -> Axis:
+    """
+    Validate the values of parameter ``name``: a list, or a range (:func:`parse_range`).
+
+    A ``float[]`` parameter (``initial.state``) takes a list of lists. ``where`` is the
+    start of error messages, e.g. ``'FILE: vary.excitation.frequency: '``.
+    """
+    name = parse_name(name, where)
     declared = spec(name)
+    log = False
+    if isinstance(entry, Mapping):
+        values = parse_range(entry, name, where)
+        log = entry.get('spacing') == 'log'
+    elif isinstance(entry, list) and (declared.kind != 'float[]' or (
+            entry and all(isinstance(e, list) for e in entry))):
+        if not entry:
+            raise ConfigError(f'{where}the list of values is empty')
+        values = []
+        for i, value in enumerate(entry):
+            try:
+                values.append(declared.check(value))
+            except ConfigError as exc:
+                raise ConfigError(f'{where.rstrip(": ")}[{i}]: {exc}') from None
+    else:
+        raise ConfigError(f'{where}expected a list of values or a range {{start, stop, '
+                          f'num}}, got {_short(entry)} (a single value belongs in '
+                          '`set`)')
+    repeated = [v for v, n in collections.Counter(map(format_value, values)).items()
+                if n > 1]
+    if repeated:
+        raise ConfigError(f'{where}the value {repeated[0]} is given more than once')
+    return Axis(name, tuple(values), log)
+
+
+def parse_range(entry: Mapping[str, Any], name: str, where: str) -> list[Any]:
+    """
+    Expand ``{start, stop, num, spacing}`` into values of parameter ``name``.
+
+    ``num`` values from ``start`` to ``stop``, both included, evenly spaced (``linear``,
+    the default) or in geometric progression (``log``); each checked as the parameter
+    declares it (an ``int`` parameter needs whole values).
+    """
+    declared = spec(name)
+    if not isinstance(entry, Mapping):
+        raise ConfigError(f'{where}expected a range {{start, stop, num}}, got '
+                          f'{_short(entry)}')
     for k in entry:
         if k not in RANGE_KEYS:
-            raise ConfigError(f'{key}unknown range key {k!r}{_suggest(str(k), RANGE_KEYS)}; '
-                              f'a range has {", ".join(RANGE_KEYS)}')
+            raise ConfigError(f'{where}unknown range key {k!r}'
+                              f'{_suggest(str(k), RANGE_KEYS)}; a range has '
+                              f'{", ".join(RANGE_KEYS)}')
     missing = [k for k in ('start', 'stop', 'num') if k not in entry]
     if missing:
-        raise ConfigError(f'{key}the range lacks {", ".join(missing)}')
+        raise ConfigError(f'{where}the range lacks {", ".join(missing)}')
     if declared.kind not in ('float', 'int'):
-        raise ConfigError(f'{key}a range needs a numeric parameter; {name} is '
+        raise ConfigError(f'{where}a range needs a numeric parameter; {name} is '
                           f'{declared.allowed()}: give a list of values')
-    start = _number(entry['start'], f'{key}start: ', 'a finite number')
-    stop = _number(entry['stop'], f'{key}stop: ', 'a finite number')
+    start = _number(entry['start'], f'{where}start: ', 'a finite number')
+    stop = _number(entry['stop'], f'{where}stop: ', 'a finite number')
     num = entry['num']
     if isinstance(num, bool) or not isinstance(num, int) or num < 1:
-        raise ConfigError(f'{key}num: {_short(num)} is invalid: allowed is an integer >= 1 '
-                          '(the number of values, both ends included)')
+        raise ConfigError(f'{where}num: {_short(num)} is invalid: allowed is an integer '
+                          '>= 1 (the number of values, both ends included)')
     spacing = entry.get('spacing', 'linear')
     if spacing not in SPACINGS:
-        raise ConfigError(f'{key}spacing: {_short(spacing)} is invalid: allowed is '
+        raise ConfigError(f'{where}spacing: {_short(spacing)} is invalid: allowed is '
                           f'{" or ".join(SPACINGS)}')
     if num > 1 and start == stop:
-        raise ConfigError(f'{key}start and stop are both {_fmt(start)}: {num} equal values')
+        raise ConfigError(f'{where}start and stop are both {_fmt(start)}: {num} equal '
+                          'values')
     if spacing == 'log' and not (start > 0 and stop > 0):
-        raise ConfigError(f'{key}a log range needs start > 0 and stop > 0, got start = '
+        raise ConfigError(f'{where}a log range needs start > 0 and stop > 0, got start = '
                           f'{_fmt(start)}, stop = {_fmt(stop)}')
     if spacing == 'log':
-        grid = np.geomspace(start, stop, num)
+        points = np.geomspace(start, stop, num)
     else:
-        grid = np.linspace(start, stop, num)
+        points = np.linspace(start, stop, num)
     values: list[Any] = []
-    for i, x in enumerate(grid):
+    for i, x in enumerate(points):
         value: float | int = float(x)
         if declared.kind == 'int':
             if value != round(value):
-                raise ConfigError(f'{key}{name} takes integers, but the range gives '
+                raise ConfigError(f'{where}{name} takes integers, but the range gives '
                                   f'{_fmt(value)}')
             value = int(round(value))
         try:
             values.append(declared.check(value))
         except ConfigError as exc:
             end = 'start' if i == 0 else 'stop' if i == num - 1 else f'value {i}'
-            raise ConfigError(f'{key}{end}: {exc}') from None
+            raise ConfigError(f'{where}{end}: {exc}') from None
     return values
 
 
-def _sets(sets: Any, where: str, varied: set[str]) -> list[dict[str, Any]]:
-    """Validate ``sets``; no sets is one empty set (the sweep is then ``vary`` alone)."""
+def parse_sets(sets: Any, where: str, varied: Collection[str]) -> list[dict[str, Any]]:
+    """
+    Validate ``sets:``, a list of parameter mappings; none is one empty set.
+
+    ``where`` starts the messages (``'FILE: '``); ``varied`` are the parameters of
+    ``vary``, which a set may not give too.
+    """
     if sets is None:
         return [{}]
     if not isinstance(sets, list) or not sets:
@@ -352,13 +463,48 @@ def _sets(sets: Any, where: str, varied: set[str]) -> list[dict[str, Any]]:
                           f'got {_short(sets)}')
     checked = []
     for i, entry in enumerate(sets):
-        values = _parameters(entry if entry is not None else {}, f'{where}sets[{i}]: ')
-        both = sorted(set(values) & varied)
+        values = parse_parameters(entry if entry is not None else {}, f'{where}sets[{i}]: ')
+        both = sorted(set(values) & set(varied))
         if both:
             raise ConfigError(f'{where}sets[{i}].{both[0]}: {both[0]} is also in `vary`; '
                               'a parameter is varied in one place only')
         checked.append(values)
     return checked
+
+
+def parse_bounds(name: Any, entry: Any, where: str, *,
+                 key: str = 'vary') -> tuple[float, float]:
+    """
+    Validate ``[low, high]``, the bounds of numeric parameter ``name`` (a design variable).
+
+    Both ends must be values the parameter allows, and ``low < high``. ``where`` starts
+    the messages, e.g. ``'FILE: vary.absorber.mass_ratio: '``.
+    """
+    name = parse_name(name, where, key=key)
+    declared = spec(name)
+    if declared.kind not in ('float', 'int'):
+        raise ConfigError(f'{where}bounds need a numeric parameter; {name} is '
+                          f'{declared.allowed()}')
+    if not isinstance(entry, (list, tuple)) or len(entry) != 2:
+        raise ConfigError(f'{where}expected bounds [low, high], got {_short(entry)}')
+    low = _number(entry[0], f'{where}low: ', 'a finite number')
+    high = _number(entry[1], f'{where}high: ', 'a finite number')
+    if not low < high:
+        raise ConfigError(f'{where}expected low < high, got [{_fmt(low)}, {_fmt(high)}]')
+    for end, value in (('low', low), ('high', high)):
+        try:
+            declared.check(int(value) if declared.kind == 'int' and value == round(value)
+                           else value)
+        except ConfigError as exc:
+            raise ConfigError(f'{where}{end}: {exc}') from None
+    return low, high
+
+
+def grid(axes: Mapping[str, Axis]) -> list[dict[str, Any]]:
+    """Return every combination of the axes' values, the last axis varying fastest."""
+    names = list(axes)
+    return [dict(zip(names, point))
+            for point in itertools.product(*(axis.values for axis in axes.values()))]
 
 
 def _output_pattern(value: Any, where: str, key: str) -> str:
@@ -394,7 +540,6 @@ def _number(value: Any, where: str, allowed: str, *, positive: bool = False) -> 
 
 
 def _suggest(name: str, choices: Iterable[str]) -> str:
-    import difflib
     close = difflib.get_close_matches(name, list(choices), n=1, cutoff=0.6)
     return f' (did you mean {close[0]!r}?)' if close else ''
 
