@@ -18,7 +18,6 @@ from typing import Sequence
 from pendimpact_ros.cli import common as cli
 from pendimpact_ros.core.errors import ConfigError
 from pendimpact_ros.sweep.backends import Backend, DaskBackend, default_jobs, ForkBackend
-from pendimpact_ros.sweep.backends import SerialBackend
 from pendimpact_ros.sweep.bare import bare_runs
 from pendimpact_ros.sweep.execution import execute
 from pendimpact_ros.sweep.results import RESULTS_FILE
@@ -136,12 +135,14 @@ def _sweep(prog: str, args: argparse.Namespace) -> int:
     else:
         jobs = args.jobs if args.jobs is not None else default_jobs()
         jobs = max(1, min(jobs, len(sweep) + len(bare_runs(sweep))))
-        backend = SerialBackend() if jobs == 1 else ForkBackend(jobs)
+        # Worker processes even for one job: a run that crashes the process is then a
+        # failed row, as with more jobs, and this process imports the plots meanwhile.
+        backend = ForkBackend(jobs)
         what = f'{jobs} job{"s" if jobs > 1 else ""}'
     importer = _Importer('pendimpact_ros.sweep.plots')
     forked = isinstance(backend, ForkBackend)
     summary = execute(sweep, args.out, backend, bare=not args.no_plots, mode=mode,
-                      preload=forked or isinstance(backend, SerialBackend),
+                      preload=forked,
                       on_start=importer.start if forked and not args.no_plots else None)
     results = args.out / RESULTS_FILE
     failed = f', {summary.failed} failed' if summary.failed else ''

@@ -13,27 +13,32 @@ from pendimpact_ros.sweep.tasks import OK, Outcome
 
 class Progress:
     """
-    A progress bar on a stream (stderr): runs done, rate, time left.
+    A progress bar on a stream (stderr): runs (or other ``unit``) done, rate, time left.
 
     Drawn in place on a terminal, at most ten times a second; elsewhere (a log file, a
     pipe) only the final line is written.
     """
 
     def __init__(self, total: int, *, stream: IO[str] | None = None,
-                 live: bool | None = None, label: str = 'sweep') -> None:
+                 live: bool | None = None, label: str = 'sweep', unit: str = 'runs') -> None:
         self.stream = stream if stream is not None else sys.stderr
         self.live = self.stream.isatty() if live is None else live
         self.total = total
         self.label = label
+        self.unit = unit
         self.done = 0
         self.failed = 0
         self.start = time.monotonic()
         self._drawn = 0.0
 
     def update(self, outcomes: Sequence[Outcome]) -> None:
-        """Count finished runs and redraw if it is time."""
-        self.done += len(outcomes)
-        self.failed += sum(1 for o in outcomes if o.status != OK)
+        """Count finished runs (failed: status not ok) and redraw if it is time."""
+        self.advance(len(outcomes), failed=sum(1 for o in outcomes if o.status != OK))
+
+    def advance(self, done: int, *, failed: int = 0) -> None:
+        """Count ``done`` more finished tasks, ``failed`` of them failed; redraw if due."""
+        self.done += done
+        self.failed += failed
         now = time.monotonic()
         if self.live and (now - self._drawn >= 0.1 or self.done == self.total):
             self._drawn = now
@@ -48,7 +53,7 @@ class Progress:
         filled = int(width * self.done / self.total) if self.total else width
         failed = f', {self.failed} failed' if self.failed else ''
         return (f'{self.label}: [{"#" * filled}{"." * (width - filled)}] '
-                f'{self.done}/{self.total} runs{failed}  {rate:.1f} runs/s  '
+                f'{self.done}/{self.total} {self.unit}{failed}  {rate:.1f} {self.unit}/s  '
                 f'{format_duration(left)} left')
 
     def close(self) -> None:

@@ -171,6 +171,35 @@ def test_an_interrupted_sweep_resumes_without_redoing_rows(tmp_path: Path) -> No
     assert by_key[tuple(kept[1][:2])][2] == '12345.0'
 
 
+def test_ctrl_c_on_a_terminal_stops_the_workers_without_a_traceback(tmp_path: Path) -> None:
+    # A terminal sends SIGINT to the whole process group, the workers included.
+    text = f"""\
+        base: {SINGLE}
+        duration: 5000
+        steady_periods: 5
+        vary:
+          absorber.restitution: {{start: 0.3, stop: 0.9, num: 12}}
+          absorber.mass_ratio: {{start: 0.01, stop: 0.1, num: 10, spacing: log}}
+        """
+    out = tmp_path / 'out'
+    results = out / 'results.csv'
+    process = subprocess.Popen([str(program('sweep')), str(write(tmp_path, text)), '--out',
+                                str(out), '--jobs', '2'], stderr=subprocess.PIPE, text=True,
+                               start_new_session=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and process.poll() is None:
+        if results.exists() and len(rows(results)) > 4:
+            break
+        time.sleep(0.02)
+    os.killpg(process.pid, signal.SIGINT)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == 130, stderr
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith('sweep: interrupted after'), stderr
+    done = len(rows(results)) - 1
+    assert f'interrupted after {done} of 120 runs' in lines[0]
+
+
 def test_a_changed_sweep_file_is_refused_for_the_same_out(tmp_path: Path) -> None:
     out = tmp_path / 'out'
     path = write(tmp_path, SMALL)
