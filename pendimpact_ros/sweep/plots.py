@@ -10,9 +10,8 @@ is imported only by this module, which the sweep imports only when it plots.
 from __future__ import annotations
 
 import math
-import multiprocessing
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import matplotlib
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -20,6 +19,7 @@ from matplotlib.figure import Figure
 from pendimpact_ros.core.errors import PendimpactError
 from pendimpact_ros.core.metrics import METRIC_DESCRIPTIONS, METRIC_NAMES, METRIC_UNITS
 from pendimpact_ros.core.params import spec
+from pendimpact_ros.sweep.backends import map_tasks, open_executor
 from pendimpact_ros.sweep.bare import bare_key
 from pendimpact_ros.sweep.results import BARE_FILE, read_results, RESULTS_FILE, STATUS
 from pendimpact_ros.sweep.schema import Sweep
@@ -71,8 +71,9 @@ def plot_sweep(sweep: Sweep, out: Path, *, dpi: int = 100, jobs: int = 1,
     dpi
         Resolution [dots per inch] of the 7 x 4.2 inch figures.
     jobs
-        Processes to draw in: more than 1 forks up to that many, each drawing some of
-        the metrics (a figure takes about 0.1 s).
+        Processes to draw in: more than 1 forks up to that many worker processes
+        (:func:`~pendimpact_ros.sweep.backends.open_executor`), each drawing some of the
+        metrics (a figure takes about 0.1 s).
     metrics
         The metrics to draw, by name.
 
@@ -87,26 +88,35 @@ def plot_sweep(sweep: Sweep, out: Path, *, dpi: int = 100, jobs: int = 1,
         return []
     plotter = _Plotter(sweep, out, dpi)
     if jobs > 1 and len(metrics) > 1:
-        _draw_forked(jobs, metrics, plotter.draw)
+        _draw_in_workers(jobs, metrics, plotter)
     else:
         plotter.draw(metrics)
     return [out / f'{metric}.png' for metric in metrics]
 
 
-def _draw_forked(jobs: int, metrics: Sequence[str],
-                 draw: Callable[[Sequence[str]], None]) -> None:
-    """Draw the metrics in forked processes, which inherit the data read here."""
-    context = multiprocessing.get_context('fork')
-    shares = [list(metrics[i::jobs]) for i in range(min(jobs, len(metrics)))]
-    processes = [context.Process(target=draw, args=(share,)) for share in shares]
-    for process in processes:
-        process.start()
-    for process in processes:
-        process.join()
-    failed = [p.exitcode for p in processes if p.exitcode != 0]
-    if failed:
-        raise PendimpactError(f'drawing the plots failed (exit code {failed[0]}; the '
-                              'error is above)')
+def _draw_in_workers(jobs: int, metrics: Sequence[str], plotter: _Plotter) -> None:
+    """Draw the metrics in forked worker processes, which inherit the data read here."""
+    try:
+        with open_executor(jobs=min(jobs, len(metrics)), initializer=_keep,
+                           initargs=(plotter,)) as pool:
+            map_tasks(pool, _draw, metrics, chunk=1)
+    except PendimpactError:
+        raise
+    except Exception as exc:  # noqa: B902 - an error of matplotlib in a worker
+        raise PendimpactError(f'drawing the plots failed: {type(exc).__name__}: '
+                              f'{" ".join(str(exc).split())}') from None
+
+
+# The plotter of this worker process, inherited from the parent that forked it.
+_worker_plotter: list[_Plotter] = []
+
+
+def _keep(plotter: _Plotter) -> None:
+    _worker_plotter.append(plotter)
+
+
+def _draw(metric: str) -> None:
+    _worker_plotter[0].draw([metric])
 
 
 class _Plotter:
