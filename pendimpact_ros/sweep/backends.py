@@ -232,7 +232,7 @@ class ProcessPool(Pool):
 
 class DaskPool(Pool):
     """
-    The workers of a Dask distributed cluster, through its client's executor.
+    The workers of a Dask distributed cluster, as an executor.
 
     Parameters
     ----------
@@ -247,7 +247,10 @@ class DaskPool(Pool):
     -----
     A task that kills the workers running it is retried by the scheduler on others
     (``distributed.scheduler.allowed-failures``, 3 by default), then fails with
-    KilledWorker: that is the death :meth:`died` reports.
+    KilledWorker: that is the death :meth:`died` reports. The futures are fed here
+    rather than by ``Client.get_executor()``: its executor leaves a future pending for
+    ever when the result of a finished task is lost with its worker and the task then
+    fails where it is run again (distributed 2026.11), which a crashing run makes likely.
 
     """
 
@@ -264,14 +267,31 @@ class DaskPool(Pool):
             raise ConfigError(f'--scheduler {address}: cannot reach a Dask scheduler '
                               f'there ({" ".join(str(exc).split())})') from None
         self._killed: type[BaseException] = distributed.KilledWorker
-        # Not pure: two tasks with the same arguments are still two runs.
-        self._executor: cf.Executor = self._client.get_executor(pure=False)
+        self._running: set[Any] = set()
+        self._lock = threading.Lock()
         self.slots = max(1, int(sum(self._client.nthreads().values())))
 
     def submit(self, fn: Callable[P, R], /, *args: P.args,
                **kwargs: P.kwargs) -> cf.Future[R]:
         """Schedule ``fn(*args, **kwargs)`` on the cluster."""
-        return self._executor.submit(fn, *args, **kwargs)
+        future: cf.Future[R] = cf.Future()
+        future.set_running_or_notify_cancel()
+        # Not pure: two tasks with the same arguments are still two runs.
+        task = self._client.submit(fn, *args, pure=False, **kwargs)
+        with self._lock:
+            self._running.add(task)
+        task.add_done_callback(functools.partial(self._done, future))
+        return future
+
+    def _done(self, future: cf.Future[Any], task: Any) -> None:
+        # In the client's callback thread. result() fetches the value, computing the
+        # task again if its worker died meanwhile, and raises what ended the task.
+        try:
+            future.set_result(task.result())
+        except BaseException as exc:  # noqa: B902 - any end of the task is the future's
+            future.set_exception(exc)
+        with self._lock:
+            self._running.discard(task)
 
     def died(self, error: BaseException) -> bool:
         """Return True for KilledWorker."""
@@ -280,12 +300,19 @@ class DaskPool(Pool):
     def recover(self, error: BaseException) -> str:
         """Nothing to rebuild (the cluster replaces its workers); say what happened."""
         tries = getattr(error, 'allowed_failures', None)
-        return (f'{tries + 1} Dask workers died running it' if isinstance(tries, int)
-                else 'the Dask workers running it died')
+        if not isinstance(tries, int):
+            return 'the Dask workers running it died'
+        return f'{tries + 1} Dask worker{"s" if tries else ""} died running it'
 
     def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
         """Wait for (or cancel) what was submitted; disconnect, the cluster keeps running."""
-        self._executor.shutdown(wait=wait and not cancel_futures)
+        with self._lock:
+            running = list(self._running)
+        if running and cancel_futures:
+            self._client.cancel(running)
+        elif running and wait:
+            distributed = importlib.import_module('distributed')
+            distributed.wait(running)
         self._client.close()
 
     def terminate(self) -> None:

@@ -9,9 +9,11 @@ import subprocess
 import textwrap
 from typing import Iterator
 
+import dask
 from distributed import LocalCluster
 from helpers.files import SINGLE
 from helpers.installed import program
+from pendimpact_ros.sweep.backends import map_tasks, open_executor
 import pytest
 
 
@@ -71,3 +73,25 @@ def test_an_unreachable_scheduler_is_one_line(tmp_path: Path) -> None:
     assert done.returncode == 2
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and 'cannot reach a Dask scheduler' in lines[0], done.stderr
+
+
+def test_a_task_that_kills_dask_workers_is_found_alone() -> None:
+    # The scheduler gives up on a task after the first worker it kills, not the fourth:
+    # a cluster survives a few worker deaths only (dask/distributed#3196).
+    with dask.config.set({'distributed.scheduler.allowed-failures': 0}):
+        cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                               host='127.0.0.1', dashboard_address=':0',
+                               silence_logs=logging.CRITICAL)
+    # The cluster's worker processes do not import the tests: the tasks are
+    # expressions, `eval` the function; one of them ends its worker.
+    expressions = [f'{n} * {n}' for n in range(6)]
+    expressions[4] = '__import__("os")._exit(3)'
+    try:
+        with open_executor(dask=str(cluster.scheduler_address)) as pool:
+            assert pool.slots == 2
+            results = map_tasks(pool, eval, expressions, chunk=3,
+                                on_crash=lambda task, reason: reason)
+    finally:
+        cluster.close()
+    assert results[:4] == [0, 1, 4, 9] and results[5] == 25
+    assert results[4] == '1 Dask worker died running it'
