@@ -21,7 +21,8 @@ from pendimpact_ros.cli import common as cli
 from pendimpact_ros.core.errors import ConfigError
 from pendimpact_ros.optimize import evaluate, history as hist, outputs, search
 from pendimpact_ros.optimize import problem as prob
-from pendimpact_ros.sweep import sweep as sw
+from pendimpact_ros.sweep.backends import default_jobs
+from pendimpact_ros.sweep.tasks import Outcome, warm_up
 
 DESCRIPTION = """\
 Search the design variables of an optimization file (`vary`, with bounds) for the best
@@ -51,7 +52,7 @@ def build_parser(prog: str) -> cli.ArgumentParser:
                         help='output folder; an existing one of the same problem resumes')
     parser.add_argument('--jobs', '-j', type=int, default=None, metavar='N',
                         help='local worker processes (default: all cores, '
-                             f'{sw.default_jobs()} here)')
+                             f'{default_jobs()} here)')
     parser.add_argument('--dask', metavar='ADDRESS',
                         help='run the designs on a Dask cluster, e.g. '
                              'tcp://127.0.0.1:8786, instead of local processes')
@@ -114,7 +115,7 @@ class _Found:
 
     optimum: search.Optimum
     base: search.Judged
-    response: list[list[sw.Outcome]]
+    response: list[list[Outcome]]
     bounds: list[float]
     points: list[search.Optimum]
     computed: int
@@ -133,7 +134,7 @@ def _optimize(prog: str, args: argparse.Namespace,
         raise ConfigError('the plots need matplotlib: install the plot extra, pip install '
                           "'pendimpact_ros[plot]', or pass --no-plots")
     signal.signal(signal.SIGTERM, _interrupt)
-    jobs = 1 if args.dask else (args.jobs if args.jobs is not None else sw.default_jobs())
+    jobs = 1 if args.dask else (args.jobs if args.jobs is not None else default_jobs())
     where = f'on the Dask cluster at {args.dask}' if args.dask else (
         f'{jobs} job{"s" if jobs > 1 else ""}')
     # The scheduler is reached, and the folder checked, before anything is written.
@@ -144,7 +145,7 @@ def _optimize(prog: str, args: argparse.Namespace,
         try:
             if jobs > 1:
                 # The local workers fork at the first design: they inherit the engine.
-                sw.warm_up(problem.tasks(problem.base_design())[:1])
+                warm_up(problem.tasks(problem.base_design())[:1])
             found = _search(prog, problem, history, pool, front)
         except KeyboardInterrupt:
             history.close()

@@ -17,7 +17,11 @@ from typing import Sequence
 
 from pendimpact_ros.cli import common as cli
 from pendimpact_ros.core.errors import ConfigError
-from pendimpact_ros.sweep import sweep as sw
+from pendimpact_ros.sweep.backends import Backend, DaskBackend, default_jobs, ForkBackend
+from pendimpact_ros.sweep.bare import bare_runs
+from pendimpact_ros.sweep.execution import execute
+from pendimpact_ros.sweep.results import RESULTS_FILE
+from pendimpact_ros.sweep.schema import load_sweep, Sweep
 
 DESCRIPTION = """\
 Run every parameter set of a sweep file (docs/sweeps.md) and write DIR/results.csv:
@@ -45,7 +49,7 @@ def build_parser(prog: str) -> cli.ArgumentParser:
                              'an existing one of the same sweep is resumed')
     parser.add_argument('--jobs', '-j', type=int, default=None, metavar='N',
                         help='worker processes for offline runs (default: all cores, '
-                             f'{sw.default_jobs()} here)')
+                             f'{default_jobs()} here)')
     parser.add_argument('--executor', choices=('local', 'dask'), default='local',
                         help='where offline runs go: local processes (default) or a Dask '
                              'distributed cluster (--scheduler)')
@@ -100,12 +104,12 @@ def _interrupt(signum: int, frame: FrameType | None) -> None:
 
 
 def _sweep(prog: str, args: argparse.Namespace) -> int:
-    sweep = sw.load_sweep(args.file)
+    sweep = load_sweep(args.file)
     if args.check:
         print(describe(sweep))
         return cli.EXIT_OK
     signal.signal(signal.SIGTERM, _interrupt)
-    backend: sw.Backend
+    backend: Backend
     mode = 'offline'
     if args.live:
         # Imported only here: rclpy is not needed for offline sweeps.
@@ -126,19 +130,21 @@ def _sweep(prog: str, args: argparse.Namespace) -> int:
         mode = 'live'
         what = f'live on {args.node}'
     elif args.executor == 'dask':
-        backend = sw.DaskBackend(args.scheduler, timeout=args.connect_timeout)
+        backend = DaskBackend(args.scheduler, timeout=args.connect_timeout)
         what = f'on the Dask cluster at {args.scheduler} ({backend.slots} threads)'
     else:
-        jobs = args.jobs if args.jobs is not None else sw.default_jobs()
-        jobs = max(1, min(jobs, len(sweep) + len(sw.bare_runs(sweep))))
-        backend = sw.SerialBackend() if jobs == 1 else sw.ForkBackend(jobs)
+        jobs = args.jobs if args.jobs is not None else default_jobs()
+        jobs = max(1, min(jobs, len(sweep) + len(bare_runs(sweep))))
+        # Worker processes even for one job: a run that crashes the process is then a
+        # failed row, as with more jobs, and this process imports the plots meanwhile.
+        backend = ForkBackend(jobs)
         what = f'{jobs} job{"s" if jobs > 1 else ""}'
     importer = _Importer('pendimpact_ros.sweep.plots')
-    forked = isinstance(backend, sw.ForkBackend)
-    summary = sw.execute(sweep, args.out, backend, bare=not args.no_plots, mode=mode,
-                         preload=forked or isinstance(backend, sw.SerialBackend),
-                         on_start=importer.start if forked and not args.no_plots else None)
-    results = args.out / sw.RESULTS_FILE
+    forked = isinstance(backend, ForkBackend)
+    summary = execute(sweep, args.out, backend, bare=not args.no_plots, mode=mode,
+                      preload=forked,
+                      on_start=importer.start if forked and not args.no_plots else None)
+    results = args.out / RESULTS_FILE
     failed = f', {summary.failed} failed' if summary.failed else ''
     before = f' ({summary.resumed} done before)' if summary.resumed else ''
     if not summary.complete:
@@ -193,7 +199,7 @@ class _Importer:
             self._thread = None
 
 
-def describe(sweep: sw.Sweep) -> str:
+def describe(sweep: Sweep) -> str:
     """Say in a few lines what a sweep would run (for ``--check``)."""
     lines = [f'{sweep.path}: {len(sweep)} runs of {sweep.duration:g} s '
              f'(steady window: the last {sweep.steady_periods} periods)']
@@ -204,7 +210,7 @@ def describe(sweep: sw.Sweep) -> str:
         shown = ', '.join(values[:3]) + (f', ... {values[-1]}' if len(values) > 4 else
                                          ''.join(f', {v}' for v in values[3:]))
         lines.append(f'  {name}: {len(values)} values: {shown}')
-    bare = sw.bare_runs(sweep)
+    bare = bare_runs(sweep)
     if bare:
         lines.append(f'  and {len(bare)} bare-structure run{"s" if len(bare) > 1 else ""} '
                      'for the plots')

@@ -4,7 +4,7 @@ Judging designs: every run of a design on the sweep's workers, its metrics reduc
 :func:`evaluate_many` is the one place where runs go to other processes: local worker
 processes (concurrent.futures) or a Dask cluster, made by :func:`open_executor`. A
 design's runs are one unit of work (a chunk of the sweep's tasks, run by the sweep's
-:func:`~pendimpact_ros.sweep.sweep.run_tasks`), and the units come back in the order
+:func:`~pendimpact_ros.sweep.tasks.run_tasks`), and the units come back in the order
 they were given, so what a design gets never depends on how many workers there are.
 """
 
@@ -22,7 +22,7 @@ import numpy as np
 from pendimpact_ros.core.errors import ConfigError, PendimpactError
 from pendimpact_ros.core.metrics import METRIC_NAMES
 from pendimpact_ros.optimize.problem import column, REDUCES
-from pendimpact_ros.sweep import sweep as sw
+from pendimpact_ros.sweep.tasks import format_value, OK, Outcome, run_tasks, Task
 
 #: Where designs run: local worker processes or a Dask cluster's executor.
 Executor = futures.Executor
@@ -39,21 +39,21 @@ class DesignResult:
     """
 
     values: Mapping[str, float]
-    status: str = sw.OK
+    status: str = OK
 
     @property
     def ok(self) -> bool:
         """Say whether every run of the design succeeded."""
-        return self.status == sw.OK
+        return self.status == OK
 
 
-def reduce_outcomes(outcomes: Sequence[sw.Outcome],
+def reduce_outcomes(outcomes: Sequence[Outcome],
                     labels: Sequence[Mapping[str, Any]] = ()) -> DesignResult:
     """Reduce the outcomes of a design's runs; the first failed run fails the design."""
     for outcome in outcomes:
-        if outcome.status != sw.OK or outcome.metrics is None:
+        if outcome.status != OK or outcome.metrics is None:
             label = labels[outcome.index] if outcome.index < len(labels) else {}
-            where = ', '.join(f'{name} = {sw.format_value(value)}'
+            where = ', '.join(f'{name} = {format_value(value)}'
                               for name, value in label.items())
             return DesignResult({}, f'run {outcome.index}' + (f' ({where})' if where else '')
                                 + f': {outcome.status}')
@@ -91,7 +91,7 @@ def open_executor(jobs: int = 1, dask: str | None = None, *,
     ----------
     jobs
         Local worker processes (forked, so that they inherit the compiled engine: load
-        it first, e.g. with :func:`pendimpact_ros.sweep.sweep.warm_up`); 1 runs here.
+        it first, e.g. with :func:`pendimpact_ros.sweep.tasks.warm_up`); 1 runs here.
     dask
         Address of a Dask scheduler instead, e.g. ``tcp://127.0.0.1:8786``; its workers
         must import pendimpact_ros.
@@ -135,21 +135,21 @@ def open_executor(jobs: int = 1, dask: str | None = None, *,
         pool.shutdown(wait=True, cancel_futures=True)
 
 
-def evaluate_many(designs: Sequence[Sequence[sw.Task]],
-                  executor: Executor | None) -> Iterator[list[sw.Outcome]]:
+def evaluate_many(designs: Sequence[Sequence[Task]],
+                  executor: Executor | None) -> Iterator[list[Outcome]]:
     """
     Run the tasks of each design; yield each design's outcomes, in the order given.
 
     A failed run is an outcome with its error (the sweep's
-    :func:`~pendimpact_ros.sweep.sweep.run_task` catches it); a worker process that
+    :func:`~pendimpact_ros.sweep.tasks.run_task` catches it); a worker process that
     dies ends the optimization with a PendimpactError (what is done is kept).
     """
     if executor is None:
         for tasks in designs:
-            yield sw.run_tasks(tasks)
+            yield run_tasks(tasks)
         return
     try:
-        yield from executor.map(sw.run_tasks, designs)
+        yield from executor.map(run_tasks, designs)
     except futures.process.BrokenProcessPool as exc:
         raise PendimpactError(f'a worker process died ({exc}); the designs done so far '
                               'are kept: run the same command again to resume') from None

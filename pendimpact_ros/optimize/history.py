@@ -24,7 +24,8 @@ from typing import Any, IO
 from pendimpact_ros.core.errors import ConfigError
 from pendimpact_ros.optimize.evaluate import DesignResult
 from pendimpact_ros.optimize.problem import Design, METRIC_COLUMNS, Problem
-from pendimpact_ros.sweep import sweep as sw
+from pendimpact_ros.sweep.results import STATUS
+from pendimpact_ros.sweep.tasks import format_value, OK
 
 HISTORY_FILE = 'history.csv'
 MANIFEST_FILE = 'optimize.json'
@@ -48,7 +49,7 @@ class History:
     def __init__(self, path: Path, names: tuple[str, ...]) -> None:
         self.path = path
         self.names = names
-        self.header = [EVALUATION, *names, *METRIC_COLUMNS, sw.STATUS]
+        self.header = [EVALUATION, *names, *METRIC_COLUMNS, STATUS]
         self.results: dict[Design, DesignResult] = {}
         self._file: IO[str] | None = None
         self._writer: Any = None
@@ -86,7 +87,7 @@ class History:
                 design = tuple(float(v) for v in row[1:1 + n])
                 status = row[-1]
                 values = ({c: float(v) for c, v in zip(METRIC_COLUMNS, row[1 + n:-1])}
-                          if status == sw.OK else {})
+                          if status == OK else {})
             except ValueError:
                 raise ConfigError(f'{self.path}:{line}: a value is not a number: the file '
                                   'is damaged') from None
@@ -103,9 +104,9 @@ class History:
             self._writer = csv.writer(self._file, lineterminator='\n')
             if new:
                 self._writer.writerow(self.header)
-        metrics = [sw.format_value(result.values[c]) if result.ok else ''
+        metrics = [format_value(result.values[c]) if result.ok else ''
                    for c in METRIC_COLUMNS]
-        self._writer.writerow([str(len(self.results)), *map(sw.format_value, design),
+        self._writer.writerow([str(len(self.results)), *map(format_value, design),
                                *metrics, result.status])
 
     def flush(self) -> None:

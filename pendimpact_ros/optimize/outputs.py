@@ -22,7 +22,9 @@ from pendimpact_ros.core.params import Params
 from pendimpact_ros.optimize.history import write_json
 from pendimpact_ros.optimize.problem import Problem
 from pendimpact_ros.optimize.search import Judged, Optimum
-from pendimpact_ros.sweep import sweep as sw
+from pendimpact_ros.sweep.bare import bare_params
+from pendimpact_ros.sweep.results import STATUS
+from pendimpact_ros.sweep.tasks import format_value, Outcome, Task
 
 BEST_FILE = 'best.yaml'
 RESULT_FILE = 'result.json'
@@ -106,12 +108,12 @@ def write_result(out: Path, optimum: Optimum, base: Judged) -> Path:
     return path
 
 
-def response_tasks(problem: Problem, best: Judged, base: Judged) -> list[list[sw.Task]]:
+def response_tasks(problem: Problem, best: Judged, base: Judged) -> list[list[Task]]:
     """Return the runs of the response table: best design, base design, bare structure."""
     bare = []
     for task in problem.tasks(base.design, 'bare'):
         try:
-            values = sw.bare_params(Params(task.params)).to_flat()
+            values = bare_params(Params(task.params)).to_flat()
         except ConfigError:
             continue        # the base design's run is invalid: a failed run in its row
         bare.append(dataclasses.replace(task, params=values))
@@ -119,7 +121,7 @@ def response_tasks(problem: Problem, best: Judged, base: Judged) -> list[list[sw
 
 
 def write_response(out: Path, problem: Problem,
-                   outcomes: Sequence[Sequence[sw.Outcome]]) -> Path:
+                   outcomes: Sequence[Sequence[Outcome]]) -> Path:
     """Write ``response.csv``: one row per run of each design of :data:`RESPONSE_DESIGNS`."""
     labels = problem.run_labels()
     columns = list(labels[0]) if labels else []
@@ -127,13 +129,13 @@ def write_response(out: Path, problem: Problem,
     tmp = path.with_name(path.name + '.tmp')
     with open(tmp, 'w', encoding='utf-8', newline='') as f:
         writer = csv.writer(f, lineterminator='\n')
-        writer.writerow(['design', *columns, *METRIC_NAMES, sw.STATUS])
+        writer.writerow(['design', *columns, *METRIC_NAMES, STATUS])
         for design, runs in zip(RESPONSE_DESIGNS, outcomes):
             for outcome in runs:
                 label = labels[outcome.index]
-                metrics = ([sw.format_value(m) for m in outcome.metrics]
+                metrics = ([format_value(m) for m in outcome.metrics]
                            if outcome.metrics is not None else [''] * len(METRIC_NAMES))
-                writer.writerow([design, *(sw.format_value(label[c]) for c in columns),
+                writer.writerow([design, *(format_value(label[c]) for c in columns),
                                  *metrics, outcome.status])
     tmp.replace(path)
     return path
@@ -153,7 +155,7 @@ def front_header(problem: Problem) -> list[str]:
     """Return the columns of ``front.csv``."""
     return ['bound', 'feasible', problem.objective.column,
             *(c.column for c in problem.constraints), *problem.names, 'evaluations',
-            sw.STATUS]
+            STATUS]
 
 
 def write_front(out: Path, problem: Problem, bounds: Sequence[float],
@@ -166,11 +168,11 @@ def write_front(out: Path, problem: Problem, bounds: Sequence[float],
         writer.writerow(front_header(problem))
         for bound, optimum in zip(bounds, points):
             best = optimum.best
-            writer.writerow([sw.format_value(bound), sw.format_value(best.feasible),
-                             sw.format_value(best.objective),
-                             *(sw.format_value(best.constraints[c.metric])
+            writer.writerow([format_value(bound), format_value(best.feasible),
+                             format_value(best.objective),
+                             *(format_value(best.constraints[c.metric])
                                for c in problem.constraints),
-                             *map(sw.format_value, best.design), optimum.evaluations,
+                             *map(format_value, best.design), optimum.evaluations,
                              best.result.status])
     tmp.replace(path)
     return path

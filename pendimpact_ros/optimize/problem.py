@@ -24,7 +24,7 @@ An optimization file is written in the sweep file's style (DESIGN.md section 4):
 
 Everything that a sweep file also has (base, set, duration, steady_periods, the ranges
 and lists of ``over``) is read by the sweep's own reader,
-:func:`pendimpact_ros.sweep.sweep.parse_sweep`, so the two files mean the same.
+:func:`pendimpact_ros.sweep.schema.parse_sweep`, so the two files mean the same.
 :func:`load_problem` validates all of it and raises ConfigError naming the file, the key
 and the reason. The module imports no scipy and runs nothing.
 """
@@ -43,10 +43,12 @@ from pendimpact_ros import __version__
 from pendimpact_ros.core.errors import ConfigError
 from pendimpact_ros.core.metrics import METRIC_NAMES
 from pendimpact_ros.core.params import flatten, Params, read_yaml_file, spec, SPEC_BY_NAME
+from pendimpact_ros.core.params import NODE_ONLY_PREFIXES
 from pendimpact_ros.core.params import unknown_name_message
-from pendimpact_ros.sweep import sweep as sw
 # The sweep's helpers for what both files share: one wording of the same checks.
-from pendimpact_ros.sweep.sweep import _check_sweepable, _number, _short, _suggest
+from pendimpact_ros.sweep.schema import check_sweepable, parse_number, quote, suggest
+from pendimpact_ros.sweep.schema import parse_sweep, Sweep
+from pendimpact_ros.sweep.tasks import Run, Task
 
 #: Keys an optimization file may have.
 PROBLEM_KEYS = ('base', 'title', 'set', 'duration', 'steady_periods', 'vary', 'over',
@@ -179,7 +181,7 @@ class Problem:
     base: Path | None
     common: Mapping[str, Any]
     variables: tuple[Variable, ...]
-    load_cases: tuple[sw.Run, ...]
+    load_cases: tuple[Run, ...]
     case_columns: tuple[str, ...]
     detuning: Mapping[str, float]
     objective: Goal
@@ -241,9 +243,9 @@ class Problem:
                 runs.append(detuned)
         return runs
 
-    def tasks(self, design: Design, table: str = 'design') -> list[sw.Task]:
+    def tasks(self, design: Design, table: str = 'design') -> list[Task]:
         """Return the runs that judge ``design`` as the sweep's tasks for a worker."""
-        return [sw.Task(table, index, values, self.duration, self.steady_periods)
+        return [Task(table, index, values, self.duration, self.steady_periods)
                 for index, values in enumerate(self.run_values(design))]
 
     def run_labels(self) -> list[dict[str, Any]]:
@@ -277,7 +279,7 @@ class Problem:
         names = set(self.names)
         common = {name: _jsonable(value) for name, value in sorted(self.common.items())
                   if name not in names and name not in self.case_columns
-                  and not name.startswith(sw.NODE_ONLY_PREFIXES)}
+                  and not name.startswith(NODE_ONLY_PREFIXES)}
         return {
             'layout': _LAYOUT, 'version': __version__,
             'duration': self.duration, 'steady_periods': self.steady_periods,
@@ -312,10 +314,10 @@ def parse_problem(document: Any, *, path: Path) -> Problem:
     where = f'{path}: '
     if not isinstance(document, Mapping):
         raise ConfigError(f'{where}expected a mapping with the keys '
-                          f'{", ".join(PROBLEM_KEYS)}, got {_short(document)}')
+                          f'{", ".join(PROBLEM_KEYS)}, got {quote(document)}')
     for key in document:
         if key not in PROBLEM_KEYS:
-            raise ConfigError(f'{where}{key}: unknown key{_suggest(str(key), PROBLEM_KEYS)}; '
+            raise ConfigError(f'{where}{key}: unknown key{suggest(str(key), PROBLEM_KEYS)}; '
                               f'allowed are {", ".join(PROBLEM_KEYS)}')
     if document.get('attractors') is not None:
         raise ConfigError(f'{where}attractors: not available yet (it needs the attractor '
@@ -335,8 +337,8 @@ def parse_problem(document: Any, *, path: Path) -> Problem:
         raise ConfigError(f'{where}budget: {budget} is less than one generation of the '
                           f'differential evolution (popsize {popsize} x {len(variables)} '
                           f'variables = {population} designs): allowed is >= {population}')
-    tol = _number(document.get('tol', 0.0), f'{where}tol: ',
-                  'a finite number >= 0 (0: use the whole budget)')
+    tol = parse_number(document.get('tol', 0.0), f'{where}tol: ',
+                       'a finite number >= 0 (0: use the whole budget)')
     if tol < 0:
         raise ConfigError(f'{where}tol: {tol:g} is invalid: allowed is a number >= 0')
     problem = Problem(path=path, base=cases.base, common=cases.common, variables=variables,
@@ -353,7 +355,7 @@ def parse_problem(document: Any, *, path: Path) -> Problem:
 _SWEEP_WORDS = (('vary', 'over'), ('`vary`', '`over`'), ('run ', 'load case '))
 
 
-def _load_cases(document: Mapping[str, Any], path: Path) -> sw.Sweep:
+def _load_cases(document: Mapping[str, Any], path: Path) -> Sweep:
     """Read base, set, duration, steady_periods and ``over`` with the sweep's reader."""
     shared = {key: document[key] for key in ('base', 'title', 'set', 'duration',
                                              'steady_periods') if key in document}
@@ -362,7 +364,7 @@ def _load_cases(document: Mapping[str, Any], path: Path) -> sw.Sweep:
     # One empty set: without `over` the base is the one load case.
     shared['sets'] = [{}]
     try:
-        return sw.parse_sweep(shared, path=path)
+        return parse_sweep(shared, path=path)
     except ConfigError as exc:
         message = str(exc)
         where = f'{path}: '
@@ -382,7 +384,7 @@ def _variables(vary: Any, where: str, fixed: set[str],
     if not isinstance(vary, Mapping) or not vary:
         raise ConfigError(f'{where}vary: expected a mapping of design variables to bounds '
                           f'[low, high], e.g. absorber.mass_ratio: [0.02, 0.1], got '
-                          f'{_short(vary)}')
+                          f'{quote(vary)}')
     variables = []
     for name, bounds in vary.items():
         name = str(name)
@@ -390,7 +392,7 @@ def _variables(vary: Any, where: str, fixed: set[str],
         if name not in SPEC_BY_NAME:
             raise ConfigError(key + unknown_name_message(name) + ' (vary takes dotted '
                               'names such as absorber.mass_ratio)')
-        _check_sweepable(name, key)
+        check_sweepable(name, key)
         declared = spec(name)
         if declared.kind != 'float':
             raise ConfigError(f'{key}a design variable is a number; {name} is '
@@ -402,8 +404,8 @@ def _variables(vary: Any, where: str, fixed: set[str],
             raise ConfigError(f'{key}{name} is both a design variable and a load case '
                               'parameter (`over`): remove one')
         if not (isinstance(bounds, list) and len(bounds) == 2):
-            raise ConfigError(f'{key}expected bounds [low, high], got {_short(bounds)}')
-        low, high = (_number(b, f'{key}{end}: ', 'a finite number')
+            raise ConfigError(f'{key}expected bounds [low, high], got {quote(bounds)}')
+        low, high = (parse_number(b, f'{key}{end}: ', 'a finite number')
                      for b, end in zip(bounds, ('low', 'high')))
         for value, end in ((low, 'low'), (high, 'high')):
             try:
@@ -419,15 +421,15 @@ def _variables(vary: Any, where: str, fixed: set[str],
 
 def _metric(value: Any, key: str) -> str:
     if value not in METRIC_NAMES:
-        raise ConfigError(f'{key}unknown metric {_short(value)}'
-                          f'{_suggest(str(value), METRIC_NAMES)}; the metrics of simulate '
+        raise ConfigError(f'{key}unknown metric {quote(value)}'
+                          f'{suggest(str(value), METRIC_NAMES)}; the metrics of simulate '
                           f'are {", ".join(METRIC_NAMES)}')
     return str(value)
 
 
 def _reduce(value: Any, key: str) -> str:
     if value not in REDUCES:
-        raise ConfigError(f'{key}reduce: {_short(value)} is invalid: allowed is '
+        raise ConfigError(f'{key}reduce: {quote(value)} is invalid: allowed is '
                           f'{", ".join(REDUCES)} (over the load cases)')
     return str(value)
 
@@ -444,10 +446,10 @@ def _objective(document: Mapping[str, Any], where: str) -> Goal:
         entry = {'metric': entry}
     if not isinstance(entry, Mapping):
         raise ConfigError(f'{key}expected {{metric: NAME, reduce: max|mean|min}} or a '
-                          f'metric name, got {_short(entry)}')
+                          f'metric name, got {quote(entry)}')
     for k in entry:
         if k not in GOAL_KEYS:
-            raise ConfigError(f'{key}unknown key {k!r}{_suggest(str(k), GOAL_KEYS)}; '
+            raise ConfigError(f'{key}unknown key {k!r}{suggest(str(k), GOAL_KEYS)}; '
                               f'allowed are {", ".join(GOAL_KEYS)}')
     if 'metric' not in entry:
         raise ConfigError(f'{key}metric: missing (one of {", ".join(METRIC_NAMES)})')
@@ -462,25 +464,25 @@ def _constraints(entries: Any, where: str) -> tuple[Constraint, ...]:
         return ()
     if not isinstance(entries, Mapping):
         raise ConfigError(f'{where}constraints: expected a mapping of metrics to limits, '
-                          f'e.g. impact_speed_max: {{max: 6.0}}, got {_short(entries)}')
+                          f'e.g. impact_speed_max: {{max: 6.0}}, got {quote(entries)}')
     constraints = []
     for metric, entry in entries.items():
         key = f'{where}constraints.{metric}: '
         metric = _metric(metric, key)
         if not isinstance(entry, Mapping):
             raise ConfigError(f'{key}expected {{max: LIMIT}} and/or {{min: LIMIT}} (and '
-                              f'reduce), got {_short(entry)}')
+                              f'reduce), got {quote(entry)}')
         for k in entry:
             if k not in CONSTRAINT_KEYS:
                 raise ConfigError(f'{key}unknown key {k!r}'
-                                  f'{_suggest(str(k), CONSTRAINT_KEYS)}; allowed are '
+                                  f'{suggest(str(k), CONSTRAINT_KEYS)}; allowed are '
                                   f'{", ".join(CONSTRAINT_KEYS)}')
         if entry.get('max') is None and entry.get('min') is None:
             raise ConfigError(f'{key}give a limit: max, min or both')
         high = (None if entry.get('max') is None
-                else _number(entry['max'], f'{key}max: ', 'a finite number'))
+                else parse_number(entry['max'], f'{key}max: ', 'a finite number'))
         low = (None if entry.get('min') is None
-               else _number(entry['min'], f'{key}min: ', 'a finite number'))
+               else parse_number(entry['min'], f'{key}min: ', 'a finite number'))
         if low is not None and high is not None and low > high:
             raise ConfigError(f'{key}min {low:g} > max {high:g}: no value satisfies both')
         # The worst case by default: the largest value under a max, the smallest over a min.
@@ -496,18 +498,18 @@ def _detuning(entries: Any, where: str) -> dict[str, float]:
     if not isinstance(entries, Mapping) or not entries:
         raise ConfigError(f'{where}detuning: expected a mapping of parameters to relative '
                           f'detunings, e.g. structure.natural_frequency: 0.05, got '
-                          f'{_short(entries)}')
+                          f'{quote(entries)}')
     detuning = {}
     for name, fraction in entries.items():
         name = str(name)
         key = f'{where}detuning.{name}: '
         if name not in SPEC_BY_NAME:
             raise ConfigError(key + unknown_name_message(name))
-        _check_sweepable(name, key)
+        check_sweepable(name, key)
         if spec(name).kind != 'float':
             raise ConfigError(f'{key}only a number can be detuned; {name} is '
                               f'{spec(name).allowed()}')
-        value = _number(fraction, key, 'a fraction 0 < d < 1 (0.05 = 5 %)')
+        value = parse_number(fraction, key, 'a fraction 0 < d < 1 (0.05 = 5 %)')
         if not 0.0 < value < 1.0:
             raise ConfigError(f'{key}{value:g} is invalid: allowed is a fraction 0 < d < 1 '
                               '(0.05 = 5 %)')
@@ -517,7 +519,7 @@ def _detuning(entries: Any, where: str) -> dict[str, float]:
 
 def _integer(value: Any, where: str, low: int) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        raise ConfigError(f'{where}{_short(value)} is invalid: allowed is an integer >= {low}')
+        raise ConfigError(f'{where}{quote(value)} is invalid: allowed is an integer >= {low}')
     return value
 
 

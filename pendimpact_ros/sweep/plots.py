@@ -10,9 +10,8 @@ is imported only by this module, which the sweep imports only when it plots.
 from __future__ import annotations
 
 import math
-import multiprocessing
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import matplotlib
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -20,7 +19,11 @@ from matplotlib.figure import Figure
 from pendimpact_ros.core.errors import PendimpactError
 from pendimpact_ros.core.metrics import METRIC_DESCRIPTIONS, METRIC_NAMES, METRIC_UNITS
 from pendimpact_ros.core.params import spec
-from pendimpact_ros.sweep import sweep as sw
+from pendimpact_ros.sweep.backends import map_tasks, open_executor
+from pendimpact_ros.sweep.bare import bare_key
+from pendimpact_ros.sweep.results import BARE_FILE, read_results, RESULTS_FILE, STATUS
+from pendimpact_ros.sweep.schema import Sweep
+from pendimpact_ros.sweep.tasks import OK, Run
 
 #: Metrics that have a value for the structure alone.
 BARE_METRICS = ('a_max', 'a_ss', 'suppression', 'damping_loss_per_period')
@@ -54,7 +57,7 @@ def value_label(name: str, value: Any) -> str:
     return f'{symbol} = {shown}' + (f' {unit}' if unit and unit != '-' else '')
 
 
-def plot_sweep(sweep: sw.Sweep, out: Path, *, dpi: int = 100, jobs: int = 1,
+def plot_sweep(sweep: Sweep, out: Path, *, dpi: int = 100, jobs: int = 1,
                metrics: Sequence[str] = METRIC_NAMES) -> list[Path]:
     """
     Draw one PNG per metric from ``out/results.csv`` (and ``out/bare.csv``).
@@ -64,12 +67,13 @@ def plot_sweep(sweep: sw.Sweep, out: Path, *, dpi: int = 100, jobs: int = 1,
     sweep
         The sweep the table belongs to; it gives the axes, the curves and their order.
     out
-        The output folder of :func:`pendimpact_ros.sweep.sweep.execute`.
+        The output folder of :func:`pendimpact_ros.sweep.execution.execute`.
     dpi
         Resolution [dots per inch] of the 7 x 4.2 inch figures.
     jobs
-        Processes to draw in: more than 1 forks up to that many, each drawing some of
-        the metrics (a figure takes about 0.1 s).
+        Processes to draw in: more than 1 forks up to that many worker processes
+        (:func:`~pendimpact_ros.sweep.backends.open_executor`), each drawing some of the
+        metrics (a figure takes about 0.1 s).
     metrics
         The metrics to draw, by name.
 
@@ -84,53 +88,62 @@ def plot_sweep(sweep: sw.Sweep, out: Path, *, dpi: int = 100, jobs: int = 1,
         return []
     plotter = _Plotter(sweep, out, dpi)
     if jobs > 1 and len(metrics) > 1:
-        _draw_forked(jobs, metrics, plotter.draw)
+        _draw_in_workers(jobs, metrics, plotter)
     else:
         plotter.draw(metrics)
     return [out / f'{metric}.png' for metric in metrics]
 
 
-def _draw_forked(jobs: int, metrics: Sequence[str],
-                 draw: Callable[[Sequence[str]], None]) -> None:
-    """Draw the metrics in forked processes, which inherit the data read here."""
-    context = multiprocessing.get_context('fork')
-    shares = [list(metrics[i::jobs]) for i in range(min(jobs, len(metrics)))]
-    processes = [context.Process(target=draw, args=(share,)) for share in shares]
-    for process in processes:
-        process.start()
-    for process in processes:
-        process.join()
-    failed = [p.exitcode for p in processes if p.exitcode != 0]
-    if failed:
-        raise PendimpactError(f'drawing the plots failed (exit code {failed[0]}; the '
-                              'error is above)')
+def _draw_in_workers(jobs: int, metrics: Sequence[str], plotter: _Plotter) -> None:
+    """Draw the metrics in forked worker processes, which inherit the data read here."""
+    try:
+        with open_executor(jobs=min(jobs, len(metrics)), initializer=_keep,
+                           initargs=(plotter,)) as pool:
+            map_tasks(pool, _draw, metrics, chunk=1)
+    except PendimpactError:
+        raise
+    except Exception as exc:  # noqa: B902 - an error of matplotlib in a worker
+        raise PendimpactError(f'drawing the plots failed: {type(exc).__name__}: '
+                              f'{" ".join(str(exc).split())}') from None
+
+
+# The plotter of this worker process, inherited from the parent that forked it.
+_worker_plotter: list[_Plotter] = []
+
+
+def _keep(plotter: _Plotter) -> None:
+    _worker_plotter.append(plotter)
+
+
+def _draw(metric: str) -> None:
+    _worker_plotter[0].draw([metric])
 
 
 class _Plotter:
     """The data of a sweep's plots, read once, and the drawing of one metric."""
 
-    def __init__(self, sweep: sw.Sweep, out: Path, dpi: int) -> None:
+    def __init__(self, sweep: Sweep, out: Path, dpi: int) -> None:
         self.sweep = sweep
         self.out = out
         self.dpi = dpi
-        self.rows = sw.read_results(out / sw.RESULTS_FILE).by_key()
-        bare_file = out / sw.BARE_FILE
-        self.bare = sw.read_results(bare_file).by_key() if bare_file.exists() else {}
+        self.rows = read_results(out / RESULTS_FILE).by_key()
+        bare_file = out / BARE_FILE
+        self.bare = read_results(bare_file).by_key() if bare_file.exists() else {}
         self.x_name = sweep.columns[0]
         self.numeric = spec(self.x_name).kind in ('float', 'int')
         self.categories = list(dict.fromkeys(run.values[0] for run in sweep.runs))
         # Curves: the runs grouped by the values of every varied parameter but the first.
-        self.curves: dict[tuple[Any, ...], list[sw.Run]] = {}
+        self.curves: dict[tuple[Any, ...], list[Run]] = {}
         for run in sweep.runs:
             self.curves.setdefault(run.values[1:], []).append(run)
         if self.numeric:
             for runs in self.curves.values():
                 runs.sort(key=lambda run: float(run.values[0]))
         # Computed once: each key costs a validated parameter set.
-        self.bare_keys = ({run.index: sw.bare_key(sweep, run) for run in sweep.runs}
+        self.bare_keys = ({run.index: bare_key(sweep, run) for run in sweep.runs}
                           if self.bare else {})
 
-    def x_of(self, run: sw.Run) -> float:
+    def x_of(self, run: Run) -> float:
         """Return the x coordinate of a run: its value, or its category's position."""
         if self.numeric:
             return float(run.values[0])
@@ -190,7 +203,7 @@ def _metric(row: Mapping[str, Any] | None, metric: str) -> float:
 
 
 def _failed(row: Mapping[str, Any] | None) -> bool:
-    return row is not None and row.get(sw.STATUS) != sw.OK
+    return row is not None and row.get(STATUS) != OK
 
 
 def _colors(n: int) -> list[Any]:
