@@ -122,6 +122,9 @@ class _Outputs:
             raise ConfigError(f'--sample-rate {args.sample_rate!r} is invalid: allowed is a '
                               'number in (0, 100000] [Hz]')
         self.sample_rate = float(args.sample_rate)
+        from pendimpact_ros.sinks.factory import check_output_paths
+
+        check_output_paths(args.record or '', args.rerun or '', names=('--record', '--rerun'))
         try:
             if args.record is not None:
                 from pendimpact_ros.recording.recorder import Recorder

@@ -179,12 +179,18 @@ class McapLog:
         self._chunk_size = chunk_size
         self._flush_interval = flush_interval
         self._closed = False
+        if self.path.is_dir():
+            raise RecorderError(f'cannot record to {self.path}: it is a folder; name the .mcap '
+                                f'file to write, such as {self.path / "run.mcap"}')
         # 'x' refuses an existing file atomically: no window between a check and the open.
         try:
             self._file: BinaryIO = open(self.path, 'wb' if overwrite else 'xb')
         except FileExistsError:
             raise RecorderError(f'{self.path} exists: refusing to overwrite it (allow it with '
                                 '--overwrite or record.overwrite)') from None
+        except FileNotFoundError:
+            raise RecorderError(f'cannot create {self.path}: the folder {self.path.parent} '
+                                'does not exist') from None
         except OSError as exc:
             raise RecorderError(f'cannot create {self.path}: {exc.strerror}') from None
         from mcap import __version__ as mcap_version

@@ -9,12 +9,17 @@ encoding and compression of the log nor the Rerun SDK's work delays the node's t
 Both take the node's sink interface (``on_output``, ``on_command``, ``close``; the
 recorder also ``on_published`` for what the node publishes besides the core output).
 rerun-sdk is imported only in the view's process.
+
+Paths that cannot work are refused before anything is opened
+(:func:`check_output_paths`): a folder, or the same file for the log and the view.
 """
 
 from __future__ import annotations
 
+import os
 from typing import Any
 
+from pendimpact_ros.core.errors import ConfigError
 from pendimpact_ros.core.params import Params
 from pendimpact_ros.core.records import Output
 from pendimpact_ros.sinks.worker import Handover, WorkerClient
@@ -84,9 +89,12 @@ def open_sinks(params: Params, *, namespace: str = '', description: str | None =
     RecorderError
         If a file exists (and overwriting was not allowed) or cannot be created.
     ConfigError
-        If ``rerun.*`` is inconsistent (``save`` without a path, a bad address).
+        If ``rerun.*`` is inconsistent (``save`` without a path, a bad address), or a
+        path is a folder or the same for both (:func:`check_output_paths`).
 
     """
+    check_output_paths(str(params['record.path']),
+                       str(params['rerun.path']) if params['rerun.mode'] == 'save' else '')
     sinks: list[Any] = []
     try:
         if params['record.path']:
@@ -103,3 +111,32 @@ def open_sinks(params: Params, *, namespace: str = '', description: str | None =
             sink.close()
         raise
     return sinks
+
+
+def check_output_paths(record: str, rerun: str, *,
+                       names: tuple[str, str] = ('record.path', 'rerun.path')) -> None:
+    """
+    Refuse output files that cannot be written, before either is opened.
+
+    Parameters
+    ----------
+    record
+        The MCAP log to write ('' for none).
+    rerun
+        The .rrd file the view saves to ('' for none).
+    names
+        What the two are called where the user gave them (``('--record', '--rerun')``).
+
+    Raises
+    ------
+    ConfigError
+        If either is a folder, or both name the same file.
+
+    """
+    for name, path, example in ((names[0], record, 'run.mcap'), (names[1], rerun, 'run.rrd')):
+        if path and os.path.isdir(path):
+            raise ConfigError(f'{name} = {path!r} is a folder: it names the file to write, '
+                              f'such as {os.path.join(path, example)!r}')
+    if record and rerun and os.path.realpath(record) == os.path.realpath(rerun):
+        raise ConfigError(f'{names[0]} and {names[1]} are the same file ({record!r}): the MCAP '
+                          'log and the Rerun view need a file each')
