@@ -6,7 +6,9 @@ and the live Rerun view each run in a child process (another core), and the node
 pickles numpy arrays down a pipe every :data:`HANDOVER_INTERVAL` seconds. If the node
 dies, the child sees its pipe close and finishes (an MCAP file gets its summary).
 
-The child is ``python -c`` importing this module: it builds its sink with a factory
+The child is ``python -P -c`` importing this module (``-P``: the current directory is
+not put on ``sys.path``, so the child imports the package the node runs, not a copy
+that happens to be where the node was started). It builds its sink with a factory
 named ``'module:function'`` and called with the arguments sent first, replies
 ``ready`` (or the error, as one line), then hands every batch of items to the sink's
 ``handle(items)``; when the sink's ``timeout()`` (seconds, or None) passes without data
@@ -121,6 +123,15 @@ def _read_frame(fd: int) -> Any:
     return None if body is None else pickle.loads(body)
 
 
+def child_command() -> list[str]:
+    """Return the command line of a child: this interpreter, the cwd not on sys.path."""
+    if sys.version_info >= (3, 11):
+        return [sys.executable, '-P', '-c', 'from pendimpact_ros.sinks.worker import main; main()']
+    # Before -P: with -c, sys.path[0] is '' (the current directory); take it off first.
+    return [sys.executable, '-c', 'import sys; del sys.path[0]; '
+            'from pendimpact_ros.sinks.worker import main; main()']
+
+
 class WorkerClient:
     """
     The node's end of a child process running a sink.
@@ -149,8 +160,8 @@ class WorkerClient:
         env['PYTHONPATH'] = os.pathsep.join(
             [package_root] + [p for p in env.get('PYTHONPATH', '').split(os.pathsep) if p])
         self._process = subprocess.Popen(
-            [sys.executable, '-c', 'from pendimpact_ros.sinks.worker import main; main()'],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env, start_new_session=True)
+            child_command(), stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env,
+            start_new_session=True)
         self.pid = self._process.pid
         assert self._process.stdin is not None and self._process.stdout is not None
         self._stdin = self._process.stdin
