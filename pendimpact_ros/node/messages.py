@@ -15,9 +15,11 @@ from __future__ import annotations
 from typing import Sequence
 
 from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from pendimpact_ros.core import records as R
 from pendimpact_ros.core.records import (
     impact_fields_json, ImpactEvent, NS_PER_S, to_nanoseconds)
+from pendimpact_ros.sinks.worker import SinkStatus
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray, String
@@ -118,3 +120,15 @@ def impact_fields_message() -> String:
 def clock_message(t: float) -> Clock:
     """Return simulated time ``t`` [s] as a /clock message."""
     return Clock(clock=time_message(t))
+
+
+_LEVELS = {'ok': DiagnosticStatus.OK, 'warn': DiagnosticStatus.WARN,
+           'error': DiagnosticStatus.ERROR}
+
+
+def sink_diagnostic(status: SinkStatus, node_name: str) -> DiagnosticStatus:
+    """Return the /diagnostics status of one sink (``NODE: recorder``, ``NODE: rerun view``)."""
+    return DiagnosticStatus(
+        level=_LEVELS[status.level], name=f'{node_name}: {status.name}',
+        message=status.message, hardware_id=f'{node_name}/{status.name.replace(" ", "_")}',
+        values=[KeyValue(key=k, value=v) for k, v in status.values().items()])

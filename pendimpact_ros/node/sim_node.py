@@ -160,7 +160,8 @@ class Sink(Protocol):
         """Finish; the node calls it once, when it shuts down."""
 
     # A sink may also have on_published(topic, message, sim_time): it then receives what
-    # the node publishes besides the core output (/diagnostics), e.g. to record it.
+    # the node publishes besides the core output (/diagnostics), e.g. to record it; and
+    # status() -> pendimpact_ros.sinks.worker.SinkStatus, reported in /diagnostics.
 
 
 def parameter_descriptor(spec: ParamSpec) -> ParameterDescriptor:
@@ -797,7 +798,10 @@ class SimNode(Node):
             level=level, name=f'{self.get_fully_qualified_name()}: simulation',
             message=message, hardware_id=self.get_fully_qualified_name(),
             values=[KeyValue(key=k, value=v) for k, v in values.items()])
-        array = DiagnosticArray(status=[status])
+        # How each sink (recorder, view) keeps up: which is behind, by how much.
+        sinks = [rm.sink_diagnostic(sink.status(), self.get_fully_qualified_name())
+                 for sink in self._sinks if hasattr(sink, 'status')]
+        array = DiagnosticArray(status=[status, *sinks])
         rm.set_stamp(array.header.stamp, self._sim.t)
         self._pub_diag.publish(array)
         self._share('/diagnostics', array)

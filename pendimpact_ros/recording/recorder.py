@@ -22,7 +22,14 @@ Two ways to run it:
 * in a writer process of its own (``background=True``): the node. The timer then only
   hands over numpy arrays every few tens of milliseconds; encoding, compression and disk
   I/O happen on another core, so recording does not slow the real-time loop. If the
-  node dies, the writer sees its pipe close and finishes the file.
+  node dies, the writer sees its pipe close and finishes the file. A writer that falls
+  :data:`~pendimpact_ros.sinks.worker.LOG_QUEUE_BYTES` behind (stopped, its disk stuck)
+  is stopped rather than made to leave a hole: the file ends complete where it was
+  stopped, with a ``pendimpact.stopped`` metadata record that says why.
+
+A write that fails (a full disk, a file size limit) ends the recording with one error
+that names the file, which is then left without its summary: ``mcap-recover`` rebuilds
+what was written.
 
 Either way the file is flushed (the open chunk closed and written) at least every
 :data:`FLUSH_INTERVAL` seconds of wall time, so a writer killed with SIGKILL loses at
@@ -31,6 +38,7 @@ most that much; ``mcap-recover`` rebuilds the rest into a valid file.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
@@ -54,8 +62,10 @@ from pendimpact_ros.core.records import (
     impact_fields_json, ImpactEvent, ImpactEvents, NS_PER_S, Output, to_nanoseconds)
 from pendimpact_ros.recording import cdr
 from pendimpact_ros.recording import msgdefs
+from pendimpact_ros.sinks.pipe import WhenFull
 from pendimpact_ros.sinks.worker import (
-    Client, Handover, HANDOVER_INTERVAL, LocalClient, WorkerClient)
+    Client, CLOSE_TIMEOUT, Handover, HANDOVER_INTERVAL, LocalClient, LOG_QUEUE_BYTES,
+    SinkStatus, WorkerClient)
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -179,6 +189,7 @@ class McapLog:
         self._chunk_size = chunk_size
         self._flush_interval = flush_interval
         self._closed = False
+        self._broken = False
         if self.path.is_dir():
             raise RecorderError(f'cannot record to {self.path}: it is a folder; name the .mcap '
                                 f'file to write, such as {self.path / "run.mcap"}')
@@ -222,7 +233,12 @@ class McapLog:
         return bytes(builder.end())  # type: ignore[no-untyped-call]
 
     def _emit(self, data: bytes) -> None:
-        self._file.write(data)
+        try:
+            self._file.write(data)
+        except OSError:
+            # Part of it may be in the file: every offset from here on would be wrong.
+            self._broken = True
+            raise
         self._offset += len(data)
 
     def _new_chunk(self) -> None:
@@ -357,7 +373,11 @@ class McapLog:
     def flush(self, now: float | None = None) -> None:
         """Close the open chunk and hand everything written so far to the OS."""
         self._finish_chunk()
-        self._file.flush()
+        try:
+            self._file.flush()
+        except OSError:
+            self._broken = True
+            raise
         self._last_flush = time.monotonic() if now is None else now
 
     def seconds_to_flush(self) -> float:
@@ -371,12 +391,20 @@ class McapLog:
 
     def close(self) -> None:
         """Write the summary and close the file; calling it again does nothing."""
+        if self._broken:
+            self.abandon()
         if self._closed:
             return
         self._closed = True
         try:
             self._finish()
         finally:
+            self._file.close()
+
+    def abandon(self) -> None:
+        """Close the file as it is, without a summary (after a failed write)."""
+        self._closed = True
+        with contextlib.suppress(OSError):
             self._file.close()
 
     def _finish(self) -> None:
@@ -857,6 +885,9 @@ class Recorder:
         Simulated time [s] of the latched messages written first.
     background
         Write in a process of its own (see the module's notes), for the node.
+    queue_bytes, close_timeout
+        ``background``: how far [bytes] the writer may fall behind before it is stopped,
+        and how long [s] closing waits for a writer that makes no progress.
 
     Raises
     ------
@@ -869,7 +900,8 @@ class Recorder:
     def __init__(self, path: str | os.PathLike[str], params: Params, *,
                  overwrite: bool = False, namespace: str = '', sample_rate: float = 0.0,
                  robot_description: str | None = None, start_time: float = 0.0,
-                 background: bool = False) -> None:
+                 background: bool = False, queue_bytes: int = LOG_QUEUE_BYTES,
+                 close_timeout: float = CLOSE_TIMEOUT) -> None:
         self.path = Path(path)
         self._params = params
         self._closed = False
@@ -880,9 +912,12 @@ class Recorder:
         self._local: _WriterSink | None = None
         client: Client
         if background:
-            client = self._worker = WorkerClient('pendimpact_ros.recording.recorder:open_writer',
-                                                 [str(self.path), params.to_flat(), options],
-                                                 name='the recorder process')
+            client = self._worker = WorkerClient(
+                'pendimpact_ros.recording.recorder:open_writer',
+                [str(self.path), params.to_flat(), options], name='the recorder process',
+                status_name='recorder', queue_bytes=queue_bytes, when_full=WhenFull.STOP,
+                stopped_note=f'; {self.path} ends there, complete',
+                killed_note=f'; {_left_partial(self.path)}', close_timeout=close_timeout)
         else:
             self._local = _WriterSink(str(self.path), params, options)
             client = LocalClient(self._local)
@@ -897,6 +932,12 @@ class Recorder:
     def worker_pid(self) -> int | None:
         """Process id of the background writer, or None."""
         return None if self._worker is None else self._worker.pid
+
+    def status(self) -> SinkStatus:
+        """Return how the writer keeps up (for the node's diagnostics)."""
+        if self._worker is None:
+            return SinkStatus(name='recorder', alive=not self._closed)
+        return self._worker.status()
 
     def record_output(self, output: Output) -> None:
         """Record what one :meth:`Simulator.advance_to` produced (samples and impacts)."""
@@ -1019,17 +1060,46 @@ class _WriterSink:
             raise
 
     def handle(self, items: Sequence[tuple[Any, ...]]) -> None:
-        _apply(self.writer, items)
+        try:
+            _apply(self.writer, items)
+        except OSError as exc:
+            raise self._failed(exc) from None
 
     def timeout(self) -> float:
         # Wake up to flush when the node is quiet (paused), not only when data comes.
         return self.log.seconds_to_flush()
 
     def tick(self) -> None:
-        self.log.flush()
+        try:
+            self.log.flush()
+        except OSError as exc:
+            raise self._failed(exc) from None
 
-    def close(self) -> None:
-        self.log.close()
+    def stopped(self, reason: str) -> None:
+        """Note in the file why it ends here (the node stopped feeding it)."""
+        try:
+            self.log.add_metadata(f'{METADATA_NAME}.stopped', {'reason': reason})
+        except OSError as exc:
+            raise self._failed(exc) from None
+
+    def close(self) -> str:
+        """Finish the file; return what was left, for a message."""
+        try:
+            self.log.close()
+        except OSError as exc:
+            raise self._failed(exc) from None
+        return f'finished {self.log.path}: it is complete'
+
+    def _failed(self, exc: OSError) -> RecorderError:
+        """Give up the file after a failed write: the error, where it is, what to do."""
+        self.log.abandon()
+        return RecorderError(f'cannot write {self.log.path}: {exc.strerror or exc}; '
+                             f'{_left_partial(self.log.path)}')
+
+
+def _left_partial(path: Path) -> str:
+    return (f'{path} is left without its summary: `mcap-recover {path} FIXED.mcap` rebuilds '
+            'what was written')
 
 
 def open_writer(path: str, flat: Mapping[str, Any], options: Mapping[str, Any]) -> _WriterSink:

@@ -8,7 +8,8 @@ in a process of its own (:mod:`pendimpact_ros.sinks.worker`), so that neither th
 encoding and compression of the log nor the Rerun SDK's work delays the node's timer.
 Both take the node's sink interface (``on_output``, ``on_command``, ``close``; the
 recorder also ``on_published`` for what the node publishes besides the core output).
-rerun-sdk is imported only in the view's process.
+rerun-sdk is imported only in the view's process. Each also reports how it keeps up
+(``status``, a :class:`~pendimpact_ros.sinks.worker.SinkStatus`) for the diagnostics.
 
 Paths that cannot work are refused before anything is opened
 (:func:`check_output_paths`): a folder, or the same file for the log and the view.
@@ -22,7 +23,8 @@ from typing import Any
 from pendimpact_ros.core.errors import ConfigError
 from pendimpact_ros.core.params import Params
 from pendimpact_ros.core.records import Output
-from pendimpact_ros.sinks.worker import Handover, WorkerClient
+from pendimpact_ros.sinks.pipe import WhenFull
+from pendimpact_ros.sinks.worker import Handover, SinkStatus, VIEW_QUEUE_BYTES, WorkerClient
 
 
 class RemoteVisualiser:
@@ -37,12 +39,17 @@ class RemoteVisualiser:
 
     """
 
-    def __init__(self, params: Params, *, overwrite: bool = False) -> None:
+    def __init__(self, params: Params, *, overwrite: bool = False,
+                 queue_bytes: int = VIEW_QUEUE_BYTES) -> None:
         self._params = params
         self._closed = False
+        # A live view shows now: when it falls behind, the oldest batches go.
         self._client = WorkerClient('pendimpact_ros.viz.visualiser:open_child',
-                                    [params.to_flat(), overwrite], name='the Rerun view process')
+                                    [params.to_flat(), overwrite], name='the Rerun view process',
+                                    status_name='rerun view', queue_bytes=queue_bytes,
+                                    when_full=WhenFull.DROP_OLDEST)
         self._handover = Handover(self._client)
+        self._dropped = 0
 
     @property
     def pid(self) -> int:
@@ -52,14 +59,21 @@ class RemoteVisualiser:
     def on_output(self, output: Output, params: Params, episode: int) -> None:
         """Hand one core output to the view (the parameters only when they change)."""
         flat = None
-        if params is not self._params:
+        # After a drop the view may have missed a new parameter set: send it again.
+        dropped = self._client.dropped
+        if params is not self._params or dropped != self._dropped:
             self._params = params
+            self._dropped = dropped
             flat = params.to_flat()
         self._handover.put(('output', output.samples.data, output.impacts.data, flat, episode))
 
     def on_command(self, topic: str, message: Any, sim_time: float) -> None:
         """Hand a command the node received to the view's event log."""
         self._handover.put(('command', topic, message, sim_time))
+
+    def status(self) -> SinkStatus:
+        """Return how the view keeps up (for the node's diagnostics)."""
+        return self._client.status()
 
     def close(self) -> None:
         """Send what is left and wait for the view to finish; again does nothing."""

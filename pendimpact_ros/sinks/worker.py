@@ -1,46 +1,73 @@
 """
-Run a sink of the node in a process of its own, fed through a pipe.
+Run a sink of the node in a process of its own, fed through a pipe by a thread.
 
 The node's timer must not wait for a disk, a compressor or a viewer: the MCAP recorder
-and the live Rerun view each run in a child process (another core), and the node only
-pickles numpy arrays down a pipe every :data:`HANDOVER_INTERVAL` seconds. If the node
-dies, the child sees its pipe close and finishes (an MCAP file gets its summary).
+and the live Rerun view each run in a child process (another core). The node queues
+items in a :class:`Handover`, which every :data:`HANDOVER_INTERVAL` seconds pickles them
+into one batch and puts it in the :class:`WorkerClient`'s bounded queue; a writer thread
+of the client's own writes the queue down the pipe. Only that thread ever waits for
+the child: a child that is slow, stopped (SIGSTOP) or stuck on its disk makes the queue
+grow, never the tick late.
 
-The child is ``python -P -c`` importing this module (``-P``: the current directory is
-not put on ``sys.path``, so the child imports the package the node runs, not a copy
-that happens to be where the node was started). It builds its sink with a factory
-named ``'module:function'`` and called with the arguments sent first, replies
-``ready`` (or the error, as one line), then hands every batch of items to the sink's
-``handle(items)``; when the sink's ``timeout()`` (seconds, or None) passes without data
-it calls ``tick()``, and at the end ``close()``. The child ignores SIGINT and runs in a
-session of its own: Ctrl-C in a terminal reaches the node, which then closes its sinks
-in order; the child must not die first.
+When a batch would take the queue over its bound (bytes), the client's :class:`WhenFull`
+policy decides:
+
+* the live view (:data:`VIEW_QUEUE_BYTES`, :attr:`WhenFull.DROP_OLDEST`) drops the
+  oldest queued batches and counts them: what a live view is for is now;
+* the log (:data:`LOG_QUEUE_BYTES`, :attr:`WhenFull.STOP`) is stopped: the batch is
+  refused, :meth:`WorkerClient.send` raises (the node logs one ERROR line and drops
+  the sink), and the child is handed what was queued, a note of why it was stopped
+  and the end, so the file ends complete at a stated point. A hole in a log would be
+  read as continuous data by every reader; a log that ends early says so. The bound
+  holds minutes of data at the publish rates the node allows, so only a writer that is
+  stuck, not one that hiccups, reaches it.
+
+:meth:`WorkerClient.status` says, as data, how each sink keeps up (for diagnostics).
+
+The child is ``python -P -c`` running :func:`pendimpact_ros.sinks.child.main`
+(``-P``: the current directory is not put on ``sys.path``, so the child imports the
+package the node runs, not a copy that happens to be where the node was started); the
+frames and the writer thread are :mod:`pendimpact_ros.sinks.pipe`.
 """
 
 from __future__ import annotations
 
-import importlib
+import atexit
+import contextlib
+import dataclasses
+import fcntl
 import os
 from pathlib import Path
-import pickle
 import select
-import signal
-import struct
 import subprocess
 import sys
+import threading
 import time
-from typing import Any, IO, Protocol, Sequence
+from typing import Any, Protocol, Sequence
 
 import numpy as np
 
 from pendimpact_ros.core.errors import RecorderError
+from pendimpact_ros.sinks.pipe import CLOSE, frame, Outbox, read_frame, send_frame, WhenFull
 
 #: How often [s of wall time] a node hands its data to a child.
 HANDOVER_INTERVAL = 0.05
 #: How much lower than the node the children run (added to their nice value).
 CHILD_NICENESS = 10
+#: Bound of the log's queue [bytes]: some 9 minutes at 1 kHz, a minute running free.
+LOG_QUEUE_BYTES = 64 << 20
+#: Bound of the live view's queue [bytes]: about a minute at 1 kHz.
+VIEW_QUEUE_BYTES = 8 << 20
+#: How long [s] closing waits for a child that makes no progress before killing it.
+CLOSE_TIMEOUT = 30.0
+#: A sink whose oldest queued batch has waited longer than this [s] is reported behind.
+BEHIND_WARNING = 1.0
 
-_FRAME = struct.Struct('<Q')
+# Bytes the pipe to a child holds (Linux; elsewhere the system's default): a batch or
+# two at 1 kHz, so that what waits for a child waits in the queue, counted.
+_PIPE_SIZE = 16 << 10
+_MIB = 1 << 20
+_CHILD_MAIN = 'from pendimpact_ros.sinks.child import main; main()'
 
 
 class ChildSink(Protocol):
@@ -55,8 +82,68 @@ class ChildSink(Protocol):
     def tick(self) -> None:
         """Do what is due while no data comes (write out, send)."""
 
-    def close(self) -> None:
-        """Finish."""
+    def close(self) -> str | None:
+        """Finish; return what was left behind, for a message (or None)."""
+
+    # A sink may also have stopped(reason): the node stopped feeding it (WhenFull.STOP),
+    # called before close().
+
+
+@dataclasses.dataclass(frozen=True)
+class SinkStatus:
+    """
+    How a sink keeps up with the node, for diagnostics.
+
+    Attributes
+    ----------
+    name
+        What the sink is (``'recorder'``, ``'rerun view'``).
+    alive
+        It takes data: its process runs and it was neither stopped nor failed.
+    queued_batches, queued_bytes
+        Batches waiting for the pipe, and their size [bytes].
+    dropped_batches
+        Batches dropped because the queue was full (:attr:`WhenFull.DROP_OLDEST`).
+    behind
+        Wall time [s] the oldest batch not yet in the pipe has waited (0: none waits).
+    problem
+        Why it no longer takes data ('' while it does).
+
+    """
+
+    name: str
+    alive: bool = True
+    queued_batches: int = 0
+    queued_bytes: int = 0
+    dropped_batches: int = 0
+    behind: float = 0.0
+    problem: str = ''
+
+    @property
+    def level(self) -> str:
+        """Return ``'ok'``, ``'warn'`` (behind) or ``'error'`` (no longer takes data)."""
+        if not self.alive:
+            return 'error'
+        return 'warn' if self.behind > BEHIND_WARNING else 'ok'
+
+    @property
+    def message(self) -> str:
+        """Return one line for a diagnostic status."""
+        if not self.alive:
+            return self.problem or 'not running'
+        text = (f'behind by {self.behind:.1f} s ({self.queued_batches} batches, '
+                f'{self.queued_bytes / _MIB:.1f} MiB queued)' if self.level == 'warn'
+                else 'keeping up')
+        if self.dropped_batches:
+            text += f'; {self.dropped_batches} batches dropped so far'
+        return text
+
+    def values(self) -> dict[str, str]:
+        """Return the fields as the key-value strings of a diagnostic status."""
+        return {'alive': str(self.alive).lower(), 'queued_batches': str(self.queued_batches),
+                'queued_bytes': str(self.queued_bytes),
+                'dropped_batches': str(self.dropped_batches),
+                'behind_s': f'{self.behind:.3f}', 'problem': self.problem}
 
 
 def coalesce_outputs(items: list[tuple[Any, ...]]) -> list[tuple[Any, ...]]:
@@ -98,38 +185,17 @@ def _same(a: Any, b: Any) -> bool:
     return bool(a is b or (type(a) is type(b) and a == b))
 
 
-def _send_frame(stream: IO[bytes], obj: object) -> None:
-    data = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
-    stream.write(_FRAME.pack(len(data)) + data)
-    stream.flush()
-
-
-def _read_exact(fd: int, n: int) -> bytes | None:
-    parts, left = [], n
-    while left:
-        chunk = os.read(fd, min(left, 1 << 20))
-        if not chunk:
-            return None
-        parts.append(chunk)
-        left -= len(chunk)
-    return b''.join(parts)
-
-
-def _read_frame(fd: int) -> Any:
-    header = _read_exact(fd, _FRAME.size)
-    if header is None:
-        return None
-    body = _read_exact(fd, _FRAME.unpack(header)[0])
-    return None if body is None else pickle.loads(body)
-
-
 def child_command() -> list[str]:
     """Return the command line of a child: this interpreter, the cwd not on sys.path."""
     if sys.version_info >= (3, 11):
-        return [sys.executable, '-P', '-c', 'from pendimpact_ros.sinks.worker import main; main()']
+        return [sys.executable, '-P', '-c', _CHILD_MAIN]
     # Before -P: with -c, sys.path[0] is '' (the current directory); take it off first.
-    return [sys.executable, '-c', 'import sys; del sys.path[0]; '
-            'from pendimpact_ros.sinks.worker import main; main()']
+    return [sys.executable, '-c', f'import sys; del sys.path[0]; {_CHILD_MAIN}']
+
+
+# Clients not closed yet: closed at exit, so that a sink the node dropped still gets what
+# was queued for it, and its end (the writer thread is a daemon and would die silently).
+_OPEN: set[WorkerClient] = set()
 
 
 class WorkerClient:
@@ -143,7 +209,18 @@ class WorkerClient:
     args
         Its arguments (picklable).
     name
-        What the child is, for error messages (``'the recorder process'``).
+        What the child is, for messages (``'the recorder process'``).
+    status_name
+        What the sink is, for diagnostics (``'recorder'``).
+    queue_bytes
+        Bound of the queue of batches waiting for the pipe [bytes].
+    when_full
+        What to do with a batch that does not fit.
+    stopped_note, killed_note
+        What a child stopped (:attr:`WhenFull.STOP`), or killed because it would not
+        finish, leaves behind: the end of the message that says so.
+    close_timeout
+        How long [s] :meth:`close` waits for a child that makes no progress.
 
     Raises
     ------
@@ -152,8 +229,16 @@ class WorkerClient:
 
     """
 
-    def __init__(self, target: str, args: Sequence[Any], *, name: str) -> None:
+    def __init__(self, target: str, args: Sequence[Any], *, name: str, status_name: str = '',
+                 queue_bytes: int = VIEW_QUEUE_BYTES,
+                 when_full: WhenFull = WhenFull.DROP_OLDEST, stopped_note: str = '',
+                 killed_note: str = '', close_timeout: float = CLOSE_TIMEOUT) -> None:
         self.name = name
+        self._status_name = status_name or name
+        self._limit = queue_bytes
+        self._stopped_note = stopped_note
+        self._killed_note = killed_note
+        self._close_timeout = close_timeout
         package_root = str(Path(__file__).resolve().parents[2])
         env = dict(os.environ)
         # The child must import this same copy of the package.
@@ -164,45 +249,140 @@ class WorkerClient:
             start_new_session=True)
         self.pid = self._process.pid
         assert self._process.stdin is not None and self._process.stdout is not None
-        self._stdin = self._process.stdin
         self._stdout = self._process.stdout
-        self._failed: str | None = None
-        try:
-            _send_frame(self._stdin, (target, list(args)))
-        except OSError:
-            pass
-        reply = self._reply()
+        self._lock = threading.Lock()
+        self._problem: str | None = None      # why it takes no more data
+        self._reported = False                # the problem was raised to the caller
+        self._closed = False
+        self._reply_read: str | None = None
+        send_frame(self._process.stdin, (target, list(args), name))
+        reply = self._reply(None)
         if reply != 'ready':
             self._process.wait()
-            raise RecorderError(reply)
+            raise RecorderError(f'{self.name} ended: {reply}' if reply.startswith('no reply')
+                                else reply)
+        self._reply_read = None     # the next reply is the last: closed, or an error
+        # A small pipe rather than 64 KiB: what waits, waits in the queue, where it is
+        # bounded and counted, and a stopped child shows as behind at once.
+        with contextlib.suppress(AttributeError, OSError):
+            fcntl.fcntl(self._process.stdin.fileno(), fcntl.F_SETPIPE_SZ, _PIPE_SIZE)
+        self._outbox = Outbox(self._process.stdin, limit=queue_bytes, when_full=when_full,
+                              name=name)
+        _OPEN.add(self)
 
-    def _reply(self) -> str:
-        reply = _read_frame(self._stdout.fileno())
-        if reply is None:
-            return f'{self.name} ended (exit code {self._process.poll()})'
-        return str(reply)
+    def _reply(self, timeout: float | None) -> str:
+        """Read the child's reply (once; later calls return the same)."""
+        if self._reply_read is None:
+            if timeout is not None:
+                ready, _, _ = select.select([self._stdout], [], [], timeout)
+                if not ready:
+                    return ''
+            reply = read_frame(self._stdout.fileno())
+            self._reply_read = (f'no reply (exit code {self._process.wait()})'
+                                if reply is None else str(reply))
+        return self._reply_read
+
+    @property
+    def dropped(self) -> int:
+        """Return the batches dropped so far because the queue was full."""
+        return self._outbox.dropped
 
     def send(self, items: list[tuple[Any, ...]]) -> None:
-        """Hand a batch of items to the child; raise RecorderError if it has gone."""
-        if self._failed is not None:
-            raise RecorderError(self._failed)
-        try:
-            _send_frame(self._stdin, coalesce_outputs(items))
-        except OSError:
-            self._failed = f'{self.name} ended: {self._reply()}'
-            raise RecorderError(self._failed) from None
+        """
+        Queue a batch of items for the child, without waiting.
+
+        Raises
+        ------
+        RecorderError
+            If the child has gone, or the queue is full and the policy is to stop.
+
+        """
+        self._check()
+        if not self._outbox.put(frame(coalesce_outputs(items))):
+            _, _, behind = self._outbox.status()
+            reason = (f'{self.name} fell {self._limit / _MIB:g} MiB behind (its oldest '
+                      f'batch waited {behind:.1f} s: is it stopped, or its disk stuck?): '
+                      f'stopped it rather than lose data{self._stopped_note}')
+            with self._lock:
+                self._problem = reason
+            self._outbox.end(frame(('stopped', reason)), frame(CLOSE))
+            self._check()
+
+    def _check(self) -> None:
+        """Raise the problem if there is one; learn of a child that has gone."""
+        with self._lock:
+            if self._problem is None and (self._outbox.broken
+                                          or self._process.poll() is not None):
+                # It has exited, or closed its end on the way out: its reply is there.
+                self._problem = f'{self.name} ended: {self._reply(0.0) or "no reply"}'
+            if self._problem is not None:
+                self._reported = True
+                raise RecorderError(self._problem)
+
+    def status(self) -> SinkStatus:
+        """Return how the child keeps up (taken each second for diagnostics)."""
+        batches, size, behind = self._outbox.status()
+        problem = self._problem or ''
+        if not problem and (self._outbox.broken or self._process.poll() is not None):
+            problem = f'{self.name} ended'
+        return SinkStatus(name=self._status_name, alive=not problem, queued_batches=batches,
+                          queued_bytes=size, dropped_batches=self._outbox.dropped,
+                          behind=behind, problem=problem)
 
     def close(self) -> None:
-        """Close the pipe and wait for the child to finish; raise if it failed."""
-        try:
-            self._stdin.close()
-        except OSError:
-            pass
-        reply = self._reply()
-        code = self._process.wait()
+        """
+        Send what is queued, end the stream and wait for the child to finish.
+
+        Waits while the child makes progress; one that makes none for ``close_timeout``
+        seconds (stopped, hung on its disk) is killed. Calling it again does nothing.
+
+        Raises
+        ------
+        RecorderError
+            If the child failed (and that was not raised before) or had to be killed.
+
+        """
+        if self._closed:
+            return
+        self._closed = True
+        _OPEN.discard(self)
+        self._outbox.end(frame(CLOSE))
+        code: int | None = None
+        reply = ''
+        if self._outbox.join(self._close_timeout):
+            reply = self._reply(self._close_timeout)
+        if reply:
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                code = self._process.wait(self._close_timeout)
+        if code is None:
+            self._process.kill()
+            self._process.wait()
+            self._stdout.close()
+            raise RecorderError(f'{self.name} made no progress for {self._close_timeout:g} s '
+                                f'(stopped, or stuck on its disk?): killed it{self._killed_note}')
         self._stdout.close()
-        if self._failed is None and (reply != 'closed' or code != 0):
-            raise RecorderError(f'{self.name} failed: {reply}')
+        if self._reported:
+            return
+        if self._problem is None and (self._outbox.broken or reply != 'closed' or code != 0):
+            self._problem = f'{self.name} failed: {reply}'
+        if self._problem is not None:
+            self._reported = True
+            raise RecorderError(self._problem)
+
+
+def complain(name: str, message: str) -> None:
+    """Write one ERROR line on stderr, as the node's log writes them."""
+    with contextlib.suppress(OSError, ValueError):
+        print(f'[ERROR] [{time.time():.9f}] [{name}]: {message}', file=sys.stderr, flush=True)
+
+
+@atexit.register
+def _close_open_clients() -> None:
+    for client in list(_OPEN):
+        try:
+            client.close()
+        except RecorderError as exc:
+            complain('pendimpact_ros', str(exc))
 
 
 class Client(Protocol):
@@ -264,46 +444,3 @@ class Handover:
             self.hand_over()
         finally:
             self.client.close()
-
-
-def main() -> None:
-    """Run the child: build the sink, feed it until the pipe closes, then close it."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    # Writing the log or the view can wait a few milliseconds; the node's 1 kHz timer
-    # cannot. Yield the CPU to it when the two compete.
-    os.nice(CHILD_NICENESS)
-    stdin = sys.stdin.buffer.fileno()
-    # Replies go on the original stdout; anything else printed goes to stderr, so that a
-    # stray warning cannot break the framing.
-    out = os.fdopen(os.dup(1), 'wb')
-    os.dup2(2, 1)
-    first = _read_frame(stdin)
-    if first is None:
-        return
-    target, args = first
-    module, _, function = str(target).partition(':')
-    try:
-        sink: ChildSink = getattr(importlib.import_module(module), function)(*args)
-    except Exception as exc:  # noqa: B902 - any failure is the answer, as one line
-        message = str(exc) if isinstance(exc, RecorderError) else f'{type(exc).__name__}: {exc}'
-        _send_frame(out, ' '.join(message.split()))
-        return
-    _send_frame(out, 'ready')
-    try:
-        while True:
-            ready, _, _ = select.select([stdin], [], [], sink.timeout())
-            if not ready:
-                sink.tick()
-                continue
-            items = _read_frame(stdin)
-            if items is None:
-                break
-            sink.handle(items)
-    except Exception as exc:  # noqa: B902 - reported to the node, then the file is finished
-        try:
-            sink.close()
-        finally:
-            _send_frame(out, f'{type(exc).__name__}: {exc}')
-        sys.exit(1)
-    sink.close()
-    _send_frame(out, 'closed')
