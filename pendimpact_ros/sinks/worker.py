@@ -256,7 +256,15 @@ class WorkerClient:
         self._closed = False
         self._reply_read: str | None = None
         send_frame(self._process.stdin, (target, list(args), name))
-        reply = self._reply(None)
+        try:
+            reply = self._reply(None)
+        except BaseException:
+            # Interrupted (Ctrl-C while the view starts): end the stream in order, so that
+            # the child finishes what it made without a word, and do not wait for it.
+            send_frame(self._process.stdin, CLOSE)
+            with contextlib.suppress(OSError):
+                self._process.stdin.close()
+            raise
         if reply != 'ready':
             self._process.wait()
             raise RecorderError(f'{self.name} ended: {reply}' if reply.startswith('no reply')

@@ -23,7 +23,7 @@ import time
 from typing import Callable, Iterator
 
 from helpers import mcap_readers
-from helpers.processes import alive
+from helpers.processes import alive, children, wait_gone
 import numpy as np
 from pendimpact_ros.core.errors import RecorderError
 from pendimpact_ros.core.params import Params
@@ -232,3 +232,31 @@ def test_a_full_disk_ends_in_one_line_that_names_the_partial_file(
     assert sum(content.counts().values()) == saved
     t = np.array(content.times['/joint_states']) / 1e9
     assert len(t) >= 100 and np.allclose(np.diff(t), 1 / RATE)
+
+
+class _Interrupted(Exception):
+    """What the alarm raises in the middle of a start (as Ctrl-C would)."""
+
+
+def test_a_start_interrupted_leaves_a_child_that_finishes_quietly(
+        tmp_path: Path, capfd: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / 'run.mcap'
+
+    def interrupt(signum: int, frame: object) -> None:
+        raise _Interrupted()
+
+    previous = signal.signal(signal.SIGALRM, interrupt)
+    before = set(children(os.getpid()))
+    try:
+        # Raised while waiting for the child's 'ready' (it takes far longer than 50 ms).
+        signal.setitimer(signal.ITIMER_REAL, 0.05)
+        with pytest.raises(_Interrupted):
+            Recorder(path, Params(), background=True)
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
+        signal.signal(signal.SIGALRM, previous)
+    (child,) = set(children(os.getpid())) - before
+    wait_gone([child], timeout=30.0)
+    # It built its sink, was told to close it in order, and did, without a word.
+    assert capfd.readouterr().err == ''
+    assert mcap_readers.read_rosbags(path).counts()['/robot_description'] == 1
