@@ -7,16 +7,20 @@ the simulation was paused, reset or its factor changed in between, which says no
 about the machine), and ERROR after a failure, with the reason. Its values are the
 counters of the node (see ``SimNode.counters``) and what is in force; the names are
 part of the node's interface (docs/node.md).
+
+Each sink that reports how it keeps up (the recorder, the Rerun view) has a status of
+its own after it, ``<node>: recorder``, ``<node>: rerun view`` (docs/sinks.md).
 """
 
 from __future__ import annotations
 
-from typing import Mapping
+from typing import Mapping, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from pendimpact_ros.core.simulator import Simulator
 from pendimpact_ros.node import messages as rm
 from pendimpact_ros.node.pacing import Pacer
+from pendimpact_ros.sinks.worker import SinkStatus
 
 #: Diagnostics period [s of wall time].
 DIAGNOSTICS_PERIOD = 1.0
@@ -54,13 +58,15 @@ class SimulationDiagnostics:
         return wall - self._wall >= DIAGNOSTICS_PERIOD
 
     def build(self, wall: float, *, sim: Simulator, pacer: Pacer, failure: str | None,
-              counters: Mapping[str, int]) -> DiagnosticArray:
+              counters: Mapping[str, int], sinks: Sequence[SinkStatus] = ()
+              ) -> DiagnosticArray:
         """
         Return the status at steady wall time ``wall`` [s], stamped with simulated time.
 
         ``failure`` is the reason the simulation stopped, or None; ``counters`` are the
-        node's. The measurement of the real-time factor starts again from here, and so
-        does the tick lateness the pacer reports.
+        node's; ``sinks`` are the sinks' statuses, each one more status in the array. The
+        measurement of the real-time factor starts again from here, and so does the tick
+        lateness the pacer reports.
         """
         elapsed = wall - self._wall
         measured = (sim.t - self._sim_time) / elapsed if elapsed > 0.0 else 0.0
@@ -103,6 +109,8 @@ class SimulationDiagnostics:
             level=level, name=f'{self.node_name}: simulation', message=message,
             hardware_id=self.node_name,
             values=[KeyValue(key=k, value=v) for k, v in values.items()])
-        array = DiagnosticArray(status=[status])
+        # How each sink (recorder, view) keeps up: which is behind, by how much.
+        per_sink = [rm.sink_diagnostic(sink, self.node_name) for sink in sinks]
+        array = DiagnosticArray(status=[status, *per_sink])
         rm.set_stamp(array.header.stamp, sim.t)
         return array

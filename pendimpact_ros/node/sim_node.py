@@ -464,7 +464,8 @@ class SimNode(Node):
 
     def _publish_diagnostics(self) -> None:
         array = self._diagnostics.build(time.monotonic(), sim=self._sim, pacer=self._pacer,
-                                        failure=self._failure, counters=self.counters)
+                                        failure=self._failure, counters=self.counters,
+                                        sinks=self._sinks.statuses())
         self._pub_diag.publish(array)
         self._sinks.published('/diagnostics', array, self._sim.t)
 

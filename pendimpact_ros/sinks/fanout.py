@@ -15,6 +15,7 @@ from typing import Any, Callable, Protocol
 
 from pendimpact_ros.core.params import Params
 from pendimpact_ros.core.records import Output
+from pendimpact_ros.sinks.worker import SinkStatus
 
 
 class Sink(Protocol):
@@ -50,7 +51,8 @@ class Sink(Protocol):
         """Finish; the node calls it once, when it shuts down."""
 
     # A sink may also have on_published(topic, message, sim_time): it then receives what
-    # the node publishes besides the core output (/diagnostics), e.g. to record it.
+    # the node publishes besides the core output (/diagnostics), e.g. to record it; and
+    # status() -> pendimpact_ros.sinks.worker.SinkStatus, reported in /diagnostics.
 
 
 class SinkFanout:
@@ -71,6 +73,15 @@ class SinkFanout:
 
     def __contains__(self, sink: object) -> bool:
         return sink in self._sinks
+
+    def statuses(self) -> list[SinkStatus]:
+        """Return how each sink that says so keeps up, for the node's diagnostics."""
+        statuses: list[SinkStatus] = []
+        for sink in self._sinks:
+            status = getattr(sink, 'status', None)
+            if status is not None:
+                statuses.append(status())
+        return statuses
 
     def output(self, output: Output, params: Params, episode: int) -> None:
         """Hand one core output to every sink (see :meth:`Sink.on_output`)."""
