@@ -120,9 +120,16 @@ class McapLog:
         self._end_time = 0
         self._metadata_count = 0
         self._new_chunk()
-        self._emit(_MAGIC)
-        self._emit(self._serialise(records.Header(
-            profile='ros2', library=f'pendimpact_ros {__version__}; mcap {mcap_version}')))
+        # The header goes to the OS now: a writer killed before its first flush leaves an
+        # MCAP file that mcap-recover rebuilds, not an empty one.
+        try:
+            self._emit(_MAGIC)
+            self._emit(self._serialise(records.Header(
+                profile='ros2', library=f'pendimpact_ros {__version__}; mcap {mcap_version}')))
+            self._file.flush()
+        except OSError as exc:
+            self.abandon()
+            raise RecorderError(f'cannot write {self.path}: {exc.strerror or exc}') from None
         self._last_flush = time.monotonic()
         self.messages = 0
 

@@ -9,6 +9,7 @@ from pendimpact_ros.core.params import Params
 from pendimpact_ros.core.simulator import Simulator
 from pendimpact_ros.node.diagnostics import DIAGNOSTICS_PERIOD, SimulationDiagnostics
 from pendimpact_ros.node.pacing import Pacer
+from pendimpact_ros.sinks.worker import SinkStatus
 import pytest
 
 COUNTERS = {'ticks': 7, 'overruns': 1, 'backlog_ticks': 2, 'slips': 0, 'impacts': 3,
@@ -96,3 +97,22 @@ def test_the_tick_lateness_is_the_largest_since_the_last_status() -> None:
     assert values['tick_lateness_max_ms'] == '3.250'
     _, values = rig.status(1.0, 1.0)
     assert values['tick_lateness_max_ms'] == '0.000'
+
+
+def test_each_sink_has_a_status_of_its_own_after_the_simulation() -> None:
+    rig = Rig()
+    rig.sim.advance_to(0.5)
+    keeping_up = SinkStatus(name='recorder')
+    behind = SinkStatus(name='rerun view', queued_batches=64, queued_bytes=1 << 20,
+                        behind=3.2)
+    array = rig.diagnostics.build(rig.wall + 0.5, sim=rig.sim, pacer=rig.pacer, failure=None,
+                                  counters=COUNTERS, sinks=[keeping_up, behind])
+    simulation, recorder, view = array.status
+    assert simulation.name == '/rig/pendimpact_sim: simulation'
+    assert (recorder.name, recorder.level, recorder.message) == (
+        '/rig/pendimpact_sim: recorder', DiagnosticStatus.OK, 'keeping up')
+    assert recorder.hardware_id == '/rig/pendimpact_sim/recorder'
+    assert (view.name, view.level) == ('/rig/pendimpact_sim: rerun view', DiagnosticStatus.WARN)
+    assert view.hardware_id == '/rig/pendimpact_sim/rerun_view'
+    assert view.message == 'behind by 3.2 s (64 batches, 1.0 MiB queued)'
+    assert {v.key: v.value for v in view.values}['behind_s'] == '3.200'

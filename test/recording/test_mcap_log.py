@@ -64,3 +64,13 @@ def test_one_time_larger_than_a_chunk_is_still_written(tmp_path: Path) -> None:
     chunks = _chunks(path)
     assert [d for chunk in chunks for _, _, d in chunk] == [d for _, _, d in batch]
     assert len(chunks) >= 4
+
+
+def test_a_log_never_closed_starts_with_its_header_on_disk(tmp_path: Path) -> None:
+    # As a writer killed before its first flush leaves it: mcap-recover needs the header.
+    path = tmp_path / 'run.mcap'
+    log = McapLog(path)
+    with open(path, 'rb') as stream:
+        first = next(iter(stream_reader.StreamReader(stream, skip_magic=False).records))
+    assert isinstance(first, mcap_records.Header) and first.profile == 'ros2'
+    log.close()

@@ -9,6 +9,7 @@ from pendimpact_ros.core import records as R
 from pendimpact_ros.core.params import Params
 from pendimpact_ros.core.records import ImpactEvents, Output, Samples
 from pendimpact_ros.sinks.fanout import SinkFanout
+from pendimpact_ros.sinks.worker import SinkStatus
 
 
 class Keeper:
@@ -59,3 +60,21 @@ def test_every_sink_gets_everything_and_a_broken_one_is_dropped_with_a_word() ->
     fanout.close()
     fanout.close()
     assert (plain.closed, publishing.closed, broken.closed) == (1, 1, 0)
+
+
+class Reporting(Keeper):
+    """A sink that says how it keeps up."""
+
+    def status(self) -> SinkStatus:
+        return SinkStatus(name='recorder', behind=2.0)
+
+
+def test_the_sinks_that_report_a_status_give_it_and_a_dropped_one_no_longer() -> None:
+    fanout = SinkFanout([].append)
+    reporting, broken = Reporting(), Reporting(fail=True)
+    for sink in (Keeper(), reporting, broken):
+        fanout.add(sink)
+    assert fanout.statuses() == [SinkStatus(name='recorder', behind=2.0)] * 2
+    fanout.output(output(), Params(), 0)
+    assert broken not in fanout
+    assert fanout.statuses() == [reporting.status()]
