@@ -14,6 +14,7 @@ message in Python, would make the writer the bottleneck of a free-running node.
 
 from __future__ import annotations
 
+import contextlib
 import os
 from pathlib import Path
 import struct
@@ -89,12 +90,19 @@ class McapLog:
         self._chunk_size = chunk_size
         self._flush_interval = flush_interval
         self._closed = False
+        self._broken = False
+        if self.path.is_dir():
+            raise RecorderError(f'cannot record to {self.path}: it is a folder; name the .mcap '
+                                f'file to write, such as {self.path / "run.mcap"}')
         # 'x' refuses an existing file atomically: no window between a check and the open.
         try:
             self._file: BinaryIO = open(self.path, 'wb' if overwrite else 'xb')
         except FileExistsError:
             raise RecorderError(f'{self.path} exists: refusing to overwrite it (allow it with '
                                 '--overwrite or record.overwrite)') from None
+        except FileNotFoundError:
+            raise RecorderError(f'cannot create {self.path}: the folder {self.path.parent} '
+                                'does not exist') from None
         except OSError as exc:
             raise RecorderError(f'cannot create {self.path}: {exc.strerror}') from None
         from mcap import __version__ as mcap_version
@@ -112,9 +120,16 @@ class McapLog:
         self._end_time = 0
         self._metadata_count = 0
         self._new_chunk()
-        self._emit(_MAGIC)
-        self._emit(self._serialise(records.Header(
-            profile='ros2', library=f'pendimpact_ros {__version__}; mcap {mcap_version}')))
+        # The header goes to the OS now: a writer killed before its first flush leaves an
+        # MCAP file that mcap-recover rebuilds, not an empty one.
+        try:
+            self._emit(_MAGIC)
+            self._emit(self._serialise(records.Header(
+                profile='ros2', library=f'pendimpact_ros {__version__}; mcap {mcap_version}')))
+            self._file.flush()
+        except OSError as exc:
+            self.abandon()
+            raise RecorderError(f'cannot write {self.path}: {exc.strerror or exc}') from None
         self._last_flush = time.monotonic()
         self.messages = 0
 
@@ -126,7 +141,12 @@ class McapLog:
         return bytes(builder.end())  # type: ignore[no-untyped-call]
 
     def _emit(self, data: bytes) -> None:
-        self._file.write(data)
+        try:
+            self._file.write(data)
+        except OSError:
+            # Part of it may be in the file: every offset from here on would be wrong.
+            self._broken = True
+            raise
         self._offset += len(data)
 
     def _new_chunk(self) -> None:
@@ -275,7 +295,11 @@ class McapLog:
     def flush(self, now: float | None = None) -> None:
         """Close the open chunk and hand everything written so far to the OS."""
         self._finish_chunk()
-        self._file.flush()
+        try:
+            self._file.flush()
+        except OSError:
+            self._broken = True
+            raise
         self._last_flush = time.monotonic() if now is None else now
 
     def seconds_to_flush(self) -> float:
@@ -289,12 +313,20 @@ class McapLog:
 
     def close(self) -> None:
         """Write the summary and close the file; calling it again does nothing."""
+        if self._broken:
+            self.abandon()
         if self._closed:
             return
         self._closed = True
         try:
             self._finish()
         finally:
+            self._file.close()
+
+    def abandon(self) -> None:
+        """Close the file as it is, without a summary (after a failed write)."""
+        self._closed = True
+        with contextlib.suppress(OSError):
             self._file.close()
 
     def _finish(self) -> None:
