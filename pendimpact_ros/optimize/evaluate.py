@@ -13,15 +13,13 @@ from __future__ import annotations
 from concurrent import futures
 import contextlib
 import dataclasses
-import importlib
-import multiprocessing
-import signal
 from typing import Any, Iterator, Mapping, Sequence
 
 import numpy as np
-from pendimpact_ros.core.errors import ConfigError, PendimpactError
+from pendimpact_ros.core.errors import ConfigError
 from pendimpact_ros.core.metrics import METRIC_NAMES
 from pendimpact_ros.optimize.problem import column, REDUCES
+from pendimpact_ros.sweep import backends
 from pendimpact_ros.sweep.tasks import format_value, OK, Outcome, run_tasks, Task
 
 #: Where designs run: local worker processes or a Dask cluster's executor.
@@ -75,28 +73,17 @@ def reduce_values(values: Any, how: str) -> float:
     return float(np.mean(array))
 
 
-def _ignore_interrupt() -> None:
-    # The parent handles Ctrl-C (the terminal sends it to the whole process group) and
-    # shuts the workers down itself; a worker keeps its design to the end.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 @contextlib.contextmanager
 def open_executor(jobs: int = 1, dask: str | None = None, *,
                   timeout: float = 10.0) -> Iterator[Executor | None]:
     """
     Yield where :func:`evaluate_many` runs designs; None means in this process.
 
-    Parameters
-    ----------
-    jobs
-        Local worker processes (forked, so that they inherit the compiled engine: load
-        it first, e.g. with :func:`pendimpact_ros.sweep.tasks.warm_up`); 1 runs here.
-    dask
-        Address of a Dask scheduler instead, e.g. ``tcp://127.0.0.1:8786``; its workers
-        must import pendimpact_ros.
-    timeout
-        Seconds to wait for the scheduler.
+    The sweep's workers (:func:`pendimpact_ros.sweep.backends.open_executor`): ``jobs``
+    forked local processes (load the engine first, e.g. with
+    :func:`pendimpact_ros.sweep.tasks.warm_up`, so that they inherit it; 1 runs here),
+    or the workers of the Dask scheduler at ``dask`` (they must import pendimpact_ros),
+    waited for ``timeout`` seconds.
 
     Raises
     ------
@@ -104,35 +91,21 @@ def open_executor(jobs: int = 1, dask: str | None = None, *,
         If ``jobs`` < 1, distributed is not installed or the scheduler is unreachable.
 
     """
-    if dask is not None:
-        try:
-            distributed = importlib.import_module('distributed')
-        except ImportError:
-            raise ConfigError('--dask needs the dask extra: pip install '
-                              '"pendimpact_ros[dask]" (dask[distributed])') from None
-        try:
-            client = distributed.Client(dask, timeout=timeout, set_as_default=False)
-        except (OSError, TimeoutError, ValueError) as exc:
-            raise ConfigError(f'--dask {dask}: cannot reach a Dask scheduler there '
-                              f'({" ".join(str(exc).split())})') from None
-        try:
-            # pure=False: a design's runs are not worth hashing to find a repeat.
-            yield client.get_executor(pure=False)
-        finally:
-            client.close()
-        return
-    if jobs < 1:
+    if dask is None and jobs < 1:
         raise ConfigError(f'--jobs {jobs} is invalid: allowed is an integer >= 1')
-    if jobs == 1:
+    if dask is None and jobs == 1:
         yield None
         return
-    pool = futures.ProcessPoolExecutor(max_workers=jobs,
-                                       mp_context=multiprocessing.get_context('fork'),
-                                       initializer=_ignore_interrupt)
-    try:
+    with backends.open_executor(jobs=None if dask is not None else jobs, dask=dask,
+                                timeout=timeout) as pool:
         yield pool
-    finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _worker_died(tasks: Sequence[Task], reason: str) -> list[Outcome]:
+    # Called in this process by the sweep's crash isolation: the design whose runs took
+    # a worker down alone fails, with the reason, and the optimization goes on.
+    return [Outcome(task.table, task.index, None, f'its worker process died ({reason})')
+            for task in tasks]
 
 
 def evaluate_many(designs: Sequence[Sequence[Task]],
@@ -141,15 +114,20 @@ def evaluate_many(designs: Sequence[Sequence[Task]],
     Run the tasks of each design; yield each design's outcomes, in the order given.
 
     A failed run is an outcome with its error (the sweep's
-    :func:`~pendimpact_ros.sweep.tasks.run_task` catches it); a worker process that
-    dies ends the optimization with a PendimpactError (what is done is kept).
+    :func:`~pendimpact_ros.sweep.tasks.run_task` catches it); a design whose runs kill
+    their worker process fails with that reason, and the others go on.
     """
     if executor is None:
         for tasks in designs:
             yield run_tasks(tasks)
         return
-    try:
-        yield from executor.map(run_tasks, designs)
-    except futures.process.BrokenProcessPool as exc:
-        raise PendimpactError(f'a worker process died ({exc}); the designs done so far '
-                              'are kept: run the same command again to resume') from None
+    # The sweep's map isolates a crashing design; results come as they finish and are
+    # handed on in the order given.
+    done: dict[int, list[Outcome]] = {}
+    following = 0
+    for position, outcomes in backends.imap_tasks(executor, run_tasks, designs, chunk=1,
+                                                  on_crash=_worker_died):
+        done[position] = outcomes
+        while following in done:
+            yield done.pop(following)
+            following += 1

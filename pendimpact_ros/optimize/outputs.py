@@ -2,7 +2,7 @@
 What an optimization leaves in its folder besides the history.
 
 ``best.yaml`` (a parameter file: the base with the best design), ``result.json``
-(DESIGN.md section 5: ``best``, ``objective``, ``constraints``, ``feasible``,
+(docs/optimize.md: ``best``, ``objective``, ``constraints``, ``feasible``,
 ``evaluations``, ``seed``, and what they are measured against), ``response.csv`` (every
 run of the best design, the base design and the bare structure, for the response plot)
 and, with a front, ``front.csv``. Nothing here depends on how many workers ran or on

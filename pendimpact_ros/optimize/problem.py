@@ -1,7 +1,7 @@
 """
 The design problem: an optimization file becomes design variables, load cases and goals.
 
-An optimization file is written in the sweep file's style (DESIGN.md section 4)::
+An optimization file is written in the sweep file's style (docs/sweeps.md)::
 
     base: ../paper_single.yaml          # a parameter file, relative to this file
     title: ...                          # optional, for the plots
