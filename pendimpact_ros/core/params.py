@@ -25,15 +25,21 @@ import dataclasses
 import difflib
 import math
 from pathlib import Path
-import re
 import types
 from typing import Any, Iterable, Mapping, Sequence
 
+from pendimpact_ros.core import yaml_files
 from pendimpact_ros.core.errors import ConfigError
+from pendimpact_ros.core.param_files import read_sections, ROS_NODE_PARAMETERS
+from pendimpact_ros.core.yaml_files import LIMITS_PAGE, MAX_LIST_LENGTH, quote
 import yaml
 
 #: The node name under which parameter files keep their values.
 NODE_NAME = 'pendimpact_sim'
+
+#: Most runs one sweep file may ask for (the product of its ``vary`` lists and ranges
+#: and its ``sets``): at a second a run, a day and more on two cores.
+MAX_RUNS = 100_000
 
 ABSORBER_TYPES = ('none', 'single', 'double', 'classical')
 FORMULATIONS = ('exact', 'paper')
@@ -142,7 +148,13 @@ class ParamSpec:
         return True
 
     def _error(self, value: Any) -> ConfigError:
-        message = f'{self.name} = {value!r} is invalid: allowed is {self.allowed()}'
+        message = f'{self.name} = {quote(value)} is invalid: allowed is {self.allowed()}'
+        if self.kind == 'str' and isinstance(value, bool):
+            # ROS 2's parser reads a bare off/on/yes/no/y/n as a boolean too, and a
+            # string parameter refuses a boolean there as well: the word needs quotes.
+            word = next((c for c in self.choices if c in ('off', 'on')), 'off')
+            message += (f' (a bare off, on, yes, no, y or n is a boolean in YAML, for ROS 2 '
+                        f"too: quote the word, e.g. {self.name}: '{word}')")
         return ConfigError(message)
 
 
@@ -253,13 +265,29 @@ def spec(name: str) -> ParamSpec:
 
 def unknown_name_message(name: str, where: str = '') -> str:
     """Say that ``name`` is not a parameter, suggesting the nearest valid one."""
+    if len(name) > yaml_files.QUOTE_CHARS:
+        return f'{where}unknown parameter {quote(name)}'
     close = difflib.get_close_matches(name, SPEC_BY_NAME, n=1, cutoff=0.6)
     if not close:
         # A misspelt section still usually keeps its leaf name.
         leaf = name.rsplit('.', 1)[-1]
         close = [n for n in SPEC_BY_NAME if n.rsplit('.', 1)[-1] == leaf][:1]
     hint = f'; did you mean {close[0]!r}?' if close else ''
-    return f'{where}unknown parameter {name!r}{hint}'
+    return f'{where}unknown parameter {quote(name)}{hint}'
+
+
+def check_declared(names: Iterable[str]) -> None:
+    """
+    Raise ConfigError for a name that is neither in SPECS nor one of ROS_NODE_PARAMETERS.
+
+    For the node's parameter sets: rclpy refuses a set of an undeclared parameter, but
+    not of one named '' (its check tests the names for truth), which would then stay
+    declared on the node for good.
+    """
+    for name in names:
+        if name not in SPEC_BY_NAME and name not in ROS_NODE_PARAMETERS:
+            raise ConfigError(unknown_name_message(name) if name else
+                              'a parameter name is empty: the node declares none such')
 
 
 @dataclasses.dataclass(frozen=True)
@@ -353,7 +381,7 @@ def _check_consistency(v: Mapping[str, Any]) -> None:
     """Check what no single parameter can check alone."""
     kind = v['absorber.type']
     _, _, s0, sd0 = v['initial.state']       # finite: the array's own check saw to it
-    state = f'initial.state = {list(v["initial.state"])!r} is invalid: '
+    state = f'initial.state = {quote(list(v["initial.state"]))} is invalid: '
     if kind == 'single' and not 0.0 <= s0 <= 2.0 * math.pi:
         raise ConfigError(
             f'{state}the single stop needs the pendulum angle 0 <= s <= 2 pi (the stop is '
@@ -383,45 +411,14 @@ def _check_consistency(v: Mapping[str, Any]) -> None:
 # -- files and overrides ------------------------------------------------------------
 
 
-class _Loader(yaml.SafeLoader):  # type: ignore[misc]  # yaml has no type information
-    """YAML that reads 1e-4 as a number, as ROS 2 does, and refuses a key given twice."""
-
-
-# YAML 1.1 (PyYAML) wants a decimal point in a float, so 1e-4 would be the string
-# '1e-4'; ROS 2 reads it as a double, and so must every program here. Quoted, it stays
-# a string.
-_Loader.add_implicit_resolver(
-    'tag:yaml.org,2002:float',
-    re.compile(r"""^(?:[-+]?[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+
-                 |[-+]?[0-9][0-9_]*\.[0-9_]*
-                 |[-+]?\.[0-9_]+(?:[eE][-+]?[0-9]+)?
-                 |[-+]?\.(?:inf|Inf|INF)
-                 |\.(?:nan|NaN|NAN))$""", re.X),
-    list('-+0123456789.'))
-
-
-def _construct_mapping(loader: _Loader, node: yaml.MappingNode) -> dict[Any, Any]:
-    # PyYAML would silently keep the last of two equal keys: a typo'd file would lose a
-    # value without a word.
-    mapping: dict[Any, Any] = {}
-    for key_node, value_node in node.value:
-        key = loader.construct_object(key_node)
-        if key in mapping:
-            raise ConfigError(f'{key!r} is given twice (line {key_node.start_mark.line + 1})')
-        mapping[key] = loader.construct_object(value_node, deep=True)
-    return mapping
-
-
-_Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
-
-
 def yaml_load(text: str) -> Any:
     """
-    Parse YAML as the programs read parameter and sweep files (see _Loader).
+    Parse YAML as the programs read parameter and sweep files (yaml_files.parse).
 
-    Raises ConfigError for a key given twice, yaml.YAMLError for invalid YAML.
+    Raises ConfigError for a key given twice or a limit passed, yaml.YAMLError for
+    invalid YAML.
     """
-    return yaml.load(text, Loader=_Loader)  # noqa: S506 - a SafeLoader subclass
+    return yaml_files.parse(text)
 
 
 def flatten(mapping: Mapping[str, Any], *, where: str = '',
@@ -433,7 +430,7 @@ def flatten(mapping: Mapping[str, Any], *, where: str = '',
     ``unknown`` list is given, is appended to it and left out.
     """
     if not isinstance(mapping, Mapping):
-        raise ConfigError(f'{where}expected a mapping of parameters, got {mapping!r}')
+        raise ConfigError(f'{where}expected a mapping of parameters, got {quote(mapping)}')
     flat: dict[str, Any] = {}
 
     def walk(prefix: str, node: Mapping[str, Any]) -> None:
@@ -455,26 +452,57 @@ def flatten(mapping: Mapping[str, Any], *, where: str = '',
 
 def read_yaml_file(path: Path, what: str) -> Any:
     """
-    Read a YAML file as yaml_load does; errors are ConfigError naming the file.
+    Read a YAML file within the limits of yaml_files; errors are ConfigError naming it.
 
     ``what`` says what the file is, for the message ('parameter file', 'sweep file').
+    A sweep file's ``vary`` ranges and run count are bounded here too (see
+    :func:`_check_sweep_size`).
     """
-    try:
-        text = path.read_text(encoding='utf-8')
-    except OSError as exc:
-        raise ConfigError(f'{path}: cannot read the {what}: {exc.strerror}') from None
-    try:
-        return yaml_load(text)
-    except ConfigError as exc:
-        raise ConfigError(f'{path}: {exc}') from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(f'{path}: not valid YAML: {_one_line(exc)}') from None
+    document = yaml_files.read(path, what)
+    _check_sweep_size(document, f'{path}: ')
+    return document
+
+
+def _check_sweep_size(document: Any, where: str) -> None:
+    """
+    Refuse ``vary`` ranges beyond MAX_LIST_LENGTH values and sweeps beyond MAX_RUNS runs.
+
+    A range ``{start, stop, num}`` is a few bytes that expand to ``num`` values, and
+    ``vary`` multiplies its entries: the bound on lists has to apply before anything
+    expands them, which is why it is checked as the file is read.
+    """
+    if not isinstance(document, Mapping):
+        return
+    sets = document.get('sets')
+    runs = len(sets) if isinstance(sets, list) and sets else 1
+    vary = document.get('vary')
+    for name, entry in (vary.items() if isinstance(vary, Mapping) else ()):
+        count = len(entry) if isinstance(entry, list) else 1
+        if isinstance(entry, Mapping):
+            num = entry.get('num')
+            if isinstance(num, int) and not isinstance(num, bool) and num > MAX_LIST_LENGTH:
+                raise ConfigError(
+                    f'{where}vary.{str(name)[:yaml_files.QUOTE_CHARS]}: num: {num:,} values '
+                    f'are beyond the limit of {MAX_LIST_LENGTH:,} per range ({LIMITS_PAGE})')
+            count = num if isinstance(num, int) and num > 0 else 1
+        runs *= max(count, 1)
+        if runs > MAX_RUNS:
+            raise ConfigError(f'{where}vary and sets ask for more than {MAX_RUNS:,} runs, '
+                              f'the limit of a sweep ({LIMITS_PAGE})')
+    if runs > MAX_RUNS:
+        raise ConfigError(f'{where}sets ask for more than {MAX_RUNS:,} runs, the limit of '
+                          f'a sweep ({LIMITS_PAGE})')
 
 
 def read_param_file(path: str | Path, *, node_name: str = NODE_NAME, wildcard: bool = True,
                     unknown: list[str] | None = None) -> dict[str, Any]:
     """
     Read a ROS 2 parameter file and return its parameters flat, unvalidated types.
+
+    The file is read as :func:`pendimpact_ros.core.param_files.read_sections` reads it:
+    within the limits, under the rules of ROS's own parser, and an empty file is
+    refused. The parameters rclpy declares on every node (ROS_NODE_PARAMETERS, which
+    ``ros2 param dump`` writes) are left out: offline, they mean nothing.
 
     Parameters
     ----------
@@ -483,7 +511,9 @@ def read_param_file(path: str | Path, *, node_name: str = NODE_NAME, wildcard: b
     node_name
         The section to read (``NODE:`` or ``/NODE:``).
     wildcard
-        Read the ``/**:`` sections too.
+        Read the ``/**:`` sections too; and if the file has no section for the node by
+        its bare name, the one for it in a namespace (``/rig1/NODE:``, as ``ros2 param
+        dump`` writes it for a node in a namespace).
     unknown
         If given, the file is read as ROS would read it for a node that has more
         parameters than ours: unknown names are appended here instead of refused, and a
@@ -492,31 +522,27 @@ def read_param_file(path: str | Path, *, node_name: str = NODE_NAME, wildcard: b
     """
     path = Path(path)
     where = f'{path}: '
-    document = read_yaml_file(path, 'parameter file')
-    if document is None:
-        return {}
-    if not isinstance(document, Mapping):
-        raise ConfigError(f'{where}expected `{node_name}: ros__parameters: ...` at the top')
-    # ROS 2 accepts the node's name, with or without a leading slash, and the '/**'
-    # wildcard; several may appear and are merged in file order.
-    found = False
+    sections = read_sections(path)
+    names = (node_name, '**') if wildcard else (node_name,)
+    chosen = [(name, section) for name, section in sections if name.lstrip('/') in names]
+    if not chosen and wildcard:
+        chosen = [(name, section) for name, section in sections
+                  if name.rsplit('/', 1)[-1] == node_name]
+        if len(chosen) > 1:
+            raise ConfigError(
+                f'{where}{node_name} has sections in several namespaces ('
+                + ', '.join(quote(name) for name, _ in chosen[:4])
+                + '): keep the one to run')
+    # ROS merges the sections that apply in file order, and so does this.
     flat: dict[str, Any] = {}
-    for key, section in document.items():
-        if str(key).lstrip('/') not in ((node_name, '**') if wildcard else (node_name,)):
-            continue
-        if not isinstance(section, Mapping) or 'ros__parameters' not in section:
-            raise ConfigError(f'{where}{key!r} has no ros__parameters mapping')
-        flat.update(flatten(section['ros__parameters'] or {}, where=where, unknown=unknown))
-        found = True
-    if not found and unknown is None:
-        raise ConfigError(
-            f'{where}no `{node_name}:` (or `/**:`) section with ros__parameters; found '
-            + ', '.join(repr(str(k)) for k in document))
+    for _, section in chosen:
+        ours = {k: v for k, v in section.items() if k not in ROS_NODE_PARAMETERS}
+        flat.update(flatten(ours, where=where, unknown=unknown))
+    if not chosen and unknown is None:
+        found = ', '.join(quote(name) for name, _ in sections[:4])
+        raise ConfigError(f'{where}no `{node_name}:` (or `/**:`) section with '
+                          f'ros__parameters; found {found or "none"}')
     return flat
-
-
-def _one_line(exc: BaseException) -> str:
-    return ' '.join(str(exc).split())
 
 
 def parse_override(text: str) -> tuple[str, Any]:
@@ -524,7 +550,8 @@ def parse_override(text: str) -> tuple[str, Any]:
     name, sep, raw = text.partition('=')
     name = name.strip()
     if not sep or not name:
-        raise ConfigError(f'--set {text!r}: expected NAME=VALUE, e.g. absorber.restitution=0.6')
+        raise ConfigError(f'--set {quote(text)}: expected NAME=VALUE, e.g. '
+                          'absorber.restitution=0.6')
     spec(name)
     try:
         value = yaml_load(raw) if raw.strip() else ''
@@ -543,5 +570,10 @@ def parse_overrides(texts: Iterable[str]) -> dict[str, Any]:
 def load(path: str | Path | None = None, overrides: Iterable[str] = ()) -> Params:
     """Read a parameter file (or the defaults) and apply ``--set`` overrides."""
     base = read_param_file(path) if path is not None else {}
+    for name, value in base.items():
+        try:
+            spec(name).check(value)
+        except ConfigError as exc:
+            raise ConfigError(f'{path}: {exc}') from None
     base.update(parse_overrides(overrides))
     return Params(base)

@@ -195,7 +195,8 @@ def test_lenient_reading_collects_unknown_names_and_allows_no_section(tmp_path: 
     unknown: list[str] = []
     flat = read_param_file(f, wildcard=False, unknown=unknown)
     assert flat == {'absorber.restitution': 0.3}
-    assert unknown == ['use_sim_time', 'absorber.mas_ratio']
+    # use_sim_time is rclpy's own (ROS_NODE_PARAMETERS): neither ours nor unknown.
+    assert unknown == ['absorber.mas_ratio']
     other = tmp_path / 'other.yaml'
     other.write_text('other_node:\n  ros__parameters: {x: 1}\n')
     assert read_param_file(other, unknown=[]) == {}
