@@ -84,8 +84,10 @@ from geometry_msgs.msg import WrenchStamped
 from pendimpact_ros.cli.common import EXIT_OK, program_name, run_main
 from pendimpact_ros.core.errors import ConfigError, IntegrationError, PendimpactError
 from pendimpact_ros.core.geometry import robot_description
+from pendimpact_ros.core.param_files import check_param_files
 from pendimpact_ros.core.params import (
-    NODE_NAME, Params, ParamSpec, read_param_file, SPEC_BY_NAME, SPECS, unknown_name_message)
+    check_declared, NODE_NAME, Params, ParamSpec, read_param_file, SPEC_BY_NAME, SPECS,
+    unknown_name_message)
 from pendimpact_ros.core.records import Output
 from pendimpact_ros.core.simulator import Simulator, Status
 from pendimpact_ros.node import messages as rm
@@ -416,6 +418,7 @@ class SimNode(Node):
         return [as_declared_type(p) for p in parameters]
 
     def _candidate(self, parameters: Sequence[Parameter]) -> Params:
+        check_declared(p.name for p in parameters)
         changes = {p.name: python_value(p.value) for p in parameters
                    if p.name in SPEC_BY_NAME}
         candidate = self._params.with_overrides(changes)
@@ -896,6 +899,7 @@ def main(args: Sequence[str] | None = None) -> int:
 
 
 def _run(args: Sequence[str] | None) -> int:
+    check_param_files(sys.argv if args is None else args)
     rclpy.init(args=None if args is None else list(args))
     node: SimNode | None = None
     try:
