@@ -19,14 +19,14 @@ import math
 from typing import Any, Callable, Sequence
 
 from pendimpact_ros.core.errors import ConfigError
+# One reading of ROS's command line and node parameters, shared with the programs without ROS.
+from pendimpact_ros.core.param_files import parameter_files, ROS_NODE_PARAMETERS  # noqa: F401
 from pendimpact_ros.core.params import (
-    NODE_NAME, Params, ParamSpec, read_param_file, SPEC_BY_NAME, SPECS, unknown_name_message)
+    check_declared, NODE_NAME, Params, ParamSpec, read_param_file, SPEC_BY_NAME, SPECS,
+    unknown_name_message)
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-
-#: Parameters rclpy declares on every node, which a parameter file may set as well.
-ROS_NODE_PARAMETERS = ('use_sim_time', 'start_type_description_service')
 
 
 def parameter_descriptor(spec: ParamSpec) -> ParameterDescriptor:
@@ -70,23 +70,6 @@ def as_declared_type(parameter: Parameter) -> Parameter:
         return Parameter(parameter.name, Parameter.Type.DOUBLE_ARRAY,
                          [float(v) for v in parameter.value])
     return parameter
-
-
-def parameter_files(args: Sequence[str]) -> list[str]:
-    """Return the ``--params-file`` paths among the ROS arguments of a command line."""
-    files: list[str] = []
-    inside = expect = False
-    for arg in args:
-        if expect:
-            files.append(arg)
-            expect = False
-        elif arg == '--ros-args':
-            inside = True
-        elif arg == '--':
-            inside = False
-        elif inside and arg == '--params-file':
-            expect = True
-    return files
 
 
 def own_section(path: str) -> tuple[dict[str, Any], list[str]]:
@@ -188,6 +171,8 @@ class ParameterGate:
 
     def candidate(self, parameters: Sequence[Parameter]) -> Params:
         """Return the accepted set with ``parameters`` applied; ConfigError if not allowed."""
+        # rclpy lets a parameter named '' through its undeclared-name check.
+        check_declared(p.name for p in parameters)
         changes = {p.name: python_value(p.value) for p in parameters
                    if p.name in SPEC_BY_NAME}
         candidate = self.accepted.with_overrides(changes)

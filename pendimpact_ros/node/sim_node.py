@@ -81,6 +81,7 @@ from geometry_msgs.msg import WrenchStamped
 from pendimpact_ros.cli.common import EXIT_OK, program_name, run_main
 from pendimpact_ros.core.errors import ConfigError, IntegrationError, PendimpactError
 from pendimpact_ros.core.geometry import robot_description
+from pendimpact_ros.core.param_files import check_param_files
 from pendimpact_ros.core.params import NODE_NAME, Params
 from pendimpact_ros.core.records import NS_PER_S, Output
 from pendimpact_ros.core.simulator import Simulator, Status
@@ -547,6 +548,7 @@ def main(args: Sequence[str] | None = None) -> int:
 
 
 def _run(args: Sequence[str] | None) -> int:
+    check_param_files(sys.argv if args is None else args)
     rclpy.init(args=None if args is None else list(args))
     node: SimNode | None = None
     try:
