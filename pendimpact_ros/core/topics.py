@@ -44,6 +44,14 @@ class Topic:
     node: bool = True
 
 
+#: The highest rate a controller may send each command topic at [messages/s] (docs/node.md).
+COMMAND_RATE_MAX = 1000
+#: The longest wall time the node may leave the commands in their queue [s]: the
+#: pacing's MAX_BACKLOG, past which the node drops its backlog (a slip) anyway.
+COMMAND_HOLD_MAX = 1.0
+#: The depth of the command topics' queues.
+COMMAND_DEPTH = int(COMMAND_RATE_MAX * COMMAND_HOLD_MAX)
+
 #: Every topic of the node and of its logs, by the name the node uses.
 TOPICS: dict[str, Topic] = {
     # The state at every sample.
@@ -60,9 +68,11 @@ TOPICS: dict[str, Topic] = {
     '/clock': Topic('rosgraph_msgs/msg/Clock', 1),
     # At 1 Hz.
     '/diagnostics': Topic('diagnostic_msgs/msg/DiagnosticArray', 10),
-    # The commands the node receives.
-    'excitation': Topic('std_msgs/msg/Float64MultiArray', 10),
-    'external_force': Topic('geometry_msgs/msg/WrenchStamped', 10),
+    # The commands the node receives: a queue for COMMAND_RATE_MAX messages a second
+    # for COMMAND_HOLD_MAX s, the longest the executor may go without taking them (a
+    # longer stall drops the pacing backlog too), so that none is lost at that rate.
+    'excitation': Topic('std_msgs/msg/Float64MultiArray', COMMAND_DEPTH),
+    'external_force': Topic('geometry_msgs/msg/WrenchStamped', COMMAND_DEPTH),
     # tf2's broadcasters: depth 100; static transforms are latched.
     '/tf': Topic('tf2_msgs/msg/TFMessage', 100, node=False),
     '/tf_static': Topic('tf2_msgs/msg/TFMessage', 1, latched=True, node=False),

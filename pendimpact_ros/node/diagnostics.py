@@ -22,6 +22,12 @@ from pendimpact_ros.node.pacing import Pacer
 DIAGNOSTICS_PERIOD = 1.0
 #: A measured real-time factor below this share of the target is a WARN.
 BEHIND_SHARE = 0.95
+#: The command topics, each with counters ``commands_TOPIC`` (received) and
+#: ``refused_commands_TOPIC``.
+COMMAND_TOPICS = ('excitation', 'external_force')
+#: The counters reported by kind, besides the fixed ones: commands by topic, and
+#: ``refused_parameter_sets_by_KIND`` (KIND of parameters.REFUSAL_KINDS).
+BY_KIND = ('commands_', 'refused_commands_', 'refused_parameter_sets_by_')
 
 
 class SimulationDiagnostics:
@@ -93,6 +99,7 @@ class SimulationDiagnostics:
             'impacts_episode': str(sim.impacts),
             'rejected_commands': str(counters['rejected_commands']),
             'refused_parameter_sets': str(counters['refused_parameter_sets']),
+            **{k: str(n) for k, n in counters.items() if k.startswith(BY_KIND)},
             'external_force': f'{sim.external_force:g}',
             'external_force_timeouts': str(counters['external_force_timeouts']),
             'excitation_amplitude': f'{amplitude:g}',

@@ -9,24 +9,37 @@ callbacks: integers given for float parameters become floats (before rclpy's typ
 check refuses them); the candidate :class:`~pendimpact_ros.core.params.Params` is built
 and the node asked whether it can take it now, and if not the set is refused with the
 reason and nothing changes; an accepted set is committed, as a new frozen ``Params``,
-to the node's queue, and the node's tick applies it. A parameter file's
+to the node's queue, and the node's tick applies it. Every refusal of a set from outside
+(the parameter services, ``ros2 param set``) is counted once, by kind
+(:data:`REFUSAL_KINDS`): rclpy's own (an undeclared name, a read-only parameter, a wrong
+type, a value outside the descriptor's range) as well as the validation's. A parameter
+file's
 ``pendimpact_sim:`` section applies in any namespace (see :func:`declare_parameters`).
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Sequence, TypeVar
 
 from pendimpact_ros.core.errors import ConfigError
 from pendimpact_ros.core.params import (
     NODE_NAME, Params, ParamSpec, read_param_file, SPEC_BY_NAME, SPECS, unknown_name_message)
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rclpy.exceptions import ParameterNotDeclaredException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+_Result = TypeVar('_Result')
+
 #: Parameters rclpy declares on every node, which a parameter file may set as well.
 ROS_NODE_PARAMETERS = ('use_sim_time', 'start_type_description_service')
+
+#: Why a parameter set was refused: rclpy's checks, in the order it makes them (the name
+#: is not declared, the parameter is read-only, the value has another type, or lies
+#: outside the descriptor's range), then the validation of the whole set; anything else
+#: rclpy refuses (none of our descriptors has a step) is ``other``.
+REFUSAL_KINDS = ('undeclared', 'read_only', 'type', 'range', 'validation', 'other')
 
 
 def parameter_descriptor(spec: ParamSpec) -> ParameterDescriptor:
@@ -179,9 +192,10 @@ class ParameterGate:
         self._commit = commit
         #: The last accepted set: in force, or queued to be.
         self.accepted = accepted
-        #: Sets refused by the validation (rclpy's own refusals, of a read-only parameter
-        #: or a value outside a range, happen before it and are not counted).
-        self.refused = 0
+        #: Sets from outside refused, by kind (REFUSAL_KINDS); the node's own sets (the
+        #: excitation topic's) are not counted here but as refused commands.
+        self.refused = dict.fromkeys(REFUSAL_KINDS, 0)
+        self._validation_refused = False
         node.add_pre_set_parameters_callback(self._on_pre_set)
         node.add_on_set_parameters_callback(self._on_set)
         node.add_post_set_parameters_callback(self._on_post_set)
@@ -198,8 +212,44 @@ class ParameterGate:
         """Declare ``params`` again, after the node could not apply what was accepted."""
         changed = [s for s in SPECS if params[s.name] != self.accepted[s.name]]
         self.accepted = params
-        self._node.set_parameters([Parameter(s.name, value=ros_value(s, params[s.name]))
-                                   for s in changed])
+        # rclpy's own method: the node's own set, not one from outside to count.
+        Node.set_parameters(self._node, [Parameter(s.name, value=ros_value(s, params[s.name]))
+                                         for s in changed])
+
+    def counted(self, parameters: Sequence[Parameter],
+                set_atomically: Callable[[], _Result]) -> _Result:
+        """
+        Return what ``set_atomically`` (the set of ``parameters``) returns; count a refusal.
+
+        For the sets from outside: the node's ``set_parameters_atomically`` passes rclpy's
+        through here. A refusal by the validation is known from the on-set stage; any
+        other comes from rclpy's checks, before it, and is told apart by the descriptors.
+        """
+        self._validation_refused = False
+        try:
+            result = set_atomically()
+        except ParameterNotDeclaredException:
+            self.refused['undeclared'] += 1
+            raise
+        if not getattr(result, 'successful', True):
+            kind = 'validation' if self._validation_refused else self._rclpy_refusal(parameters)
+            self.refused[kind] += 1
+        return result
+
+    def _rclpy_refusal(self, parameters: Sequence[Parameter]) -> str:
+        # rclpy checks each parameter in turn: read-only, then type, then range.
+        for parameter in (as_declared_type(p) for p in parameters):
+            if not self._node.has_parameter(parameter.name):
+                return 'undeclared'
+            descriptor = self._node.describe_parameter(parameter.name)
+            if descriptor.read_only:
+                return 'read_only'
+            if parameter.type_ != self._node.get_parameter(parameter.name).type_:
+                return 'type'
+            for span in descriptor.floating_point_range:
+                if not span.from_value <= parameter.value <= span.to_value:
+                    return 'range'
+        return 'other'
 
     def _on_pre_set(self, parameters: list[Parameter]) -> list[Parameter]:
         # Runs before rclpy's type check, which would refuse `2` for a double.
@@ -210,7 +260,7 @@ class ParameterGate:
         try:
             self.candidate(parameters)
         except ConfigError as exc:
-            self.refused += 1
+            self._validation_refused = True
             return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)
 

@@ -41,3 +41,13 @@ CLOCK = PROFILES['/clock']
 DIAGNOSTICS = PROFILES['/diagnostics']
 #: excitation and external_force, the commands the node receives.
 COMMANDS = PROFILES['excitation']
+
+#: Calls that may wait for an answer on each service (~/reset, ~/pause, ~/step), in its
+#: request queue and in its reply queue: a burst of this many concurrent calls is
+#: answered in full (a client needs a reply queue as deep to receive them all).
+SERVICE_DEPTH = 1000
+#: The profile of the node's services: rclpy's default (reliable, volatile) but deeper
+#: than its 10, which drops calls of a burst unanswered.
+SERVICES = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=SERVICE_DEPTH,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)

@@ -89,7 +89,8 @@ from pendimpact_ros.node import qos
 from pendimpact_ros.node.commands import (
     CommandQueue, Excitation, excitation_error, external_force_error, ExternalForce, Pause,
     pause_reply, refusal, Reset, reset_reply, SetParams, Step, step_reply, TWO_PI)
-from pendimpact_ros.node.diagnostics import DIAGNOSTICS_PERIOD, SimulationDiagnostics
+from pendimpact_ros.node.diagnostics import (
+    COMMAND_TOPICS, DIAGNOSTICS_PERIOD, SimulationDiagnostics)
 from pendimpact_ros.node.pacing import Pacer
 from pendimpact_ros.node.parameters import (
     declare_parameters, excitation_parameters, parameter_files, ParameterGate)
@@ -100,6 +101,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray, String
@@ -107,6 +109,9 @@ from std_srvs.srv import SetBool, Trigger
 
 #: At most one warning a second per kind of refused input.
 WARNING_PERIOD = 1.0
+#: ~/step calls queued before a tick beyond which a call is refused (``busy``): the tick
+#: applies every queued step at once, so this bounds the time one tick can take.
+MAX_QUEUED_STEPS = 100
 
 
 class _Throttle:
@@ -160,7 +165,8 @@ class SimNode(Node):
 
         # Counters for diagnostics.
         self._impacts = 0
-        self._rejected_commands = 0
+        self._commands = dict.fromkeys(COMMAND_TOPICS, 0)
+        self._rejected_commands = dict.fromkeys(COMMAND_TOPICS, 0)
         self._force_timeouts = 0
         self._diagnostics = SimulationDiagnostics(self.get_fully_qualified_name(),
                                                   wall=time.monotonic())
@@ -194,9 +200,9 @@ class SimNode(Node):
                                  qos.COMMANDS)
         self.create_subscription(WrenchStamped, 'external_force', self._on_force,
                                  qos.COMMANDS)
-        self.create_service(Trigger, '~/reset', self._on_reset)
-        self.create_service(SetBool, '~/pause', self._on_pause)
-        self.create_service(Trigger, '~/step', self._on_step)
+        self.create_service(Trigger, '~/reset', self._on_reset, qos_profile=qos.SERVICES)
+        self.create_service(SetBool, '~/pause', self._on_pause, qos_profile=qos.SERVICES)
+        self.create_service(Trigger, '~/step', self._on_step, qos_profile=qos.SERVICES)
         self._pub_fields.publish(rm.impact_fields_message())
         self._pub_urdf.publish(String(data=self._description))
 
@@ -210,12 +216,29 @@ class SimNode(Node):
 
     # -- callbacks: check and queue -----------------------------------------------
 
+    def set_parameters_atomically(self, parameter_list: list[Parameter]) -> Any:
+        """Set ``parameter_list`` as rclpy does, counting a refusal by its kind."""
+        gate: ParameterGate | None = getattr(self, '_gate', None)
+        if gate is None:        # still declaring
+            return super().set_parameters_atomically(parameter_list)
+        return gate.counted(parameter_list,
+                            lambda: super(SimNode, self).set_parameters_atomically(parameter_list))
+
+    def set_parameters(self, parameter_list: list[Parameter]) -> list[Any]:
+        """Set each of ``parameter_list`` on its own, as rclpy does, counting refusals."""
+        return [self.set_parameters_atomically([parameter]) for parameter in parameter_list]
+
+    def _set_own(self, parameters: list[Parameter]) -> Any:
+        # The node's own set (the excitation topic's): a refusal is a refused command.
+        return Node.set_parameters_atomically(self, parameters)
+
     def _on_excitation(self, msg: Float64MultiArray) -> None:
         self._sinks.command('excitation', msg, self._sim.t)
+        self._commands['excitation'] += 1
         values = list(msg.data)
         error = excitation_error(values)
         if error is None and len(values) == 2:
-            result = self.set_parameters_atomically(excitation_parameters(values[0], values[1]))
+            result = self._set_own(excitation_parameters(values[0], values[1]))
             error = None if result.successful else result.reason
             if error is None:
                 self._queue.put(Excitation(values[0], values[1]))
@@ -231,6 +254,7 @@ class SimNode(Node):
 
     def _on_force(self, msg: WrenchStamped) -> None:
         self._sinks.command('external_force', msg, self._sim.t)
+        self._commands['external_force'] += 1
         force = msg.wrench.force.x
         now = self._sim.t
         timeout = float(self._gate.accepted['external_force.timeout'])
@@ -276,6 +300,11 @@ class SimNode(Node):
             response.message = refusal(
                 'failed', f'the simulation failed ({self._failure}): call ~/reset',
                 failure=self._failure)
+        elif steps >= MAX_QUEUED_STEPS:
+            response.success = False
+            response.message = refusal(
+                'busy', f'{steps} steps are queued already, the most the node takes before '
+                'a tick: call again after their replies', queued=steps)
         else:
             self._queue.put(Step())
             response.success = True
@@ -288,7 +317,7 @@ class SimNode(Node):
         self._sim.check_params(params, state=None if reset is None else reset.state)
 
     def _reject(self, topic: str, reason: str) -> None:
-        self._rejected_commands += 1
+        self._rejected_commands[topic] += 1
         self._warn(topic, f'{topic}: refused: {reason}')
 
     # -- the tick: apply, advance, publish ----------------------------------------
@@ -405,8 +434,7 @@ class SimNode(Node):
     def _do_switch(self) -> None:
         assert self._switch is not None
         switch, self._switch = self._switch, None
-        result = self.set_parameters_atomically(
-            excitation_parameters(switch.amplitude, switch.frequency))
+        result = self._set_own(excitation_parameters(switch.amplitude, switch.frequency))
         if result.successful:
             # The post-set callback queued it; apply it here, at the phase asked for.
             self._apply_queue()
@@ -489,9 +517,12 @@ class SimNode(Node):
         own (the tick before ran long, or the process was held up), whose samples the
         next tick published; backlog_ticks: ticks that used up their wall-time budget
         before publishing all that was due; slips: backlogs over pacing.MAX_BACKLOG
-        dropped; impacts; rejected_commands: refused excitation and external_force
-        messages; refused_parameter_sets: sets refused by validation (the excitation
-        topic's too); external_force_timeouts: holds ended by the watchdog.
+        dropped; impacts; commands_TOPIC: excitation and external_force messages
+        received; refused_commands_TOPIC: those refused (an excitation that its parameter
+        set refused among them), rejected_commands their sum; refused_parameter_sets_by_KIND:
+        sets from outside refused, by kind (parameters.REFUSAL_KINDS: rclpy's checks and
+        the validation), refused_parameter_sets their sum; external_force_timeouts: holds
+        ended by the watchdog.
         """
         return {
             'ticks': self._pacer.ticks,
@@ -499,8 +530,11 @@ class SimNode(Node):
             'backlog_ticks': self._pacer.backlog_ticks,
             'slips': self._pacer.slips,
             'impacts': self._impacts,
-            'rejected_commands': self._rejected_commands,
-            'refused_parameter_sets': self._gate.refused,
+            'rejected_commands': sum(self._rejected_commands.values()),
+            **{f'commands_{t}': n for t, n in self._commands.items()},
+            **{f'refused_commands_{t}': n for t, n in self._rejected_commands.items()},
+            'refused_parameter_sets': sum(self._gate.refused.values()),
+            **{f'refused_parameter_sets_by_{k}': n for k, n in self._gate.refused.items()},
             'external_force_timeouts': self._force_timeouts,
         }
 

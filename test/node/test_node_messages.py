@@ -88,7 +88,8 @@ def test_clock_message() -> None:
 @pytest.mark.parametrize('topic, depth, latched', [
     ('joint_states', 10, False), ('main_mass/accel', 10, False), ('impacts', 100, False),
     ('impacts/fields', 1, True), ('robot_description', 1, True), ('/clock', 1, False),
-    ('excitation', 10, False), ('external_force', 10, False),
+    # The command queues hold a second at 1 kHz (docs/node.md, issue 9), not DESIGN's 10.
+    ('excitation', 1000, False), ('external_force', 1000, False),
 ])
 def test_qos_profiles_are_design_section_4(topic: str, depth: int, latched: bool) -> None:
     profile = qos.PROFILES[topic]

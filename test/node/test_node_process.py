@@ -240,9 +240,12 @@ def test_bad_commands_and_sets_are_refused_while_publishing_goes_on(rig: Rig) ->
     rig.observer.spin_for(1.5)
     after = rig.diagnostic(after_ns=time.monotonic_ns())
     assert int(after['rejected_commands']) - int(before['rejected_commands']) == 8
-    # structure.mass = 0 and the excitation frequency 0, refused by the validation (the
-    # others by rclpy's range and read-only checks before it).
-    assert int(after['refused_parameter_sets']) - int(before['refused_parameter_sets']) == 2
+    # Each refusal counted once, by kind: the excitation frequency 0 as a refused command;
+    # structure.mass = 0 by the validation, the others by rclpy's checks before it.
+    expected = {'refused_commands_excitation': 5, 'refused_commands_external_force': 3,
+                'refused_parameter_sets': 4, 'refused_parameter_sets_by_validation': 1,
+                'refused_parameter_sets_by_range': 1, 'refused_parameter_sets_by_read_only': 2}
+    assert {key: int(after[key]) - int(before[key]) for key in expected} == expected
     assert rig.observer.get_parameter('excitation.frequency').double_value == 1.5
     assert rig.observer.get_parameter('excitation.amplitude').double_value == 0.5
     assert rig.observer.get_parameter('structure.mass').double_value == 1.0
