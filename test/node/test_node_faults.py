@@ -19,9 +19,13 @@ from typing import Any, Iterator
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
-from helpers.node_process import double, NODE, Observer, start_sim
+from helpers.node_process import DOMAIN, double, NODE, Observer, start_sim
+from pendimpact_ros.node.sim_node import MAX_QUEUED_STEPS, SimNode
 import pytest
 from rcl_interfaces.msg import ParameterType, ParameterValue
+import rclpy
+from rclpy.context import Context
+from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -121,6 +125,29 @@ def test_a_step_burst_beyond_the_bound_is_answered_with_busy_refusals(rig: Rig) 
     assert len(replies) == 400, f'{len(replies)} of 400 calls answered'
     refused = [json.loads(r.message) for r in replies if not r.success]
     assert all(m['refused'] == 'busy' and m['queued'] >= 100 for m in refused), refused[:3]
+
+
+def test_steps_queued_beyond_the_bound_are_refused_busy_with_the_count() -> None:
+    # In this process, without spinning: no tick takes the queue between the calls, as
+    # happens when a burst outruns the ticks (over DDS the node usually keeps up).
+    context = Context()
+    rclpy.init(context=context, domain_id=DOMAIN % 101 + 1)    # not the process's
+    try:
+        node = SimNode(context=context, parameter_overrides=[
+            Parameter('sim.start_paused', value=True)])
+        try:
+            replies = [node._on_step(Trigger.Request(), Trigger.Response())
+                       for _ in range(MAX_QUEUED_STEPS + 2)]
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+    assert MAX_QUEUED_STEPS == 100                  # docs/node.md
+    assert all(r.success for r in replies[:MAX_QUEUED_STEPS])
+    for reply in replies[MAX_QUEUED_STEPS:]:
+        message = json.loads(reply.message)
+        assert not reply.success
+        assert (message['refused'], message['queued']) == ('busy', MAX_QUEUED_STEPS)
 
 
 def test_ten_quick_resets_each_name_the_episode_they_start(rig: Rig) -> None:
