@@ -10,9 +10,9 @@ What is shown (entity paths in brackets), all on one ``sim_time`` timeline:
   (``.../impacts``) and a line in the event log (``/events``);
 * the phase map dx/dt against x (``/phase``), the paper's Figs. 5e and 6e, over the last
   :data:`PHASE_PERIODS` excitation periods before the time cursor, impacts marked;
-* an animated drawing of the mechanism (``/mechanism``): the wall, the spring and the
-  damper, the main mass on its rail, the pendulum's rod and bob or the ball in its
-  cavity, and the stops, to scale.
+* an animated drawing of the mechanism (``/mechanism``, drawn by :mod:`.scene`): the
+  wall, the spring and the damper, the main mass on its rail, the pendulum's rod and bob
+  or the ball in its cavity, and the stops, to scale.
 
 Rerun's 2D views draw y downwards; the drawing and the phase map are logged in physical
 coordinates (y up) under an entity flipped by a static ``Transform3D(scale=[1, -1, 1])``.
@@ -30,8 +30,6 @@ another address (``HOST`` or ``HOST:PORT``); ``save`` writes ``rerun.path`` (.rr
 
 from __future__ import annotations
 
-import dataclasses
-import math
 from pathlib import Path
 import sys
 import time
@@ -40,12 +38,12 @@ import uuid
 
 import numpy as np
 import numpy.typing as npt
-from pendimpact_ros.core import geometry as urdf
 from pendimpact_ros.core import records as R
 from pendimpact_ros.core.errors import ConfigError, RecorderError
-from pendimpact_ros.core.metrics import bare_amplitude
 from pendimpact_ros.core.params import Params, RERUN_MODES
 from pendimpact_ros.core.records import ImpactEvents, Output, Samples
+from pendimpact_ros.viz.scene import (
+    absorber_names, BLACK, BLUE, GREY, ORANGE, PURPLE, RED, Scene, travel)
 import rerun as rr
 import rerun.blueprint as rrb
 
@@ -66,172 +64,18 @@ SERVE_PORT = 9876
 #: The modes that open a view: every ``rerun.mode`` but ``off``.
 MODES = tuple(mode for mode in RERUN_MODES if mode != 'off')
 
-_BLUE = (31, 119, 180)
-_ORANGE = (255, 127, 14)
-_GREEN = (44, 160, 44)
-_RED = (214, 39, 40)
-_PURPLE = (148, 103, 189)
-_GREY = (90, 90, 90)
-_LIGHT = (170, 170, 170)
-_BLACK = (20, 20, 20)
 
 #: The series: entity, sample column, display name, colour.
 SERIES = (
-    ('/structure/x', R.S_X, 'x [m]', _BLUE),
-    ('/structure/xd', R.S_XD, 'dx/dt [m/s]', _BLUE),
-    ('/structure/xdd', R.S_XDD, 'd2x/dt2 [m/s^2]', _BLUE),
-    ('/structure/force', R.S_FORCE, 'force [N]', _PURPLE),
-    ('/absorber/s', R.S_S, 's', _ORANGE),
-    ('/absorber/sd', R.S_SD, 'ds/dt', _ORANGE),
+    ('/structure/x', R.S_X, 'x [m]', BLUE),
+    ('/structure/xd', R.S_XD, 'dx/dt [m/s]', BLUE),
+    ('/structure/xdd', R.S_XDD, 'd2x/dt2 [m/s^2]', BLUE),
+    ('/structure/force', R.S_FORCE, 'force [N]', PURPLE),
+    ('/absorber/s', R.S_S, 's', ORANGE),
+    ('/absorber/sd', R.S_SD, 'ds/dt', ORANGE),
 )
 #: The sample columns the views use: what a log must give back for ``review``.
 COLUMNS = tuple(sorted({column for _, column, _, _ in SERIES} | {R.S_T}))
-
-
-def absorber_names(absorber_type: str) -> tuple[str, str]:
-    """Return the titles of the absorber's coordinate and rate series."""
-    if absorber_type == 'classical':
-        return 'ball position y [m]', 'dy/dt [m/s]'
-    if absorber_type == 'none':
-        return 'absorber (none)', 'absorber rate (none)'
-    return 'pendulum angle phi [rad]', 'dphi/dt [rad/s]'
-
-
-def _travel(params: Params) -> float:
-    """Return the scale of the main mass's motion [m]: the bare structure's steady amplitude."""
-    # Capped: near an undamped resonance it grows without bound.
-    return min(bare_amplitude(params), 1e6)
-
-
-# -- the drawing ----------------------------------------------------------------------
-
-
-@dataclasses.dataclass(frozen=True)
-class Scene:
-    """
-    Sizes of the drawing [m], from the parameters, and its bounds.
-
-    The main mass is a box of ``width`` x ``height`` centred at (x, 0) under a rail; the
-    spring (above) and the damper (below) join it to a wall at ``wall_x`` at rest. The
-    pendulum hangs from the centre of the box; the classical absorber's cavity sits on
-    top of it.
-    """
-
-    kind: str
-    width: float
-    height: float
-    wall_x: float
-    length: float          # pendulum length l [m]; 0 for the others
-    bob_radius: float
-    gap: float             # classical: half-width c of the cavity [m]
-    stops: tuple[float, ...]   # pendulum: stop angles [rad]
-    x_range: tuple[float, float]
-    y_range: tuple[float, float]
-
-    @staticmethod
-    def of(params: Params) -> Scene:
-        """Return the scene of ``params``."""
-        kind = params.absorber_type
-        motion = _travel(params)
-        if kind in ('single', 'double'):
-            length = params.pendulum_length
-            width, height = urdf.BODY_WIDTH * length, urdf.BODY_HEIGHT * length
-            bob = urdf.BOB_RADIUS * length
-            alpha = float(params['absorber.clearance_angle'])
-            stops: tuple[float, ...] = (0.0,) if kind == 'single' else (-alpha, alpha)
-            gap = 0.0
-            bottom, top = -1.15 * length, 0.6 * height
-            swing = length * math.sin(min(0.6, 2.0 * max(abs(s) for s in stops) + 0.3))
-        elif kind == 'classical':
-            length, stops = 0.0, ()
-            gap = float(params['absorber.gap'])
-            bob = urdf.BALL_RADIUS * gap
-            width, height = 2.4 * (gap + bob), gap
-            bottom, top = -1.0 * height, 0.5 * height + 2.6 * bob
-            swing = 0.0
-        else:
-            length, stops, gap, bob = 0.0, (), 0.0, 0.0
-            width = height = 1.0
-            bottom, top = -1.0 * height, 1.0 * height
-            swing = 0.0
-        spring = max(1.2 * width, 1.2 * motion)
-        wall_x = -0.5 * width - spring
-        right = 0.5 * width + motion + swing
-        reach = max(right - wall_x, top - bottom)
-        margin = 0.05 * reach
-        return Scene(kind=kind, width=width, height=height, wall_x=wall_x, length=length,
-                     bob_radius=bob, gap=gap, stops=stops,
-                     x_range=(wall_x - margin, max(right, wall_x + reach) + margin),
-                     y_range=(bottom - margin, top + margin))
-
-    def static(self) -> dict[str, Any]:
-        """Return what does not move: the wall and the rail."""
-        h = self.height
-        rail_y = 0.5 * h + 0.05 * h
-        wall = [[self.wall_x, -0.75 * h], [self.wall_x, rail_y + 0.1 * h]]
-        hatch = [[[self.wall_x, y], [self.wall_x - 0.08 * h, y - 0.08 * h]]
-                 for y in np.linspace(-0.7 * h, rail_y, 7)]
-        rail = [[self.wall_x, rail_y], [self.x_range[1], rail_y]]
-        return {
-            'wall': rr.LineStrips2D([wall, *hatch], colors=[_GREY], radii=[0.02 * h]),
-            'rail': rr.LineStrips2D([rail], colors=[_LIGHT], radii=[0.015 * h]),
-        }
-
-    def frames(self, x: FloatArray, s: FloatArray, length: float) -> dict[str, Any]:
-        """
-        Return the moving parts for each frame, as lists (one item per frame).
-
-        ``x`` [m] and ``s`` [rad or m] are the main mass's and the absorber's coordinates
-        of the frames; ``length`` is the pendulum length in force now [m].
-        """
-        n = len(x)
-        h, w = self.height, self.width
-        centres = np.stack([x, np.zeros(n)], axis=1)
-        parts: dict[str, Any] = {'mass': centres}
-        left = x - 0.5 * w
-        # The spring: a zigzag from the wall to the box, at a quarter height above centre.
-        t = np.linspace(0.0, 1.0, 26)
-        zig = np.zeros_like(t)
-        zig[2:-2:2], zig[3:-2:2] = 0.08 * h, -0.08 * h
-        springs = []
-        dampers = []
-        for xl in left:
-            xs = self.wall_x + t * (xl - self.wall_x)
-            springs.append(np.stack([xs, 0.25 * h + zig], axis=1))
-            # The damper: a cylinder fixed at the wall, a piston rod fixed to the box.
-            mid = self.wall_x + 0.5 * (xl - self.wall_x)
-            y0, r = -0.25 * h, 0.07 * h
-            cylinder = [[self.wall_x, y0], [mid - 0.15 * h, y0], [mid - 0.15 * h, y0 + r],
-                        [mid + 0.15 * h, y0 + r], [mid + 0.15 * h, y0 - r],
-                        [mid - 0.15 * h, y0 - r], [mid - 0.15 * h, y0]]
-            rod = [[xl, y0], [mid, y0], [mid, y0 + 0.8 * r], [mid, y0 - 0.8 * r]]
-            dampers.append([cylinder, rod])
-        parts['spring'] = springs
-        parts['damper'] = dampers
-        if self.kind in ('single', 'double'):
-            bob = np.stack([x + length * np.sin(s), -length * np.cos(s)], axis=1)
-            parts['rod'] = [[[xi, 0.0], list(b)] for xi, b in zip(x, bob)]
-            parts['bob'] = bob
-            stops = []
-            for xi in x:
-                frame = []
-                for angle in self.stops:
-                    # A bar across the path, where the bob's surface meets it.
-                    side = 1.0 if angle > 0.0 else -1.0
-                    a = angle + side * self.bob_radius / length
-                    inner, outer = length - 1.6 * self.bob_radius, length + 1.6 * self.bob_radius
-                    frame.append([[xi + inner * math.sin(a), -inner * math.cos(a)],
-                                  [xi + outer * math.sin(a), -outer * math.cos(a)]])
-                stops.append(frame)
-            parts['stops'] = stops
-        elif self.kind == 'classical':
-            c, r = self.gap, self.bob_radius
-            top = 0.5 * h
-            wall = c + r
-            parts['bob'] = np.stack([x + s, np.full(n, top + r)], axis=1)
-            parts['stops'] = [[[[xi - wall, top + 2.6 * r], [xi - wall, top],
-                                [xi + wall, top], [xi + wall, top + 2.6 * r]]] for xi in x]
-        return parts
 
 
 # -- the views ------------------------------------------------------------------------
@@ -446,7 +290,7 @@ class Visualiser:
         for path, _, name, colour in SERIES:
             rec.log(path, rr.SeriesLines(colors=[colour], names=[names.get(path, name)],
                                          widths=[1.5]), static=True)
-            rec.log(f'{path}/impacts', rr.SeriesPoints(colors=[_RED], names=['impact'],
+            rec.log(f'{path}/impacts', rr.SeriesPoints(colors=[RED], names=['impact'],
                                                        markers=['cross'], marker_sizes=[4.0]),
                     static=True)
         flip = rr.Transform3D(scale=[1.0, -1.0, 1.0])
@@ -455,11 +299,11 @@ class Visualiser:
         for name, archetype in self._scene.static().items():
             rec.log(f'/mechanism/scene/{name}', archetype, static=True)
         # A cross at the origin, small so that the view fits the data, not the cross.
-        arm = 0.05 * _travel(self.params)
+        arm = 0.05 * travel(self.params)
         rate = arm * float(self.params['excitation.frequency'])
         rec.log('/phase/map/origin', rr.LineStrips2D(
             [[[-arm, 0.0], [arm, 0.0]], [[0.0, -rate], [0.0, rate]]],
-            colors=[_GREY], radii=[0.1 * arm]), static=True)
+            colors=[GREY], radii=[0.1 * arm]), static=True)
 
     def _log_start(self, t: float) -> None:
         # Temporal, not static: static data on an entity hides all its temporal data.
@@ -510,27 +354,27 @@ class Visualiser:
         send = self._rec.send_columns
         send('/mechanism/scene/mass', indexes=[times], columns=rr.Boxes2D.columns(
             centers=parts['mass'], half_sizes=np.tile([0.5 * scene.width, 0.5 * h], (n, 1)),
-            colors=np.tile(_BLUE, (n, 1))))
+            colors=np.tile(BLUE, (n, 1))))
         send('/mechanism/scene/spring', indexes=[times], columns=rr.LineStrips2D.columns(
-            strips=parts['spring'], colors=np.tile(_GREY, (n, 1)),
+            strips=parts['spring'], colors=np.tile(GREY, (n, 1)),
             radii=np.full(n, 0.012 * h)))
         send('/mechanism/scene/damper', indexes=[times], columns=rr.LineStrips2D.columns(
             strips=[s for pair in parts['damper'] for s in pair],
-            colors=np.tile(_GREY, (2 * n, 1)),
+            colors=np.tile(GREY, (2 * n, 1)),
             radii=np.full(2 * n, 0.012 * h)).partition([2] * n))
         if 'bob' in parts:
             radius = scene.bob_radius
             if 'rod' in parts:
                 send('/mechanism/scene/rod', indexes=[times], columns=rr.LineStrips2D.columns(
-                    strips=parts['rod'], colors=np.tile(_BLACK, (n, 1)),
+                    strips=parts['rod'], colors=np.tile(BLACK, (n, 1)),
                     radii=np.full(n, 0.2 * radius)))
             send('/mechanism/scene/bob', indexes=[times], columns=rr.Points2D.columns(
                 positions=parts['bob'], radii=np.full(n, radius),
-                colors=np.tile(_ORANGE, (n, 1))))
+                colors=np.tile(ORANGE, (n, 1))))
             per_frame = len(parts['stops'][0])
             send('/mechanism/scene/stops', indexes=[times], columns=rr.LineStrips2D.columns(
                 strips=[s for frame_stops in parts['stops'] for s in frame_stops],
-                colors=np.tile(_BLACK, (n * per_frame, 1)),
+                colors=np.tile(BLACK, (n * per_frame, 1)),
                 radii=np.full(n * per_frame, 0.25 * radius)).partition([per_frame] * n))
         self._phase(samples, col, picks)
 
@@ -549,11 +393,11 @@ class Visualiser:
         keep = [i for i, strip in enumerate(strips) if len(strip) >= 2]
         if keep:
             times = rr.TimeColumn(TIMELINE, duration=_ns(points[picks[keep], 0]))
-            amplitude = _travel(self.params)
+            amplitude = travel(self.params)
             self._rec.send_columns('/phase/map/trajectory', indexes=[times],
                                    columns=rr.LineStrips2D.columns(
                                        strips=[strips[i] for i in keep],
-                                       colors=np.tile(_BLUE, (len(keep), 1)),
+                                       colors=np.tile(BLUE, (len(keep), 1)),
                                        radii=np.full(len(keep), 0.006 * amplitude)))
         self._phase_tail = points[picks[-1]]
 
@@ -575,11 +419,11 @@ class Visualiser:
         for path, column, _, _ in SERIES:
             self._rec.send_columns(f'{path}/impacts', indexes=[times],
                                    columns=rr.Scalars.columns(scalars=values[column]))
-        amplitude = _travel(self.params)
+        amplitude = travel(self.params)
         self._rec.send_columns('/phase/map/impacts', indexes=[times],
                                columns=rr.Points2D.columns(
                                    positions=np.stack([values[R.S_X], values[R.S_XD]], axis=1),
-                                   colors=np.tile(_RED, (len(t), 1)),
+                                   colors=np.tile(RED, (len(t), 1)),
                                    radii=np.full(len(t), 0.012 * amplitude)))
         # From the columns, not ImpactEvent objects: a log read back by ``review`` has
         # NaN in the engine's own columns (the stop index among them).
