@@ -21,14 +21,19 @@ from pendimpact_ros.core.params import Params
 #: Metric names, in the column order of results files.
 METRIC_NAMES = (
     'a_max', 'a_ss', 'impacts_per_period', 'impact_speed_max', 'suppression',
-    'damping_loss_per_period', 'impact_loss_per_period',
+    'damping_loss_per_period', 'impact_loss_per_period', 'contact_force_max',
+    'contact_duration_min', 'penetration_max',
 )
+
+#: The metrics of compliant contacts: NaN with rigid stops (and where no contact ended).
+CONTACT_METRIC_NAMES = ('contact_force_max', 'contact_duration_min', 'penetration_max')
 
 #: Units of the metrics, for tables, plots and --help.
 METRIC_UNITS = {
     'a_max': 'm', 'a_ss': 'm', 'impacts_per_period': '1/period', 'impact_speed_max': 'm/s',
     'suppression': '-', 'damping_loss_per_period': 'J/period',
-    'impact_loss_per_period': 'J/period',
+    'impact_loss_per_period': 'J/period', 'contact_force_max': 'N', 'contact_duration_min': 's',
+    'penetration_max': 'm',
 }
 
 METRIC_DESCRIPTIONS = {
@@ -39,6 +44,9 @@ METRIC_DESCRIPTIONS = {
     'suppression': 'a_ss over the steady amplitude of the bare structure',
     'damping_loss_per_period': 'energy dissipated by the structure damper per period',
     'impact_loss_per_period': 'energy dissipated by impacts per period',
+    'contact_force_max': 'largest peak force of a compliant contact, whole run (rigid: NaN)',
+    'contact_duration_min': 'shortest compliant contact ending in separation (rigid: NaN)',
+    'penetration_max': 'deepest penetration of a compliant contact, whole run (rigid: NaN)',
 }
 
 
@@ -61,6 +69,10 @@ class RunExtrema:
         Largest contact-point speed before an impact over the run [m/s].
     window_damping_loss, window_impact_loss
         Energy dissipated in the window [J].
+    contact_force_max, contact_duration_min, penetration_max
+        Of the compliant contacts of the run (docs/contact.md): the largest peak force
+        [N], the shortest duration of one that ended in separation [s], the deepest
+        penetration [m]; NaN with rigid stops or without contacts.
 
     """
 
@@ -72,6 +84,9 @@ class RunExtrema:
     impact_speed_max: float
     window_damping_loss: float
     window_impact_loss: float
+    contact_force_max: float = math.nan
+    contact_duration_min: float = math.nan
+    penetration_max: float = math.nan
 
 
 @dataclasses.dataclass(frozen=True)
@@ -85,6 +100,9 @@ class Metrics:
     suppression: float
     damping_loss_per_period: float
     impact_loss_per_period: float
+    contact_force_max: float = math.nan
+    contact_duration_min: float = math.nan
+    penetration_max: float = math.nan
 
     def to_dict(self) -> dict[str, float]:
         """Return ``{name: value}`` in the order of :data:`METRIC_NAMES`."""
@@ -120,6 +138,9 @@ def compute_metrics(extrema: RunExtrema, params: Params) -> Metrics:
         suppression=a_ss / bare if bare > 0 else math.nan,
         damping_loss_per_period=per(extrema.window_damping_loss),
         impact_loss_per_period=per(extrema.window_impact_loss),
+        contact_force_max=extrema.contact_force_max,
+        contact_duration_min=extrema.contact_duration_min,
+        penetration_max=extrema.penetration_max,
     )
 
 
@@ -149,6 +170,9 @@ class SeriesExtrema:
         self._win_max = -math.inf
         self._win_impacts = 0
         self._speed_max = 0.0
+        self._force_max = math.nan
+        self._duration_min = math.nan
+        self._penetration_max = math.nan
         self._first: dict[str, float] = {}
         self._last: dict[str, float] = {}
 
@@ -181,6 +205,26 @@ class SeriesExtrema:
             if self.window_start <= ti <= self.window_end:
                 self._win_impacts += 1
 
+    def add_contacts(self, force_max: Iterable[float], duration: Iterable[float],
+                     penetration_max: Iterable[float],
+                     settled: Iterable[bool] | None = None) -> None:
+        """
+        Add what compliant contacts report: peak force [N], duration [s], penetration [m].
+
+        NaN values (rigid impacts) are left out; ``settled`` marks the contacts that
+        ended at rest on the stop, whose duration does not count for the shortest (a
+        log read back does not say: without it every duration counts).
+        """
+        flags = iter(settled) if settled is not None else None
+        for force, length, depth in zip(force_max, duration, penetration_max):
+            rested = bool(next(flags)) if flags is not None else False
+            if not math.isnan(force):
+                self._force_max = _nan_max(self._force_max, float(force))
+            if not math.isnan(depth):
+                self._penetration_max = _nan_max(self._penetration_max, float(depth))
+            if not math.isnan(length) and not rested:
+                self._duration_min = -_nan_max(-self._duration_min, -float(length))
+
     def result(self) -> RunExtrema:
         """Return the extrema gathered so far."""
         span = self.window_end - self.window_start
@@ -195,4 +239,11 @@ class SeriesExtrema:
                 'damp', math.nan),
             window_impact_loss=self._last.get('imp', math.nan) - self._first.get(
                 'imp', math.nan),
+            contact_force_max=self._force_max,
+            contact_duration_min=self._duration_min,
+            penetration_max=self._penetration_max,
         )
+
+
+def _nan_max(current: float, value: float) -> float:
+    return value if math.isnan(current) else max(current, value)

@@ -26,6 +26,19 @@ classical absorber. Impacts follow
 Newton's law in generalized coordinates with the physical (exact) mass matrix, which
 at phi = 0 is the paper's eq. (6) and for the classical absorber its eq. (9).
 
+Compliant contact (``model.contact``: hunt_crossley, kelvin_voigt; docs/contact.md)
+replaces the impact law by a force F at the contact point: the bob at distance l from
+the joint, on the bar, for the pendulum; the impactor on the cavity wall. The
+penetration there is d = -l_c g_j [m] with the lever l_c = l (pendulum) or 1
+(classical), and F acts on the coordinates as the generalized force F l_c grad g_j:
+
+    hunt_crossley:  F = k d^n (1 + D dd / v_ref)     (d > 0; no force outside the stop)
+    kelvin_voigt:   F = k d + c dd
+
+where v_ref is the approach speed at the contact's onset (see core/contact_laws.py for D
+and c). These are the raw laws; the integrator ends a contact where F would turn
+tensile, so that the force it applies is never negative.
+
 The functions take the packed constants ``P`` built by :func:`pack` so that the
 compiled kernel can call them without Python objects.
 """
@@ -37,6 +50,7 @@ import math
 import numpy as np
 import numpy.typing as npt
 
+from pendimpact_ros.core import contact_laws
 from pendimpact_ros.core._jit import njit
 from pendimpact_ros.core.params import Params
 
@@ -46,6 +60,13 @@ FloatArray = npt.NDArray[np.float64]
 KIND_NONE = 0
 KIND_PENDULUM = 1
 KIND_CLASSICAL = 2
+
+# Contact models (model.contact).
+CONTACT_RIGID = 0
+CONTACT_HUNT_CROSSLEY = 1
+CONTACT_KELVIN_VOIGT = 2
+CONTACT_MODELS = {'rigid': CONTACT_RIGID, 'hunt_crossley': CONTACT_HUNT_CROSSLEY,
+                  'kelvin_voigt': CONTACT_KELVIN_VOIGT}
 
 # Indices into the packed constants P.
 P_KIND = 0          # KIND_*
@@ -68,7 +89,14 @@ P_M1 = 19           # main mass m1 [kg]
 P_EULER_DT = 20     # step of the euler integrator [s]
 P_RTOL = 21
 P_ATOL = 22
-P_SIZE = 23
+P_CONTACT = 23      # CONTACT_*
+P_CK = 24           # contact stiffness per unit m1, k/m1 [N/(m^n kg)]
+P_CN = 25           # contact exponent n (1 for kelvin_voigt)
+P_CD = 26           # hunt_crossley damping factor D [-]
+P_CC = 27           # kelvin_voigt damping per unit m1, c/m1 [1/s]
+P_CV_FLOOR = 28     # hunt_crossley: the smallest v_ref [m/s] (contact_laws.weight_speed)
+P_CM = 29           # effective mass at the contact point per unit m1 [-]
+P_SIZE = 30
 
 
 def pack(params: Params) -> FloatArray:
@@ -128,7 +156,33 @@ def pack(params: Params) -> FloatArray:
     elif kind == 'classical':
         gap = float(v['absorber.gap'])
         _set_stops(P, [(-gap, 1.0, -1.0), (gap, -1.0, 1.0)])
+    if kind != 'none':
+        _set_contact(P, params)
     return P
+
+
+def _set_contact(P: FloatArray, params: Params) -> None:
+    v = params.values
+    P[P_CONTACT] = CONTACT_MODELS[v['model.contact']]
+    if P[P_CONTACT] == CONTACT_RIGID:
+        return
+    lever = contact_lever(P)
+    # The mass the contact point carries: 1 / (w^T M^-1 w) of the physical mass matrix,
+    # at the stops (all of a model's stops give the same), seen at distance lever.
+    m_eff = 1.0 / (lever * lever * inverse_normal_mass(P, P[P_STOP_POS]))
+    k = float(v['contact.stiffness']) / P[P_M1]
+    r = float(v['absorber.restitution'])
+    P[P_CK] = k
+    P[P_CM] = m_eff
+    if P[P_CONTACT] == CONTACT_HUNT_CROSSLEY:
+        n = float(v['contact.exponent'])
+        P[P_CN] = n
+        P[P_CD] = contact_laws.hunt_crossley_damping(r, v['contact.damping_model'])
+        P[P_CV_FLOOR] = contact_laws.weight_speed(m_eff, k, n, P[P_G])
+    else:
+        P[P_CN] = 1.0
+        zeta = contact_laws.kelvin_voigt_damping_ratio(r)
+        P[P_CC] = 2.0 * zeta * math.sqrt(k * m_eff)
 
 
 def _set_stops(P: FloatArray, stops: list[tuple[float, float, float]]) -> None:
@@ -202,6 +256,84 @@ def accel_free(P: FloatArray, x: float, xd: float, s: float, sd: float,
     if kind == KIND_CLASSICAL:
         return q1, -q1
     return q1, 0.0
+
+
+@njit
+def accel_of_normal_force(P: FloatArray, s: float, tau: float) -> tuple[float, float]:
+    """
+    Accelerations (d2x/dt2, d2s/dt2) that a generalized force tau on s adds: M^-1 (0, tau).
+
+    tau is per unit m1 (a torque [N m/kg] for the pendulum, a force [N/kg] for the
+    classical absorber); M is the formulation's mass matrix.
+    """
+    m11, m12, m22 = mass_entries(P, s, False)
+    det = m11 * m22 - m12 * m12
+    return -m12 * tau / det, m11 * tau / det
+
+
+@njit
+def penetration(P: FloatArray, s: float, j: int) -> float:
+    """Penetration d = -l_c g_j at the contact point of stop j [m] (< 0 outside)."""
+    return float(-contact_lever(P) * P[P_STOP_SIGN + 2 * j] * (s - P[P_STOP_POS + 2 * j]))
+
+
+@njit
+def normal_force(P: FloatArray, s: float, sd: float, j: int, v_ref: float) -> float:
+    """
+    Raw compliant contact force of stop j at the contact point per unit m1 [N/kg].
+
+    Positive pushes the absorber out of the stop. Hunt-Crossley has no force outside
+    the stop (d <= 0); both laws may return a tensile value where the damping outweighs
+    the spring, which the integrator never applies (the contact ends there).
+    """
+    lever_sign = contact_lever(P) * P[P_STOP_SIGN + 2 * j]
+    d = -lever_sign * (s - P[P_STOP_POS + 2 * j])
+    dd = -lever_sign * sd
+    if int(P[P_CONTACT]) == CONTACT_KELVIN_VOIGT:
+        return float(P[P_CK] * d + P[P_CC] * dd)
+    if d <= 0.0:
+        return 0.0
+    return float(P[P_CK] * d ** P[P_CN] * (1.0 + P[P_CD] * dd / v_ref))
+
+
+@njit
+def contact_dissipation(P: FloatArray, s: float, sd: float, j: int, v_ref: float) -> float:
+    """Power the compliant contact of stop j dissipates, per unit m1 [W/kg] (>= 0)."""
+    lever_sign = contact_lever(P) * P[P_STOP_SIGN + 2 * j]
+    dd = -lever_sign * sd
+    if int(P[P_CONTACT]) == CONTACT_KELVIN_VOIGT:
+        return float(P[P_CC] * dd * dd)
+    d = -lever_sign * (s - P[P_STOP_POS + 2 * j])
+    if d <= 0.0:
+        return 0.0
+    return float(P[P_CK] * d ** P[P_CN] * P[P_CD] * dd * dd / v_ref)
+
+
+@njit
+def contact_elastic_energy(P: FloatArray, s: float, j: int) -> float:
+    """Energy k d^(n+1) / (n+1) stored in the compliant contact of stop j, per unit m1."""
+    d = penetration(P, s, j)
+    if d <= 0.0:
+        return 0.0
+    n = P[P_CN]
+    return float(P[P_CK] * d ** (n + 1.0) / (n + 1.0))
+
+
+@njit
+def contact_time_scale(P: FloatArray, speed: float) -> float:
+    """
+    Time scale of a compliant contact met at ``speed`` [m/s]: d_max / speed, or sqrt(m/k).
+
+    d_max = ((n+1) m v^2 / (2 k))^(1/(n+1)) is the undamped Hertz-type penetration; an
+    undamped contact lasts about 3 of these (exactly pi for kelvin_voigt).
+    """
+    m = P[P_CM]
+    k = P[P_CK]
+    if int(P[P_CONTACT]) == CONTACT_KELVIN_VOIGT or speed <= 0.0:
+        return float(math.sqrt(m / k))
+    n = P[P_CN]
+    d_max = ((n + 1.0) * m * speed * speed / (2.0 * k)) ** (1.0 / (n + 1.0))
+    return float(d_max / speed)
 
 
 @njit

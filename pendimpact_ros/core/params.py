@@ -38,6 +38,8 @@ NODE_NAME = 'pendimpact_sim'
 ABSORBER_TYPES = ('none', 'single', 'double', 'classical')
 FORMULATIONS = ('exact', 'paper')
 INTEGRATORS = ('event', 'euler')
+CONTACT_MODELS = ('rigid', 'hunt_crossley', 'kelvin_voigt')
+DAMPING_MODELS = ('flores', 'lankarani_nikravesh', 'gonthier')
 RERUN_MODES = ('off', 'spawn', 'connect', 'serve', 'save')
 
 
@@ -213,6 +215,22 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('model.euler_step', 'float', 1e-3, 's',
               'time step of the euler integrator', low=0.0, low_open=True, high=0.1,
               read_only=True),
+    ParamSpec('model.contact', 'str', 'rigid', '-',
+              'the stops: rigid (Newton impacts with restitution r), hunt_crossley (a force '
+              'k d^n (1 + D dd/v-) at the contact point, D from r) or kelvin_voigt (k d + c dd, '
+              'c from r, never tensile); see docs/contact.md', choices=CONTACT_MODELS,
+              read_only=True),
+    ParamSpec('contact.stiffness', 'float', 1e10, 'N/m^n',
+              'stiffness k of a compliant contact at the contact point: N/m^n for '
+              "hunt_crossley (1e10: steel on steel for the paper's 40 g bob), N/m for "
+              'kelvin_voigt', low=0.0, low_open=True, high=1e15),
+    ParamSpec('contact.exponent', 'float', 1.5, '-',
+              'exponent n of hunt_crossley (1.5: Hertz); kelvin_voigt is linear (n = 1)',
+              low=1.0, high=3.0),
+    ParamSpec('contact.damping_model', 'str', 'flores', '-',
+              'relation of the hunt_crossley damping D to absorber.restitution r: flores '
+              '(8(1-r)/(5r), Flores et al. 2011), lankarani_nikravesh (3(1-r^2)/4, 1990) or '
+              'gonthier ((1-r^2)/r, Gonthier et al. 2004)', choices=DAMPING_MODELS),
     ParamSpec('initial.state', 'float[]', (0.0, 0.0, 0.0, 0.0), 'm, m/s, rad or m, rad/s or m/s',
               'initial (x, dx/dt, s, ds/dt); s is the pendulum angle or the position of the '
               'classical impactor relative to the main mass', length=4),
@@ -370,6 +388,7 @@ def _check_consistency(v: Mapping[str, Any]) -> None:
     if kind == 'none' and (s0 != 0.0 or sd0 != 0.0):
         raise ConfigError(
             f'{state}absorber.type none has no absorber coordinate, so s and ds/dt must be 0')
+    _check_contact(v)
     if (v['model.formulation'] == 'paper' and kind in ('single', 'double')
             and v['absorber.mass_ratio'] >= 1.0):
         # The paper's mass matrix [[1, mu l cos], [mu l cos, mu l^2]] is singular at
@@ -378,6 +397,24 @@ def _check_consistency(v: Mapping[str, Any]) -> None:
             f'absorber.mass_ratio = {v["absorber.mass_ratio"]!r} is invalid with '
             "model.formulation 'paper': allowed is a number in (0, 1) (the paper's mass "
             'matrix is singular at mu >= 1)')
+
+
+def _check_contact(v: Mapping[str, Any]) -> None:
+    contact = v['model.contact']
+    if contact == 'rigid':
+        return
+    if v['model.integrator'] == 'euler':
+        raise ConfigError(
+            f"model.contact = {contact!r} is invalid with model.integrator 'euler': allowed "
+            "is 'rigid' (the paper's Euler scheme has rigid impacts only)")
+    r = v['absorber.restitution']
+    diverges = contact == 'kelvin_voigt' or v['contact.damping_model'] != 'lankarani_nikravesh'
+    if r == 0.0 and diverges:
+        what = ('kelvin_voigt' if contact == 'kelvin_voigt'
+                else f'hunt_crossley with contact.damping_model {v["contact.damping_model"]!r}')
+        raise ConfigError(
+            f'absorber.restitution = 0 is invalid with {what}: allowed is a number in (0, 1] '
+            '(its damping grows without bound as r goes to 0)')
 
 
 # -- files and overrides ------------------------------------------------------------

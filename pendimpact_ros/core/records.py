@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from typing import Any, Iterator
+from typing import Any, Iterator, Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -79,27 +79,36 @@ E_IMPULSE = 4
 E_ELOST = 5
 E_X = 6
 E_S = 7
-E_RESIDUAL = 8
-E_CONTACT = 9
-E_INDEX = 10
-E_XD_B = 11
-E_XD_A = 12
-E_SD_B = 13
-E_SD_A = 14
-NE = 15
+E_DURATION = 8
+E_FORCE_MAX = 9
+E_PENETRATION_MAX = 10
+E_RESIDUAL = 11
+E_CONTACT = 12
+E_INDEX = 13
+E_XD_B = 14
+E_XD_A = 15
+E_SD_B = 16
+E_SD_A = 17
+NE = 18
 
-#: The columns of an impact row, in order (index = ``E_*``). The first eight are the
-#: ``impacts`` message (docs/node.md); the rest are the engine's own, and a log
-#: read back has NaN in them.
+#: The columns of an impact row, in order (index = ``E_*``). The first
+#: :data:`MESSAGE_FIELDS` are the ``impacts`` message (docs/node.md); the rest are the
+#: engine's own, and a log read back has NaN in them. A rigid impact has no duration, force
+#: or penetration: NaN there. A compliant contact (docs/contact.md) is one row too, written
+#: when it ends: ``t`` is its onset, and ``v_after``, ``xd_after``, ``sd_after`` are taken
+#: where it ends.
 IMPACT_FIELDS = (
-    Field('t', 's', 'impact time'),
+    Field('t', 's', 'impact time (a compliant contact: its onset)'),
     Field('stop', '-', '-1 lower/left, +1 upper/right, 0 the single stop'),
     Field('v_before', 'm/s', 'normal relative velocity at the contact point before (< 0)'),
     Field('v_after', 'm/s', 'the same after (-r v_before, or 0 when contact begins)'),
     Field('impulse', 'N s', 'impulse at the contact point'),
-    Field('energy_lost', 'J', 'kinetic energy lost'),
+    Field('energy_lost', 'J', 'kinetic energy lost (a compliant contact: dissipated in it)'),
     Field('x', 'm', 'main-mass displacement'),
     Field('s', 'rad or m', 'absorber coordinate, on the stop'),
+    Field('duration', 's', 'how long a compliant contact lasts (NaN: rigid impact)'),
+    Field('force_max', 'N', 'peak contact force at the contact point (NaN: rigid impact)'),
+    Field('penetration_max', 'm', 'maximum penetration at the contact point (NaN: rigid)'),
     Field('gap_residual', 'rad or m', 'gap on the continuous extension at t, before projection'),
     Field('contact_begins', '-', '1 when the impact ends an accumulation and contact begins'),
     Field('stop_index', '-', 'which gap function of the model (the single stop has two faces)'),
@@ -109,8 +118,12 @@ IMPACT_FIELDS = (
     Field('sd_after', 'rad/s or m/s', 'absorber rate after'),
 )
 
-#: How many leading impact columns the ``impacts`` message carries.
-MESSAGE_FIELDS = 8
+#: How many leading impact columns the ``impacts`` message carries. The first eight kept
+#: their meaning and order when the three of a compliant contact were appended; logs
+#: written before carry eight (see :func:`impact_rows`).
+MESSAGE_FIELDS = 11
+#: The message length of logs written before compliant contacts were added.
+MESSAGE_FIELDS_RIGID = 8
 
 
 def to_nanoseconds(t: float) -> int:
@@ -134,6 +147,21 @@ def impact_fields_json() -> str:
     """Return the ``impacts`` message fields as JSON, ``[{"name": ..., "unit": ...}, ...]``."""
     return json.dumps([{'name': f.name, 'unit': f.unit}
                        for f in IMPACT_FIELDS[:MESSAGE_FIELDS]])
+
+
+def impact_rows(messages: Sequence[Sequence[float]]) -> FloatArray:
+    """
+    Return impact rows (columns :data:`IMPACT_FIELDS`) from ``impacts`` message values.
+
+    Each message holds the leading :data:`MESSAGE_FIELDS` columns, or the first
+    :data:`MESSAGE_FIELDS_RIGID` in logs written before contacts had a duration; the
+    columns a message does not carry are NaN.
+    """
+    rows = np.full((len(messages), NE), np.nan)
+    for row, values in zip(rows, messages):
+        width = min(len(values), MESSAGE_FIELDS)
+        row[:width] = values[:width]
+    return rows
 
 
 def _column(index: int, field: Field) -> Any:
@@ -196,6 +224,10 @@ class ImpactEvent:
     energy_lost : kinetic energy lost [J]
     x : main-mass displacement [m]
     s : absorber coordinate [rad or m], on the stop
+    duration : how long a compliant contact lasts [s]; NaN for a rigid impact
+    force_max : its peak force at the contact point [N]; NaN for a rigid impact
+    penetration_max : its maximum penetration at the contact point [m]; NaN for a rigid
+        impact
     gap_residual : the gap on the continuous extension at t, before projection onto the
         stop [rad or m]
     contact_begins : True when this impact ends an accumulation and contact begins
@@ -214,6 +246,9 @@ class ImpactEvent:
     energy_lost: float
     x: float
     s: float
+    duration: float
+    force_max: float
+    penetration_max: float
     gap_residual: float
     contact_begins: bool
     stop_index: int
@@ -226,9 +261,10 @@ class ImpactEvent:
     FIELDS = tuple((f.name, f.unit) for f in IMPACT_FIELDS[:MESSAGE_FIELDS])
 
     def message_values(self) -> list[float]:
-        """Return the eight values of the ``impacts`` message (docs/node.md)."""
+        """Return the values of the ``impacts`` message (docs/node.md), in FIELDS order."""
         return [self.t, float(self.stop), self.v_before, self.v_after, self.impulse,
-                self.energy_lost, self.x, self.s]
+                self.energy_lost, self.x, self.s, self.duration, self.force_max,
+                self.penetration_max]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -251,7 +287,10 @@ class ImpactEvents:
                 t=float(row[E_T]), stop=int(row[E_STOP]), v_before=float(row[E_VB]),
                 v_after=float(row[E_VA]), impulse=float(row[E_IMPULSE]),
                 energy_lost=float(row[E_ELOST]), x=float(row[E_X]),
-                s=float(row[E_S]), gap_residual=float(row[E_RESIDUAL]),
+                s=float(row[E_S]), duration=float(row[E_DURATION]),
+                force_max=float(row[E_FORCE_MAX]),
+                penetration_max=float(row[E_PENETRATION_MAX]),
+                gap_residual=float(row[E_RESIDUAL]),
                 contact_begins=bool(row[E_CONTACT]), stop_index=_int_or(row[E_INDEX], -1),
                 xd_before=float(row[E_XD_B]),
                 xd_after=float(row[E_XD_A]), sd_before=float(row[E_SD_B]),
@@ -259,7 +298,7 @@ class ImpactEvents:
 
     @property
     def message_rows(self) -> FloatArray:
-        """Return the ``impacts`` message values of every impact, shape (n, 8)."""
+        """Return the ``impacts`` message values of every impact, shape (n, MESSAGE_FIELDS)."""
         return self.data[:, :MESSAGE_FIELDS]
 
     t = _column(E_T, IMPACT_FIELDS[E_T])
@@ -270,6 +309,9 @@ class ImpactEvents:
     energy_lost = _column(E_ELOST, IMPACT_FIELDS[E_ELOST])
     x = _column(E_X, IMPACT_FIELDS[E_X])
     s = _column(E_S, IMPACT_FIELDS[E_S])
+    duration = _column(E_DURATION, IMPACT_FIELDS[E_DURATION])
+    force_max = _column(E_FORCE_MAX, IMPACT_FIELDS[E_FORCE_MAX])
+    penetration_max = _column(E_PENETRATION_MAX, IMPACT_FIELDS[E_PENETRATION_MAX])
     gap_residual = _column(E_RESIDUAL, IMPACT_FIELDS[E_RESIDUAL])
     stop_index = _column(E_INDEX, IMPACT_FIELDS[E_INDEX])
 

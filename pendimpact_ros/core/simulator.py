@@ -92,7 +92,7 @@ class RunResult:
 
 #: Parameters a running simulator cannot change: they decide what is being simulated.
 STRUCTURAL = ('absorber.type', 'model.gravity', 'model.formulation', 'model.integrator',
-              'model.rtol', 'model.atol', 'model.euler_step')
+              'model.rtol', 'model.atol', 'model.euler_step', 'model.contact')
 
 _EMPTY_S = np.empty((0, records.NS))
 _EMPTY_E = np.empty((0, records.NE))
@@ -159,9 +159,21 @@ class Simulator:
 
     @property
     def in_contact(self) -> int | None:
-        """Index of the stop the absorber rests on, or None in flight."""
+        """Index of the stop the absorber rests on or is in compliant contact with, or None."""
         mode = int(self._W[L.W_MODE])
+        if mode >= L.MODE_COMPLIANT:
+            return mode - L.MODE_COMPLIANT
         return None if mode < 0 else mode
+
+    @property
+    def _inside_stop(self) -> int | None:
+        # The stop whose undeformed surface the absorber is inside (compliant contact, or
+        # the flight after its force let go), or None.
+        mode = int(self._W[L.W_MODE])
+        if mode >= L.MODE_COMPLIANT:
+            return mode - L.MODE_COMPLIANT
+        pen = int(self._W[L.W_PEN_STOP])
+        return None if pen < 0 else pen
 
     @property
     def status(self) -> Status:
@@ -193,13 +205,22 @@ class Simulator:
         """Return the energy account since the start (or the last reset) [J]."""
         m1 = self._P[model.P_M1]
         x, xd, s, sd = self.state
+        potential = float(model.potential_energy(self._P, x, s))
+        loss_impact = float(self._W[L.W_LOSS_IMPACT])
+        if int(self._P[model.P_CONTACT]) != model.CONTACT_RIGID:
+            # A compliant contact stores energy while it lasts and dissipates some.
+            mode = int(self._W[L.W_MODE])
+            if mode >= L.MODE_COMPLIANT:
+                potential += float(model.contact_elastic_energy(self._P, s,
+                                                                mode - L.MODE_COMPLIANT))
+            loss_impact += float(self._y[L.Y_CLOSS])
         return EnergyBudget(
             kinetic=float(model.kinetic_energy(self._P, xd, s, sd)) * m1,
-            potential=float(model.potential_energy(self._P, x, s)) * m1,
+            potential=potential * m1,
             initial=self._initial_energy,
             work_in=float(self._y[L.Y_WORK]) * m1,
             loss_damping=float(self._y[L.Y_DAMP]) * m1,
-            loss_impact=float(self._W[L.W_LOSS_IMPACT]) * m1)
+            loss_impact=loss_impact * m1)
 
     # -- commands -----------------------------------------------------------------
 
@@ -249,6 +270,17 @@ class Simulator:
                     f'{name} cannot change while the simulation runs (it is '
                     f'{self.params[name]!r}); start a new simulation instead')
         x, xd, s, sd = self.state
+        inside = self._inside_stop
+        if inside is not None:
+            # Inside a compliant stop: the new stops must keep it where it is, and the
+            # state is checked as if on it.
+            new = model.pack(params)
+            at = model.P_STOP_POS + 2 * inside
+            if new[at] != self._P[at]:
+                raise ConfigError(
+                    'the stops cannot move during a compliant contact (it lasts until '
+                    f'the absorber leaves stop {inside}); set them again after it')
+            s = float(self._P[at])
         try:
             params.with_overrides({'initial.state': [x, xd, s, sd]})
         except ConfigError as exc:
@@ -269,6 +301,8 @@ class Simulator:
         self._P = model.pack(params)
         model.set_external_force(self._P, force)
         self._W[L.W_FSAL] = 0.0
+        if self._inside_stop is not None:
+            return      # the compliant contact, or the flight inside a stop, goes on
         if self.in_contact is None or events.gap(self._P, self._y[L.Y_S], self.in_contact) != 0.0:
             # The stops may have moved: decide afresh whether the absorber rests on one.
             events.init_mode(self._P, self._y, self._W)
@@ -305,6 +339,8 @@ class Simulator:
         W[L.W_EULER_XDD] = xdd
         W[L.W_EULER_SDD] = sdd
         W[L.W_LAST_IMPACT_STOP] = -1.0
+        W[L.W_PEN_STOP] = -1.0
+        W[L.W_C_VREF] = 0.0
         if W[L.W_SAMPLE_RATE] > 0.0:
             # The next sample is the first grid time at or after now that has not been
             # given out yet: after a reset the grid goes on, no time is sampled twice.
@@ -369,6 +405,18 @@ class Simulator:
         self._t = t
         return _output(sample_chunks, event_chunks)
 
+    def _contact_extrema(self) -> dict[str, float]:
+        # What the compliant contacts that ended since the accumulators were reset left;
+        # NaN with rigid stops, or when none ended.
+        W = self._W
+        if int(self._P[model.P_CONTACT]) == model.CONTACT_RIGID or W[L.W_PEN_MAX] <= 0.0:
+            return {'contact_force_max': math.nan, 'contact_duration_min': math.nan,
+                    'penetration_max': math.nan}
+        shortest = float(W[L.W_CD_MIN])
+        return {'contact_force_max': float(W[L.W_CF_MAX]) * float(self._P[model.P_M1]),
+                'contact_duration_min': shortest if math.isfinite(shortest) else math.nan,
+                'penetration_max': float(W[L.W_PEN_MAX])}
+
     def run(self, duration: float, *, steady_periods: int = 20) -> RunResult:
         """
         Simulate ``duration`` seconds from the present state and compute the metrics.
@@ -405,7 +453,12 @@ class Simulator:
             impact_speed_max=float(W[L.W_VIMP_MAX]),
             window_damping_loss=(float(self._y[L.Y_DAMP]) - float(W[L.W_WIN_DAMP])) * m1,
             window_impact_loss=(float(W[L.W_LOSS_IMPACT]) - float(W[L.W_WIN_IMP])) * m1,
+            **self._contact_extrema(),
         )
+        if int(self._P[model.P_CONTACT]) != model.CONTACT_RIGID:
+            extrema = dataclasses.replace(extrema, window_impact_loss=(
+                float(W[L.W_LOSS_IMPACT]) - float(W[L.W_WIN_IMP])
+                + float(self._y[L.Y_CLOSS]) - float(W[L.W_WIN_CLOSS])) * m1)
         return RunResult(
             metrics=compute_metrics(extrema, self.params.with_overrides(
                 {'excitation.amplitude': self.excitation[0],

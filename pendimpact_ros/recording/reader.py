@@ -127,9 +127,7 @@ def read(path: str | os.PathLike[str]) -> Run:
     # A time that does not move on is a reset: the node publishes the reset state again.
     episodes = np.concatenate([[0], np.cumsum(np.diff(times) <= 0.0)]).astype(np.int64) \
         if len(times) else np.zeros(0, dtype=np.int64)
-    events = np.full((len(impacts), R.NE), np.nan)
-    if impacts:
-        events[:, :8] = impacts
+    events = R.impact_rows(impacts)
     return Run(params=params, samples=samples, impacts=events, episodes=episodes,
                changes=changes, commands=commands, version=meta.get('version', ''))
 

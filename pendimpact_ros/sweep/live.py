@@ -31,7 +31,9 @@ from typing import Any, Callable, Iterator, Sequence
 
 import numpy as np
 from pendimpact_ros.core.errors import ConfigError, PendimpactError
-from pendimpact_ros.core.metrics import compute_metrics, SeriesExtrema
+from pendimpact_ros.core.metrics import (
+    compute_metrics, CONTACT_METRIC_NAMES, METRIC_NAMES, SeriesExtrema,
+)
 from pendimpact_ros.core.params import Params, SPEC_BY_NAME, SPECS
 from pendimpact_ros.sweep import sweep as sw
 from rcl_interfaces.msg import Parameter as ParameterMsg
@@ -322,7 +324,9 @@ class LiveBackend:
             return values, (f'incomplete: {lost} of {expected} samples were lost (the node '
                             'publishes faster than the sweep reads: lower '
                             'sim.real_time_factor)')
-        if not all(math.isfinite(v) for v in values):
+        # The metrics of compliant contacts are NaN with rigid stops.
+        if not all(math.isfinite(v) for name, v in zip(METRIC_NAMES, values)
+                   if name not in CONTACT_METRIC_NAMES):
             return values, 'non-finite metrics from the samples'
         return values, sw.OK
 

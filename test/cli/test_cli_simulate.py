@@ -35,7 +35,9 @@ def test_json_metrics_equal_the_engine(config: str) -> None:
     direct = run(Params.from_yaml(path), 120.0, steady_periods=10).metrics.to_dict()
     assert list(report)[:len(METRIC_NAMES)] == list(METRIC_NAMES)
     for name in METRIC_NAMES:
-        assert report[name] == direct[name], name
+        # JSON has no NaN: a metric that does not apply (rigid stops) is null.
+        expected = None if math.isnan(direct[name]) else direct[name]
+        assert report[name] == expected, name
     assert report['status'] == 'ok' and report['absorber'] == Params.from_yaml(path).absorber_type
 
 

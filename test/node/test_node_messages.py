@@ -71,13 +71,16 @@ def test_impact_messages_and_their_field_list() -> None:
     events = list(simulator.advance_to(20.0).impacts)
     assert events
     message = rm.impact_message(events[0])
-    assert list(message.data) == events[0].message_values()
+    # A rigid impact has NaN where a compliant contact has its duration, force, penetration.
+    np.testing.assert_array_equal(message.data, events[0].message_values())
     assert message.data[0] == events[0].t and message.data[1] == 0.0
     assert json.loads(rm.impact_fields_message().data) == [
         {'name': 't', 'unit': 's'}, {'name': 'stop', 'unit': '-'},
         {'name': 'v_before', 'unit': 'm/s'}, {'name': 'v_after', 'unit': 'm/s'},
         {'name': 'impulse', 'unit': 'N s'}, {'name': 'energy_lost', 'unit': 'J'},
-        {'name': 'x', 'unit': 'm'}, {'name': 's', 'unit': 'rad or m'}]
+        {'name': 'x', 'unit': 'm'}, {'name': 's', 'unit': 'rad or m'},
+        {'name': 'duration', 'unit': 's'}, {'name': 'force_max', 'unit': 'N'},
+        {'name': 'penetration_max', 'unit': 'm'}]
 
 
 def test_clock_message() -> None:

@@ -66,6 +66,8 @@ IMPACT_FIELDS = [
     {'name': 'v_before', 'unit': 'm/s'}, {'name': 'v_after', 'unit': 'm/s'},
     {'name': 'impulse', 'unit': 'N s'}, {'name': 'energy_lost', 'unit': 'J'},
     {'name': 'x', 'unit': 'm'}, {'name': 's', 'unit': 'rad or m'},
+    {'name': 'duration', 'unit': 's'}, {'name': 'force_max', 'unit': 'N'},
+    {'name': 'penetration_max', 'unit': 'm'},
 ]
 
 
@@ -318,7 +320,9 @@ def test_impacts_one_message_each_at_their_own_time(rig: Rig) -> None:
     assert all(b > a for a, b in zip(times, times[1:]))
     last_stamp = stamp_ns(rig.joints[-1][1].header.stamp) / 1e9
     for _, message in rig.impacts:
-        t, stop, v_before, v_after, impulse, energy_lost, x, s = message.data
+        t, stop, v_before, v_after, impulse, energy_lost, x, s, *contact = message.data
+        # Rigid stops: no duration, peak force or penetration.
+        assert len(contact) == 3 and all(math.isnan(v) for v in contact)
         assert stop == 0.0 and v_before < 0.0 and energy_lost >= 0.0 and impulse > 0.0
         # Newton's law with r = 0.6, or 0 when persistent contact begins.
         assert v_after == pytest.approx(-0.6 * v_before) or v_after == 0.0

@@ -369,7 +369,7 @@ def test_rows_of_another_sweep_are_refused(tmp_path: Path) -> None:
     with open(path, 'w', newline='') as f:
         writer = csv.writer(f, lineterminator='\n')
         writer.writerow([*sweep.columns, *METRIC_NAMES, 'status'])
-        writer.writerow(['1.3', '0.4', *['1.0'] * 7, 'ok'])
+        writer.writerow(['1.3', '0.4', *['1.0'] * len(METRIC_NAMES), 'ok'])
     with pytest.raises(ConfigError, match=r'r.csv:2: the row excitation.frequency = 1.3'):
         sw.ResultsTable(path, sweep.columns, sweep.runs)
     path.write_text('a,b,status\n')
@@ -407,7 +407,9 @@ def test_metrics_equal_direct_runs(tmp_path: Path) -> None:
     table = sw.read_results(tmp_path / 'out' / 'results.csv')
     for run_, row in zip(sweep.runs, table.rows):
         direct = run(run_.params, 20.0, steady_periods=3).metrics.to_dict()
-        assert {name: row[name] for name in METRIC_NAMES} == direct
+        # NaN (a metric of compliant contacts, with rigid stops) is not equal to itself.
+        table_metrics = {name: row[name] for name in METRIC_NAMES}
+        assert table_metrics == pytest.approx(direct, rel=0, abs=0, nan_ok=True)
         assert row['status'] == 'ok'
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 from pathlib import Path
 import pty
@@ -45,7 +46,7 @@ def test_small_sweep_end_to_end(tmp_path: Path) -> None:
     lines = done.stderr.splitlines()
     assert len(lines) == 1, done.stderr
     assert lines[0].startswith('sweep: 6 runs (+3 bare) in ') and '2 jobs' in lines[0]
-    assert str(out / 'results.csv') in lines[0] and '7 plots' in lines[0]
+    assert str(out / 'results.csv') in lines[0] and f'{len(METRIC_NAMES)} plots' in lines[0]
     table = rows(out / 'results.csv')
     assert table[0] == ['excitation.frequency', 'absorber.mass_ratio', *METRIC_NAMES,
                         'status']
@@ -98,7 +99,11 @@ def test_results_equal_single_simulate_runs(tmp_path: Path) -> None:
             capture_output=True, text=True, timeout=120, check=True)
         report = json.loads(single.stdout)
         for name, value in zip(header[5:-1], row[5:-1]):
-            assert float(value) == report[name], (row[:5], name)
+            # A metric that does not apply (rigid stops) is nan here and null in JSON.
+            if report[name] is None:
+                assert math.isnan(float(value)), (row[:5], name)
+            else:
+                assert float(value) == report[name], (row[:5], name)
         assert row[-1] == report['status'] == 'ok'
 
 
@@ -119,7 +124,8 @@ def test_a_failing_set_is_a_status_row(tmp_path: Path) -> None:
     table = rows(out / 'results.csv')
     assert [row[-1] == 'ok' for row in table[1:]] == [True, False, True]
     assert 'the state became non-finite' in table[2][-1]
-    assert table[2][len(table[0]) - 8:-1] == [''] * 7
+    width = len(METRIC_NAMES)
+    assert table[2][len(table[0]) - width - 1:-1] == [''] * width
     assert (out / 'a_max.png').read_bytes()[:8] == PNG
 
 

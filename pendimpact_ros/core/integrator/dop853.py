@@ -26,7 +26,7 @@ import numpy as np
 from pendimpact_ros.core._jit import njit
 from pendimpact_ros.core.integrator import tableau
 from pendimpact_ros.core.integrator.layout import (
-    NERR, NY, W_ERR_OLD, W_FSAL, W_H, W_REJECTED, W_RHS, W_STEPS, W_YMAX,
+    NERR, NY, W_C_VREF, W_ERR_OLD, W_FSAL, W_H, W_REJECTED, W_RHS, W_STEPS, W_YMAX,
 )
 from pendimpact_ros.core.integrator.vector_field import rhs
 from pendimpact_ros.core.model import P_ATOL, P_OMEGA, P_RTOL
@@ -73,8 +73,9 @@ def try_step(P: np.ndarray, mode: int, y: np.ndarray, theta0: float, h: float,
              K: np.ndarray, W: np.ndarray, ys: np.ndarray, y1: np.ndarray) -> float:
     """One DOP853 step from y; fills K[1..12] and y1, returns the error norm."""
     om = P[P_OMEGA]
+    v_ref = W[W_C_VREF]
     if W[W_FSAL] == 0.0:
-        rhs(P, mode, y, theta0, K[0])
+        rhs(P, mode, y, theta0, K[0], v_ref)
         W[W_RHS] += 1.0
         W[W_FSAL] = 1.0
     for s in range(1, 12):
@@ -83,13 +84,13 @@ def try_step(P: np.ndarray, mode: int, y: np.ndarray, theta0: float, h: float,
             for j in range(s):
                 acc += RK_A[s, j] * K[j, i]
             ys[i] = y[i] + h * acc
-        rhs(P, mode, ys, theta0 + om * RK_C[s] * h, K[s])
+        rhs(P, mode, ys, theta0 + om * RK_C[s] * h, K[s], v_ref)
     for i in range(NY):
         acc = 0.0
         for j in range(12):
             acc += RK_B[j] * K[j, i]
         y1[i] = y[i] + h * acc
-    rhs(P, mode, y1, theta0 + om * h, K[12])
+    rhs(P, mode, y1, theta0 + om * h, K[12], v_ref)
     W[W_RHS] += 12.0
     rtol = P[P_RTOL]
     atol = P[P_ATOL]
@@ -125,7 +126,7 @@ def dense_prepare(P: np.ndarray, mode: int, y: np.ndarray, y1: np.ndarray,
             for j in range(s):
                 acc += RK_A[s, j] * K[j, i]
             ys[i] = y[i] + h * acc
-        rhs(P, mode, ys, theta0 + om * RK_C[s] * h, K[s])
+        rhs(P, mode, ys, theta0 + om * RK_C[s] * h, K[s], W[W_C_VREF])
     W[W_RHS] += 3.0
     for i in range(NY):
         dy = y1[i] - y[i]

@@ -152,7 +152,8 @@ def advance_euler(P: np.ndarray, y: np.ndarray, W: np.ndarray, t_end: float,
             lost = t_before - kinetic_energy(P, xd_a, pos, sd_a)
             count_impact(W, lost, -vn * lever)
             ne = write_event(P, E, ne, t1, j, vn, sign * sd_a, impulse, lost, y[Y_X], g,
-                             False, y[Y_XD], xd_a, y[Y_SD], sd_a)
+                             False, y[Y_XD], xd_a, y[Y_SD], sd_a, math.nan, math.nan,
+                             math.nan)
             y[Y_XD] = xd_a
             y[Y_SD] = sd_a
             break

@@ -8,7 +8,8 @@ One pass of the loop in :func:`advance_event`:
    contact force to watch, a sample time, an extremum of x, the start of the window;
 3. the first event on it (events.py): an impact, the earliest root of a gap polynomial
    (roots.py, which catches grazes), or the end of a contact phase, where its force
-   turns tensile;
+   turns tensile; with compliant stops (contact.py) the onset of a contact at the same
+   root, its end, and the end of a flight inside a stop;
 4. without an event, samples and accumulators over the step (outputs.py) and on to the
    next; with one, the step ends at the event, the impact law or the end of contact
    applies, and the next step starts there.
@@ -24,16 +25,20 @@ import math
 import numpy as np
 
 from pendimpact_ros.core._jit import njit
+from pendimpact_ros.core.integrator.contact import (
+    contact_end, end_contact_at, end_inside, inside_end, meet_stop, settle_if_at_rest,
+    track_contact,
+)
 from pendimpact_ros.core.integrator.dop853 import (
     control_step, dense, dense1, dense_prepare, NDENSE, try_step,
 )
 from pendimpact_ros.core.integrator.events import (
-    end_contact, first_impact, gap, impact, liftoff, note_event_time, stops_out_of_reach,
+    end_contact, first_impact, gap, liftoff, note_event_time, stops_out_of_reach,
 )
 from pendimpact_ros.core.integrator.layout import (
-    DONE, EVENTS_FULL, FAIL_EVENT_CASCADE, FAIL_NONFINITE, FAIL_STEP_UNDERFLOW, NY, SAMPLES_FULL,
-    W_DEP_STOP, W_FIXED_H, W_FSAL, W_H, W_MODE, W_NEXT_SAMPLE, W_SAMPLE_RATE, W_T, W_THETA,
-    W_WIN_ACTIVE, W_WIN_START, Y_S, Y_X, Y_XD,
+    DONE, EVENTS_FULL, FAIL_EVENT_CASCADE, FAIL_NONFINITE, FAIL_STEP_UNDERFLOW, MODE_COMPLIANT,
+    NY, SAMPLES_FULL, W_C_FRESH, W_DEP_STOP, W_FIXED_H, W_FSAL, W_H, W_MODE, W_NEXT_SAMPLE,
+    W_PEN_STOP, W_SAMPLE_RATE, W_T, W_THETA, W_WIN_ACTIVE, W_WIN_START, Y_S, Y_X, Y_XD,
 )
 from pendimpact_ros.core.integrator.outputs import emit_samples, emit_samples_here, track
 from pendimpact_ros.core.integrator.vector_field import wrap_phase
@@ -127,11 +132,23 @@ def advance_event(P: np.ndarray, y: np.ndarray, K: np.ndarray, W: np.ndarray,
         have_dense = False
         th_ev = -1.0
         j_ev = -1
+        kind_ev = 0
         if mode < 0:
             if not stops_out_of_reach(P, y, y1, K, h, W):
                 dense_prepare(P, mode, y, y1, K, h, theta0, W, ys, C)
                 have_dense = True
                 th_ev, j_ev = first_impact(P, y, C, W, gc)
+                if W[W_PEN_STOP] >= 0.0:
+                    th_in, kind_in = inside_end(P, y, C, W, gc)
+                    if th_in >= 0.0 and (th_ev < 0.0 or th_in <= th_ev):
+                        th_ev = th_in
+                        j_ev = int(W[W_PEN_STOP])
+                        kind_ev = kind_in
+        elif mode >= MODE_COMPLIANT:
+            dense_prepare(P, mode, y, y1, K, h, theta0, W, ys, C)
+            have_dense = True
+            j_ev = mode - MODE_COMPLIANT
+            th_ev, kind_ev = contact_end(P, y, C, W, gc, j_ev)
         else:
             dense_prepare(P, mode, y, y1, K, h, theta0, W, ys, C)
             have_dense = True
@@ -148,6 +165,8 @@ def advance_event(P: np.ndarray, y: np.ndarray, K: np.ndarray, W: np.ndarray,
             if have_dense:
                 ns = emit_samples(P, mode, y, C, t0, h, t1, theta0, W, S, ns, ys, dy)
             track(y, C, have_dense, t0, h, 1.0, y1[Y_X], W, ys)
+            if mode >= MODE_COMPLIANT:
+                track_contact(P, y, C, 1.0, mode - MODE_COMPLIANT, W)
             for i in range(NY):
                 y[i] = y1[i]
             for i in range(NY):
@@ -155,11 +174,18 @@ def advance_event(P: np.ndarray, y: np.ndarray, K: np.ndarray, W: np.ndarray,
             W[W_T] = t1
             W[W_THETA] = wrap_phase(theta0 + om * h)
             W[W_DEP_STOP] = -1.0
+            if mode >= MODE_COMPLIANT:
+                W[W_C_FRESH] = 0.0
+                ne = settle_if_at_rest(P, y, W, t1, W[W_THETA], E, ne)
+                if int(W[W_MODE]) != mode:
+                    W[W_FSAL] = 0.0
             continue
         # An event at theta th_ev: finish the step there.
         t_ev = t0 + th_ev * h
         ns = emit_samples(P, mode, y, C, t0, h, t_ev, theta0, W, S, ns, ys, dy)
         track(y, C, True, t0, h, th_ev, dense1(y, C, th_ev, Y_X), W, ys)
+        if mode >= MODE_COMPLIANT:
+            track_contact(P, y, C, th_ev, j_ev, W)
         dense(y, C, th_ev, ys)
         residual = gap(P, ys[Y_S], j_ev) if mode < 0 else 0.0
         for i in range(NY):
@@ -170,8 +196,12 @@ def advance_event(P: np.ndarray, y: np.ndarray, K: np.ndarray, W: np.ndarray,
         W[W_FSAL] = 0.0
         if not note_event_time(W, t_ev):
             return FAIL_EVENT_CASCADE, ns, ne
-        if mode < 0:
-            ne = impact(P, y, j_ev, residual, t_ev, theta_ev, W, E, ne)
+        if mode >= MODE_COMPLIANT:
+            ne = end_contact_at(P, y, W, kind_ev, t_ev, theta_ev, E, ne)
+        elif mode < 0 and kind_ev != 0:
+            end_inside(P, y, W, kind_ev)
+        elif mode < 0:
+            ne = meet_stop(P, y, j_ev, residual, t_ev, theta_ev, W, E, ne)
         else:
             # The contact force turned tensile: leave the stop with g = g' = g'' = 0.
             end_contact(P, y, W, j_ev)

@@ -30,8 +30,8 @@ from pendimpact_ros.core._jit import njit
 from pendimpact_ros.core.integrator.dop853 import dense, NDENSE
 from pendimpact_ros.core.integrator.layout import (
     W_CONTACTS, W_DEP_ORDER, W_DEP_STOP, W_FSAL, W_IMPACTS, W_LAST_EVENT_T, W_LAST_IMPACT_STOP,
-    W_LAST_IMPACT_T, W_LOSS_IMPACT, W_MODE, W_SAME_TIME, W_THETA, W_VIMP_MAX, W_WIN_ACTIVE,
-    W_WIN_IMPACTS, Y_S, Y_SD, Y_X, Y_XD,
+    W_LAST_IMPACT_T, W_LOSS_IMPACT, W_MODE, W_PEN_STOP, W_SAME_TIME, W_THETA, W_VIMP_MAX,
+    W_WIN_ACTIVE, W_WIN_IMPACTS, Y_S, Y_SD, Y_X, Y_XD,
 )
 from pendimpact_ros.core.integrator.roots import (
     falsi_point, first_descent_root, illinois, MAX_REFINEMENTS,
@@ -43,8 +43,8 @@ from pendimpact_ros.core.model import (
     P_STOP_POS, P_STOP_SIGN,
 )
 from pendimpact_ros.core.records import (
-    E_CONTACT, E_ELOST, E_IMPULSE, E_INDEX, E_RESIDUAL, E_S, E_SD_A, E_SD_B, E_STOP, E_T, E_VA,
-    E_VB, E_X, E_XD_A, E_XD_B,
+    E_CONTACT, E_DURATION, E_ELOST, E_FORCE_MAX, E_IMPULSE, E_INDEX, E_PENETRATION_MAX,
+    E_RESIDUAL, E_S, E_SD_A, E_SD_B, E_STOP, E_T, E_VA, E_VB, E_X, E_XD_A, E_XD_B,
 )
 
 # The shortest flight the impact model resolves, as a fraction of the system's shortest
@@ -164,7 +164,7 @@ def stops_out_of_reach(P: np.ndarray, y: np.ndarray, y1: np.ndarray, K: np.ndarr
     if n == 0:
         return True
     dep = int(W[W_DEP_STOP])
-    if dep >= 0:
+    if dep >= 0 or W[W_PEN_STOP] >= 0.0:
         return False
     vmax = 0.0
     amax = 0.0
@@ -214,7 +214,10 @@ def first_impact(P: np.ndarray, y: np.ndarray, C: np.ndarray, W: np.ndarray,
     """Earliest theta in [0, 1] at which a gap closes, and the stop; (-1, -1) if none."""
     best = -1.0
     best_j = -1
+    inside = int(W[W_PEN_STOP])
     for j in range(int(P[P_NSTOPS])):
+        if j == inside:
+            continue      # still inside it after a compliant contact: contact.py watches it
         n = gap_polynomial(P, y, C, W, j, gc)
         if n < 0:
             continue
@@ -309,14 +312,15 @@ def count_impact(W: np.ndarray, lost: float, speed: float) -> None:
 def write_event(P: np.ndarray, E: np.ndarray, ne: int, t: float, j: int, vn: float,
                 vn_a: float, impulse: float, lost: float, x: float, residual: float,
                 contact: bool, xd_b: float, xd_a: float, sd_b: float,
-                sd_a: float) -> int:
+                sd_a: float, duration: float, force_max: float, penetration_max: float) -> int:
     """
     Write the record of an impact on stop j into row ne of E; return the new count.
 
     The values come per unit main mass and in the absorber's coordinate (vn, vn_a the
-    normal speeds before and after, impulse, lost the energy lost), and are written as
-    core/records.py defines the row: at the contact point and in SI. Nothing is
-    written when E is full.
+    normal speeds before and after, impulse, lost the energy lost, force_max), and are
+    written as core/records.py defines the row: at the contact point and in SI. A rigid
+    impact passes NaN for the duration, force and penetration [m]. Nothing is written
+    when E is full.
     """
     if ne >= E.shape[0]:
         return ne
@@ -337,6 +341,9 @@ def write_event(P: np.ndarray, E: np.ndarray, ne: int, t: float, j: int, vn: flo
     E[ne, E_XD_A] = xd_a
     E[ne, E_SD_B] = sd_b
     E[ne, E_SD_A] = sd_a
+    E[ne, E_DURATION] = duration
+    E[ne, E_FORCE_MAX] = force_max * m1
+    E[ne, E_PENETRATION_MAX] = penetration_max
     return ne + 1
 
 
@@ -379,4 +386,4 @@ def impact(P: np.ndarray, y: np.ndarray, j: int, residual: float, t: float,
     lost = t_before - kinetic_energy(P, xd_a, pos, sd_a)
     count_impact(W, lost, -vn * contact_lever(P))
     return write_event(P, E, ne, t, j, vn, vn_a, impulse, lost, y[Y_X], residual, contact,
-                       xd_b, xd_a, sd_b, sd_a)
+                       xd_b, xd_a, sd_b, sd_a, math.nan, math.nan, math.nan)

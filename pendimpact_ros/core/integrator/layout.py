@@ -5,11 +5,13 @@ The compiled drivers take plain float arrays and update them in place, so that a
 can return at any step boundary and the next call goes on where it stopped:
 
 * ``y``, shape (NY,): the state per unit main mass, x [m], dx/dt [m/s], s [rad or m],
-  ds/dt [rad/s or m/s], and two energy integrals riding along, the input work and the
-  damping loss [J/kg];
+  ds/dt [rad/s or m/s], and integrals riding along: the input work and the damping
+  loss [J/kg], and for a compliant contact the energy it dissipated [J/kg] and its
+  impulse at the contact point [N s/kg] (zero with rigid stops);
 * ``W``, shape (W_SIZE,): the workspace, everything else that persists between calls
   (time, step size, the contact mode, the stop just left, counters, the accumulators of
-  the run's extrema and of the steady window, the state of the Euler scheme).
+  the run's extrema and of the steady window, the state of the Euler scheme, the
+  compliant contact under way).
 
 The simulator (core/simulator.py) owns these arrays; nothing outside core/ reads them,
 and the rows the drivers write into the sample and event buffers are defined by
@@ -20,9 +22,17 @@ from __future__ import annotations
 
 import numpy as np
 
-NY = 6          # x, xd, s, sd, work_in, loss_damping
+NY = 8          # x, xd, s, sd, work_in, loss_damping, loss_contact, contact impulse
 NERR = 4        # components under error control: the mechanical state
 Y_X, Y_XD, Y_S, Y_SD, Y_WORK, Y_DAMP = 0, 1, 2, 3, 4, 5
+Y_CLOSS = 6     # energy dissipated in compliant contacts since the start [J/kg]
+Y_CIMP = 7      # impulse of the compliant contact under way at its point [N s/kg]
+
+# Contact modes in W[W_MODE]: MODE_FREE in flight; j (0 <= j < MODE_COMPLIANT) resting
+# on stop j (persistent contact, the absorber held on the stop); MODE_COMPLIANT + j in a
+# compliant contact with stop j (the absorber inside it, pushed out by the contact force).
+MODE_FREE = -1
+MODE_COMPLIANT = 16
 
 # Workspace W: the integrator's persistent state between calls.
 W_T = 0             # current time [s]
@@ -47,6 +57,7 @@ W_WIN_ACTIVE = 18
 W_WIN_XMIN = 19
 W_WIN_XMAX = 20
 W_WIN_IMPACTS = 21
+W_WIN_CLOSS = 22    # compliant contact loss y[Y_CLOSS] at the window start
 W_WIN_DAMP = 23     # damping loss and impact loss at the window start
 W_WIN_IMP = 24
 W_VIMP_MAX = 25     # largest contact-point speed before an impact [m/s]
@@ -56,12 +67,29 @@ W_EULER_SDD = 28
 W_EULER_N = 29      # euler: steps taken since W_EULER_T0
 W_EULER_T0 = 30
 W_EULER_PREV = 31   # euler: the state at the previous grid point (NY values)
-W_ERR_OLD = 37      # error norm of the last accepted step, for the PI controller
-W_FIXED_H = 38      # > 0: take steps of exactly this size, without error control (tests)
-W_YMAX = 39         # largest |y_i| so far of the NERR controlled components: the error scale
-W_LAST_IMPACT_T = 43     # time and stop of the last impact, to recognise a rattle
-W_LAST_IMPACT_STOP = 44
-W_SIZE = 45
+W_ERR_OLD = 39      # error norm of the last accepted step, for the PI controller
+W_FIXED_H = 40      # > 0: take steps of exactly this size, without error control (tests)
+W_YMAX = 41         # largest |y_i| so far of the NERR controlled components: the error scale
+W_LAST_IMPACT_T = 45     # time and stop of the last impact, to recognise a rattle
+W_LAST_IMPACT_STOP = 46
+# The compliant contact under way (contact.py), from its onset to its end.
+W_PEN_STOP = 47     # in flight but still inside this stop, after its force let go (-1: none)
+W_C_T0 = 48         # onset time [s]
+W_C_VIN = 49        # approach speed at the contact point at the onset [m/s]
+W_C_VREF = 50       # hunt_crossley's v_ref: max(approach speed, P_CV_FLOOR) [m/s]
+W_C_FMAX = 51       # peak force so far, per unit m1 [N/kg]
+W_C_DMAX = 52       # maximum penetration so far [m]
+W_C_LOSS0 = 53      # y[Y_CLOSS] at the onset
+W_C_X = 54          # x, dx/dt, ds/dt and the gap residual at the onset
+W_C_XD_B = 55
+W_C_SD_B = 56
+W_C_RESIDUAL = 57
+W_C_FRESH = 58      # 1 during the first step of a contact, which starts on the stop
+# Run accumulators of compliant contacts, since the accumulators were reset.
+W_CF_MAX = 59       # largest peak force, per unit m1 [N/kg]
+W_CD_MIN = 60       # shortest duration of a contact that ended in separation [s]
+W_PEN_MAX = 61      # largest penetration [m]
+W_SIZE = 62
 
 # Status codes returned by the drivers: >= 0 to be called again, < 0 a failure.
 DONE = 0
@@ -81,4 +109,6 @@ def new_workspace(sample_rate: float) -> np.ndarray:
     W[W_SAMPLE_RATE] = sample_rate
     W[W_LAST_EVENT_T] = -np.inf
     W[W_WIN_START] = np.inf
+    W[W_PEN_STOP] = -1.0
+    W[W_CD_MIN] = np.inf
     return W

@@ -19,14 +19,16 @@ import numpy as np
 from pendimpact_ros.core._jit import njit
 from pendimpact_ros.core.integrator.dop853 import dense, dense1, NDENSE
 from pendimpact_ros.core.integrator.layout import (
-    W_CONTACTS, W_IMPACTS, W_LOSS_IMPACT, W_MODE, W_NEXT_SAMPLE, W_SAMPLE_RATE, W_T, W_THETA,
-    W_VIMP_MAX, W_WIN_ACTIVE, W_WIN_DAMP, W_WIN_IMP, W_WIN_IMPACTS, W_WIN_START, W_WIN_XMAX,
-    W_WIN_XMIN, W_XABS_MAX, Y_DAMP, Y_S, Y_SD, Y_WORK, Y_X, Y_XD,
+    MODE_COMPLIANT, W_C_VREF, W_CD_MIN, W_CF_MAX, W_CONTACTS, W_IMPACTS, W_LOSS_IMPACT, W_MODE,
+    W_NEXT_SAMPLE, W_PEN_MAX, W_SAMPLE_RATE, W_T, W_THETA, W_VIMP_MAX, W_WIN_ACTIVE, W_WIN_CLOSS,
+    W_WIN_DAMP, W_WIN_IMP, W_WIN_IMPACTS, W_WIN_START, W_WIN_XMAX, W_WIN_XMIN, W_XABS_MAX,
+    Y_CLOSS, Y_DAMP, Y_S, Y_SD, Y_WORK, Y_X, Y_XD,
 )
 from pendimpact_ros.core.integrator.roots import sign_change_root
 from pendimpact_ros.core.integrator.vector_field import rhs, TWO_PI
 from pendimpact_ros.core.model import (
-    applied_force, contact_force, kinetic_energy, P_M1, P_OMEGA, potential_energy,
+    applied_force, contact_elastic_energy, contact_force, contact_lever, CONTACT_RIGID,
+    kinetic_energy, normal_force, P_CONTACT, P_M1, P_OMEGA, potential_energy,
 )
 from pendimpact_ros.core.records import (
     S_CONTACT, S_DAMP, S_ENERGY, S_FORCE, S_IMP, S_MODE, S_S, S_SD, S_SDD, S_T, S_THETA, S_WORK,
@@ -40,7 +42,10 @@ def reset_accumulators(W: np.ndarray, y: np.ndarray, window_start: float) -> Non
     W[W_IMPACTS] = 0.0
     W[W_XABS_MAX] = abs(y[Y_X])
     W[W_VIMP_MAX] = 0.0
-    W[W_CONTACTS] = 1.0 if W[W_MODE] >= 0.0 else 0.0
+    W[W_CONTACTS] = 1.0 if 0.0 <= W[W_MODE] < MODE_COMPLIANT else 0.0
+    W[W_CF_MAX] = 0.0
+    W[W_CD_MIN] = np.inf
+    W[W_PEN_MAX] = 0.0
     W[W_WIN_START] = window_start
     W[W_WIN_ACTIVE] = 0.0
     W[W_WIN_IMPACTS] = 0.0
@@ -56,6 +61,7 @@ def open_window(W: np.ndarray, y: np.ndarray) -> None:
     W[W_WIN_XMAX] = y[Y_X]
     W[W_WIN_DAMP] = y[Y_DAMP]
     W[W_WIN_IMP] = W[W_LOSS_IMPACT]
+    W[W_WIN_CLOSS] = y[Y_CLOSS]
 
 
 @njit
@@ -114,7 +120,7 @@ def note_x(W: np.ndarray, x: float, in_window: bool) -> None:
 def write_sample(P: np.ndarray, mode: int, t: float, yv: np.ndarray, theta: float,
                  W: np.ndarray, S: np.ndarray, row: int, dy: np.ndarray) -> None:
     """Write row ``row`` of S: the state yv at time t [s] and phase theta, in SI."""
-    rhs(P, mode, yv, theta, dy)
+    rhs(P, mode, yv, theta, dy, W[W_C_VREF])
     m1 = P[P_M1]
     S[row, S_T] = t
     S[row, S_X] = yv[Y_X]
@@ -125,8 +131,6 @@ def write_sample(P: np.ndarray, mode: int, t: float, yv: np.ndarray, theta: floa
     S[row, S_SDD] = dy[Y_SD]
     S[row, S_FORCE] = applied_force(P, theta) * m1
     S[row, S_CONTACT] = 0.0
-    if mode >= 0:
-        S[row, S_CONTACT] = contact_force(P, yv[Y_X], yv[Y_XD], mode, theta) * m1
     S[row, S_THETA] = theta - TWO_PI * math.floor(theta / TWO_PI)
     S[row, S_MODE] = mode
     S[row, S_ENERGY] = (kinetic_energy(P, yv[Y_XD], yv[Y_S], yv[Y_SD])
@@ -134,6 +138,17 @@ def write_sample(P: np.ndarray, mode: int, t: float, yv: np.ndarray, theta: floa
     S[row, S_WORK] = yv[Y_WORK] * m1
     S[row, S_DAMP] = yv[Y_DAMP] * m1
     S[row, S_IMP] = W[W_LOSS_IMPACT] * m1
+    if mode >= MODE_COMPLIANT:
+        # The generalized contact force, as for persistent contact: l_c F.
+        j = mode - MODE_COMPLIANT
+        S[row, S_MODE] = j
+        S[row, S_CONTACT] = (contact_lever(P) * m1
+                             * normal_force(P, yv[Y_S], yv[Y_SD], j, W[W_C_VREF]))
+        S[row, S_ENERGY] += contact_elastic_energy(P, yv[Y_S], j) * m1
+    elif mode >= 0:
+        S[row, S_CONTACT] = contact_force(P, yv[Y_X], yv[Y_XD], mode, theta) * m1
+    if int(P[P_CONTACT]) != CONTACT_RIGID:
+        S[row, S_IMP] = (W[W_LOSS_IMPACT] + yv[Y_CLOSS]) * m1
 
 
 @njit

@@ -162,3 +162,34 @@ def first_descent_root(c: np.ndarray, n: int) -> float:
             return monotone_root(c, n, a, b, fa, fb)
         a, fa = b, fb
     return -1.0
+
+
+@njit
+def divide_start_root(c: np.ndarray, n: int, k: int) -> int:
+    """
+    Divide the polynomial c, which vanishes at 0, by theta^k in place; return its degree.
+
+    If the leading coefficient left is not positive (the polynomial leaves 0 within
+    round-off of flat), divide once more, so that the start itself is never reported as
+    a root by :func:`first_descent_root`; -1 when nothing is left.
+    """
+    while k <= n and c[k] <= 0.0:
+        k += 1
+    if k > n:
+        return -1
+    for i in range(n - k + 1):
+        c[i] = c[i + k]
+    return n - k
+
+
+@njit
+def derivative_root(c: np.ndarray, n: int, a: float, b: float) -> float:
+    """Return a root in [a, b] of the derivative of c where it changes sign; -1 if none."""
+    d = np.empty(max(n, 1))
+    for i in range(1, n + 1):
+        d[i - 1] = i * c[i]
+    fa = poly_value(d, n - 1, a)
+    fb = poly_value(d, n - 1, b)
+    if (fa > 0.0 and fb < 0.0) or (fa < 0.0 and fb > 0.0):
+        return sign_change_root(d, n - 1, a, b, fa, fb)
+    return -1.0

@@ -6,7 +6,10 @@ module writes them as the derivative of the integrator's state y (layout.py), wi
 two energy integrals that ride along: the input work, d/dt = f(theta) dx/dt, and the
 damping loss, d/dt = b (dx/dt)^2, both per unit main mass. In free flight (mode -1)
 both coordinates move freely; resting on stop j (mode j >= 0) the absorber moves with
-the main mass, ds/dt = 0, and the contact force is what keeps it there.
+the main mass, ds/dt = 0, and the contact force is what keeps it there. In a compliant
+contact with stop j (mode MODE_COMPLIANT + j) both move freely under the contact force
+besides, applied as the generalized force F l_c grad g_j (core/model.py), and two more
+integrals ride along: the energy the contact dissipates and its impulse.
 
 Time enters through the excitation phase theta, which advances at the excitation
 frequency: theta(t0 + dt) = theta(t0) + Omega dt.
@@ -19,19 +22,45 @@ import math
 import numpy as np
 
 from pendimpact_ros.core._jit import njit
-from pendimpact_ros.core.integrator.layout import Y_DAMP, Y_S, Y_SD, Y_WORK, Y_X, Y_XD
-from pendimpact_ros.core.model import accel_contact, accel_free, applied_force, P_B
+from pendimpact_ros.core.integrator.layout import (
+    MODE_COMPLIANT, Y_CIMP, Y_CLOSS, Y_DAMP, Y_S, Y_SD, Y_WORK, Y_X, Y_XD,
+)
+from pendimpact_ros.core.model import (
+    accel_contact, accel_free, accel_of_normal_force, applied_force, contact_dissipation,
+    contact_lever, normal_force, P_B, P_STOP_SIGN,
+)
 
 TWO_PI = 2.0 * math.pi
 
 
 @njit
-def rhs(P: np.ndarray, mode: int, y: np.ndarray, theta: float, out: np.ndarray) -> None:
-    """Write dy/dt at the state y and excitation phase theta [rad] into ``out``."""
+def rhs(P: np.ndarray, mode: int, y: np.ndarray, theta: float, out: np.ndarray,
+        v_ref: float) -> None:
+    """
+    Write dy/dt at the state y and excitation phase theta [rad] into ``out``.
+
+    ``v_ref`` [m/s] is the compliant contact's reference speed (hunt_crossley), unused in
+    the other modes.
+    """
     xd = y[Y_XD]
+    out[Y_CLOSS] = 0.0
+    out[Y_CIMP] = 0.0
     if mode < 0:
         xdd, sdd = accel_free(P, y[Y_X], xd, y[Y_S], y[Y_SD], theta)
         out[Y_S] = y[Y_SD]
+    elif mode >= MODE_COMPLIANT:
+        j = mode - MODE_COMPLIANT
+        s = y[Y_S]
+        sd = y[Y_SD]
+        xdd, sdd = accel_free(P, y[Y_X], xd, s, sd, theta)
+        force = normal_force(P, s, sd, j, v_ref)
+        dxdd, dsdd = accel_of_normal_force(P, s, contact_lever(P) * P[P_STOP_SIGN + 2 * j]
+                                           * force)
+        xdd += dxdd
+        sdd += dsdd
+        out[Y_S] = sd
+        out[Y_CLOSS] = contact_dissipation(P, s, sd, j, v_ref)
+        out[Y_CIMP] = force
     else:
         xdd = accel_contact(P, y[Y_X], xd, theta)
         sdd = 0.0
