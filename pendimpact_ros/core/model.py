@@ -297,16 +297,25 @@ def normal_force(P: FloatArray, s: float, sd: float, j: int, v_ref: float) -> fl
 
 
 @njit
-def contact_dissipation(P: FloatArray, s: float, sd: float, j: int, v_ref: float) -> float:
-    """Power the compliant contact of stop j dissipates, per unit m1 [W/kg] (>= 0)."""
+def contact_terms(P: FloatArray, s: float, sd: float, j: int,
+                  v_ref: float) -> tuple[float, float]:
+    """
+    Return the raw force of :func:`normal_force` and the power it dissipates, per unit m1.
+
+    The dissipated power [W/kg] is the damping part of the force times dd: D k d^n dd^2 /
+    v_ref for hunt_crossley, c dd^2 for kelvin_voigt (>= 0).
+    """
     lever_sign = contact_lever(P) * P[P_STOP_SIGN + 2 * j]
+    d = -lever_sign * (s - P[P_STOP_POS + 2 * j])
     dd = -lever_sign * sd
     if int(P[P_CONTACT]) == CONTACT_KELVIN_VOIGT:
-        return float(P[P_CC] * dd * dd)
-    d = -lever_sign * (s - P[P_STOP_POS + 2 * j])
+        damping = P[P_CC] * dd
+        return float(P[P_CK] * d + damping), float(damping * dd)
     if d <= 0.0:
-        return 0.0
-    return float(P[P_CK] * d ** P[P_CN] * P[P_CD] * dd * dd / v_ref)
+        return 0.0, 0.0
+    elastic = P[P_CK] * d ** P[P_CN]
+    damping = elastic * P[P_CD] * dd / v_ref
+    return float(elastic + damping), float(damping * dd)
 
 
 @njit

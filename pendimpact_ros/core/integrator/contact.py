@@ -36,8 +36,6 @@ Every contact is one record (core/records.py), written where it ends or settles.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from pendimpact_ros.core._jit import njit
@@ -52,7 +50,7 @@ from pendimpact_ros.core.integrator.layout import (
     W_LOSS_IMPACT, W_MODE, W_PEN_MAX, W_PEN_STOP, Y_CIMP, Y_CLOSS, Y_S, Y_SD, Y_X, Y_XD,
 )
 from pendimpact_ros.core.integrator.roots import (
-    derivative_root, divide_start_root, first_descent_root,
+    BRACKET_WIDTH, divide_start_root, falsi_point, first_descent_root, illinois, MAX_REFINEMENTS,
 )
 from pendimpact_ros.core.model import (
     contact_elastic_energy, contact_force, CONTACT_HUNT_CROSSLEY, contact_lever, CONTACT_RIGID,
@@ -69,9 +67,8 @@ END_REVERSAL = 4    # a flight inside the stop turns back in
 # The first step of a contact, as a fraction of its time scale (model.contact_time_scale):
 # the error estimate takes over from there.
 FIRST_STEP_FRACTION = 0.01
-# Points at which the force is evaluated on a step before its maximum is refined.
-FORCE_POINTS = 8
-INV_GOLDEN = 0.5 * (math.sqrt(5.0) - 1.0)
+# The largest growth of the step from one step to the next inside a contact.
+CONTACT_GROWTH_MAX = 2.0
 
 
 @njit
@@ -167,58 +164,92 @@ def inside_end(P: np.ndarray, y: np.ndarray, C: np.ndarray, W: np.ndarray,
 
 
 @njit
-def _force_at(P: np.ndarray, y: np.ndarray, C: np.ndarray, theta: float, j: int,
-              v_ref: float) -> float:
-    return normal_force(P, dense1(y, C, theta, Y_S), dense1(y, C, theta, Y_SD), j, v_ref)
+def _value_and_slope(y: np.ndarray, C: np.ndarray, theta: float,
+                     i: int) -> tuple[float, float]:
+    # Component i of the extension and its derivative in theta.
+    v = C[NDENSE - 1, i]
+    dv = NDENSE * C[NDENSE - 1, i]
+    for k in range(NDENSE - 2, -1, -1):
+        v = v * theta + C[k, i]
+        if k > 0:
+            dv = dv * theta + (k + 1) * C[k, i]
+        else:
+            dv = dv * theta + C[0, i]
+    return y[i] + theta * v, dv
+
+
+@njit
+def _slope(P: np.ndarray, y: np.ndarray, C: np.ndarray, theta: float, j: int,
+           v_ref: float, of_force: bool) -> float:
+    """
+    Return the sign-carrying slope in theta of the penetration, or of the contact force.
+
+    For the force that is dF/dtheta itself (kelvin_voigt, linear in d and dd) or
+    dF/dtheta / (k d^(n-1)) = n d' (1 + D dd / v_ref) + d D dd' / v_ref (hunt_crossley):
+    both are positive multiples, so their roots are the force's extrema.
+    """
+    s, s1 = _value_and_slope(y, C, theta, Y_S)
+    lever_sign = contact_lever(P) * P[P_STOP_SIGN + 2 * j]
+    d1 = -lever_sign * s1
+    if not of_force:
+        return float(d1)
+    sd, sd1 = _value_and_slope(y, C, theta, Y_SD)
+    dd = -lever_sign * sd
+    dd1 = -lever_sign * sd1
+    if int(P[P_CONTACT]) != CONTACT_HUNT_CROSSLEY:
+        return float(P[P_CK] * d1 + P[P_CC] * dd1)
+    d = -lever_sign * (s - P[P_STOP_POS + 2 * j])
+    if d <= 0.0:
+        return float(d1)    # no force outside the stop: it grows as the absorber goes in
+    damping = P[P_CD] / v_ref
+    return float(P[P_CN] * d1 * (1.0 + damping * dd) + d * damping * dd1)
+
+
+@njit
+def _peak(P: np.ndarray, y: np.ndarray, C: np.ndarray, th_end: float, j: int,
+          v_ref: float, of_force: bool) -> float:
+    """Return theta of a maximum inside [0, th_end] (slope + to -), or -1 if none."""
+    a = 0.0
+    fa = _slope(P, y, C, a, j, v_ref, of_force)
+    b = th_end
+    fb = _slope(P, y, C, b, j, v_ref, of_force)
+    if not (fa > 0.0 and fb <= 0.0):
+        return -1.0
+    side = 0
+    for _ in range(MAX_REFINEMENTS):
+        if b - a <= BRACKET_WIDTH * max(1.0, b):
+            break
+        x = falsi_point(a, b, fa, fb)
+        fx = _slope(P, y, C, x, j, v_ref, of_force)
+        a, fa, b, fb, side = illinois(a, fa, b, fb, x, fx, fx > 0.0, side)
+    return b
 
 
 @njit
 def track_contact(P: np.ndarray, y: np.ndarray, C: np.ndarray, th_end: float, j: int,
                   W: np.ndarray) -> None:
-    """Take the peak force and the deepest penetration on theta in [0, th_end] into W."""
+    """
+    Take the peak force and the deepest penetration on theta in [0, th_end] into W.
+
+    Each is the larger of its value at the end of the interval and at a maximum inside
+    it, located to round-off as the root of its slope (the value at the start was the end
+    of the step before).
+    """
     v_ref = W[W_C_VREF]
-    pos = P[P_STOP_POS + 2 * j]
-    depth = penetration(P, dense1(y, C, th_end, Y_S), j)
-    coeffs = np.empty(NDENSE + 1)
-    coeffs[0] = y[Y_S] - pos
-    for i in range(NDENSE):
-        coeffs[i + 1] = C[i, Y_S]
-    th = derivative_root(coeffs, NDENSE, 0.0, th_end)
-    if th >= 0.0:
-        depth = max(depth, penetration(P, dense1(y, C, th, Y_S), j))
-    if depth > W[W_C_DMAX]:
-        W[W_C_DMAX] = depth
-    # The force is not a polynomial: the best of a few points, refined by golden-section
-    # search where it peaks inside the step (flat there, so to round-off in F).
-    best = -math.inf
-    at = 0
-    for i in range(FORCE_POINTS + 1):
-        f = _force_at(P, y, C, th_end * i / FORCE_POINTS, j, v_ref)
-        if f > best:
-            best = f
-            at = i
-    # Unimodal near its best point: refine between the neighbours (an end of the step
-    # may be the bracket's end).
-    a = th_end * max(at - 1, 0) / FORCE_POINTS
-    b = th_end * min(at + 1, FORCE_POINTS) / FORCE_POINTS
-    c = b - INV_GOLDEN * (b - a)
-    d = a + INV_GOLDEN * (b - a)
-    fc = _force_at(P, y, C, c, j, v_ref)
-    fd = _force_at(P, y, C, d, j, v_ref)
-    for _ in range(80):
-        if b - a <= 1e-12 * th_end:
-            break
-        if fc > fd:
-            b, d, fd = d, c, fc
-            c = b - INV_GOLDEN * (b - a)
-            fc = _force_at(P, y, C, c, j, v_ref)
-        else:
-            a, c, fc = c, d, fd
-            d = a + INV_GOLDEN * (b - a)
-            fd = _force_at(P, y, C, d, j, v_ref)
-    best = max(best, fc, fd)
-    if best > W[W_C_FMAX]:
-        W[W_C_FMAX] = best
+    for of_force in (False, True):
+        th = _peak(P, y, C, th_end, j, v_ref, of_force)
+        for at in (th_end, th):
+            if at < 0.0:
+                continue
+            s = dense1(y, C, at, Y_S)
+            if of_force:
+                value = normal_force(P, s, dense1(y, C, at, Y_SD), j, v_ref)
+                if value > W[W_C_FMAX]:
+                    W[W_C_FMAX] = value
+            else:
+                value = penetration(P, s, j)
+                if value > W[W_C_DMAX]:
+                    W[W_C_DMAX] = value
 
 
 @njit

@@ -26,8 +26,8 @@ import numpy as np
 
 from pendimpact_ros.core._jit import njit
 from pendimpact_ros.core.integrator.contact import (
-    contact_end, end_contact_at, end_inside, inside_end, meet_stop, settle_if_at_rest,
-    track_contact,
+    contact_end, CONTACT_GROWTH_MAX, end_contact_at, end_inside, inside_end, meet_stop,
+    settle_if_at_rest, track_contact,
 )
 from pendimpact_ros.core.integrator.dop853 import (
     control_step, dense, dense1, dense_prepare, NDENSE, try_step,
@@ -126,6 +126,11 @@ def advance_event(P: np.ndarray, y: np.ndarray, K: np.ndarray, W: np.ndarray,
             err = 0.0
         if not control_step(W, h, err, truncated, y1):
             continue
+        if mode >= MODE_COMPLIANT and W[W_H] > CONTACT_GROWTH_MAX * h:
+            # Near its onset and its end a contact force k d^n is not smooth (d^n with
+            # n = 1.5 has no second derivative at d = 0): a lucky error estimate there
+            # must not let the step grow sixfold into a string of rejections.
+            W[W_H] = CONTACT_GROWTH_MAX * h
         # The extension costs three more evaluations: build it only when the step
         # needs it (a stop within reach, a contact force to watch, a sample time, an
         # extremum of x, the start of the steady window).

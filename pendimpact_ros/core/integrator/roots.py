@@ -180,16 +180,3 @@ def divide_start_root(c: np.ndarray, n: int, k: int) -> int:
     for i in range(n - k + 1):
         c[i] = c[i + k]
     return n - k
-
-
-@njit
-def derivative_root(c: np.ndarray, n: int, a: float, b: float) -> float:
-    """Return a root in [a, b] of the derivative of c where it changes sign; -1 if none."""
-    d = np.empty(max(n, 1))
-    for i in range(1, n + 1):
-        d[i - 1] = i * c[i]
-    fa = poly_value(d, n - 1, a)
-    fb = poly_value(d, n - 1, b)
-    if (fa > 0.0 and fb < 0.0) or (fa < 0.0 and fb > 0.0):
-        return sign_change_root(d, n - 1, a, b, fa, fb)
-    return -1.0

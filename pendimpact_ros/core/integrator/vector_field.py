@@ -26,8 +26,8 @@ from pendimpact_ros.core.integrator.layout import (
     MODE_COMPLIANT, Y_CIMP, Y_CLOSS, Y_DAMP, Y_S, Y_SD, Y_WORK, Y_X, Y_XD,
 )
 from pendimpact_ros.core.model import (
-    accel_contact, accel_free, accel_of_normal_force, applied_force, contact_dissipation,
-    contact_lever, normal_force, P_B, P_STOP_SIGN,
+    accel_contact, accel_free, accel_of_normal_force, applied_force, contact_lever,
+    contact_terms, P_B, P_STOP_SIGN,
 )
 
 TWO_PI = 2.0 * math.pi
@@ -53,13 +53,13 @@ def rhs(P: np.ndarray, mode: int, y: np.ndarray, theta: float, out: np.ndarray,
         s = y[Y_S]
         sd = y[Y_SD]
         xdd, sdd = accel_free(P, y[Y_X], xd, s, sd, theta)
-        force = normal_force(P, s, sd, j, v_ref)
+        force, dissipation = contact_terms(P, s, sd, j, v_ref)
         dxdd, dsdd = accel_of_normal_force(P, s, contact_lever(P) * P[P_STOP_SIGN + 2 * j]
                                            * force)
         xdd += dxdd
         sdd += dsdd
         out[Y_S] = sd
-        out[Y_CLOSS] = contact_dissipation(P, s, sd, j, v_ref)
+        out[Y_CLOSS] = dissipation
         out[Y_CIMP] = force
     else:
         xdd = accel_contact(P, y[Y_X], xd, theta)
