@@ -6,7 +6,8 @@ with Hunt-Crossley contact at a steel-like stiffness (1.5e10 N/m^1.5: a 40 g ste
 on a steel bar, docs/contact.md) against the same case with rigid stops, both at the
 default tolerance, timed in this process after a warm-up (numba's cache load excluded),
 best of several repeats. Then the same ratio over a scan of stiffness for both compliant
-models and the three absorbers, with the contact time against the excitation period, to
+models, the three absorbers and a double stop whose pendulum rattles between close
+stops (alpha = 0.01 rad), with the contact time against the excitation period, to
 show where the issue's target (no more than 10 times the rigid run where a contact lasts
 at least 1e-4 of the period) holds and where it stops holding.
 
@@ -33,8 +34,13 @@ from pendimpact_ros.core.simulator import RunResult, Simulator
 
 DURATION = 300.0
 STEEL = 1.5e10
-PAPER = {'single': 'config/paper_single.yaml', 'double': 'config/paper_double.yaml',
-         'classical': 'config/paper_classical.yaml'}
+# The paper's three cases, and a double stop with close stops, where the pendulum rattles.
+CASES: dict[str, tuple[str, dict[str, Any]]] = {
+    'single': ('config/paper_single.yaml', {}),
+    'double': ('config/paper_double.yaml', {}),
+    'classical': ('config/paper_classical.yaml', {}),
+    'rattle': ('config/paper_double.yaml', {'absorber.clearance_angle': 0.01}),
+}
 SCAN_HUNT_CROSSLEY = (1e4, 1e6, 1e8, 1e10, 1e12, 1e14)
 SCAN_KELVIN_VOIGT = (1e3, 1e5, 1e7, 1e9, 1e11, 1e13)
 
@@ -53,6 +59,12 @@ def timed(params: Params, repeats: int) -> tuple[float, float, RunResult]:
     return best_wall, best_cpu, result
 
 
+def case_params(case: str) -> Params:
+    """Return the parameters of one of CASES, with rigid stops."""
+    path, overrides = CASES[case]
+    return Params.from_yaml(path).with_overrides(overrides)
+
+
 def uptime() -> str:
     """Return what ``uptime`` prints (the load average), or the load from os."""
     try:
@@ -65,13 +77,14 @@ def uptime() -> str:
 def compare(case: str, contact: str, stiffness: float, rigid: tuple[float, float, RunResult],
             repeats: int) -> dict[str, Any]:
     """Time one compliant run against the rigid one measured before it."""
-    params = Params.from_yaml(PAPER[case]).with_overrides(
+    params = case_params(case).with_overrides(
         {'model.contact': contact, 'contact.stiffness': stiffness})
     wall, cpu, result = timed(params, repeats)
     period = params.excitation_period
     return {
         'case': case, 'contact': contact, 'stiffness': stiffness,
         'contact_duration_min': result.metrics.contact_duration_min,
+        'contacts_per_period': result.impacts * period / DURATION,
         'duration_per_period': result.metrics.contact_duration_min / period,
         'wall_s': wall, 'cpu_s': cpu, 'wall_ratio': wall / rigid[0], 'cpu_ratio': cpu / rigid[1],
         'real_time_factor': DURATION / wall, 'steps': result.steps,
@@ -93,11 +106,11 @@ def main() -> int:
     load_before = uptime()
     for contact in ('hunt_crossley', 'kelvin_voigt', 'rigid'):     # warm-up: cache loads
         Simulator(Params({'model.contact': contact})).run(10.0)
-    rigid = {case: timed(Params.from_yaml(path), args.repeats) for case, path in PAPER.items()}
+    rigid = {case: timed(case_params(case), args.repeats) for case in CASES}
     headline = compare('single', 'hunt_crossley', STEEL, rigid['single'], args.repeats)
     rows = []
     if not args.no_scan:
-        for case in PAPER:
+        for case in CASES:
             for contact, scan in (('hunt_crossley', SCAN_HUNT_CROSSLEY),
                                   ('kelvin_voigt', SCAN_KELVIN_VOIGT)):
                 rows += [compare(case, contact, k, rigid[case], args.repeats) for k in scan]
@@ -123,12 +136,13 @@ def main() -> int:
           f' (target <= 10x); shortest contact {headline["contact_duration_min"]:.2e} s = '
           f'{headline["duration_per_period"]:.1e} of the period')
     if rows:
-        print('case       contact        k [N/m^n]  contact/period  steps (rigid)  '
-              'cpu ratio  wall ratio')
+        print('case       contact        k [N/m^n]  contact/period  contacts/period  '
+              'steps (rigid)  cpu ratio  wall ratio')
         for row in rows:
             print(f'{row["case"]:10s} {row["contact"]:13s} {row["stiffness"]:10.0e}  '
-                  f'{row["duration_per_period"]:14.1e}  {row["steps"]:6d} ({row["rigid_steps"]})'
-                  f'  {row["cpu_ratio"]:9.1f}  {row["wall_ratio"]:10.1f}')
+                  f'{row["duration_per_period"]:14.1e}  {row["contacts_per_period"]:15.1f}  '
+                  f'{row["steps"]:6d} ({row["rigid_steps"]:5d})  {row["cpu_ratio"]:9.1f}  '
+                  f'{row["wall_ratio"]:10.1f}')
     print(f'uptime after: {load_after}')
     return 0
 
