@@ -46,7 +46,7 @@ from pendimpact_ros.core.integrator.events import (
 )
 from pendimpact_ros.core.integrator.layout import (
     MODE_COMPLIANT, MODE_FREE, W_C_DMAX, W_C_FMAX, W_C_FRESH, W_C_LOSS0, W_C_RESIDUAL, W_C_SD_B,
-    W_C_T0, W_C_VIN, W_C_VREF, W_C_X, W_C_XD_B, W_CD_MIN, W_CF_MAX, W_DEP_STOP, W_H,
+    W_C_T0, W_C_VREF, W_C_X, W_C_XD_B, W_CD_MIN, W_CF_MAX, W_DEP_STOP, W_H,
     W_LOSS_IMPACT, W_MODE, W_PEN_MAX, W_PEN_STOP, Y_CIMP, Y_CLOSS, Y_S, Y_SD, Y_X, Y_XD,
 )
 from pendimpact_ros.core.integrator.roots import (
@@ -83,7 +83,6 @@ def meet_stop(P: np.ndarray, y: np.ndarray, j: int, residual: float, t: float,
     W[W_MODE] = MODE_COMPLIANT + j
     W[W_DEP_STOP] = -1.0
     W[W_C_T0] = t
-    W[W_C_VIN] = speed
     W[W_C_VREF] = max(speed, P[P_CV_FLOOR])
     W[W_C_FMAX] = 0.0
     W[W_C_DMAX] = 0.0

@@ -75,21 +75,20 @@ W_LAST_IMPACT_STOP = 46
 # The compliant contact under way (contact.py), from its onset to its end.
 W_PEN_STOP = 47     # in flight but still inside this stop, after its force let go (-1: none)
 W_C_T0 = 48         # onset time [s]
-W_C_VIN = 49        # approach speed at the contact point at the onset [m/s]
-W_C_VREF = 50       # hunt_crossley's v_ref: max(approach speed, P_CV_FLOOR) [m/s]
-W_C_FMAX = 51       # peak force so far, per unit m1 [N/kg]
-W_C_DMAX = 52       # maximum penetration so far [m]
-W_C_LOSS0 = 53      # y[Y_CLOSS] at the onset
-W_C_X = 54          # x, dx/dt, ds/dt and the gap residual at the onset
-W_C_XD_B = 55
-W_C_SD_B = 56
-W_C_RESIDUAL = 57
-W_C_FRESH = 58      # 1 during the first step of a contact, which starts on the stop
+W_C_VREF = 49       # hunt_crossley's v_ref: max(approach speed, P_CV_FLOOR) [m/s]
+W_C_FMAX = 50       # peak force so far, per unit m1 [N/kg]
+W_C_DMAX = 51       # maximum penetration so far [m]
+W_C_LOSS0 = 52      # y[Y_CLOSS] at the onset
+W_C_X = 53          # x, dx/dt, ds/dt and the gap residual at the onset
+W_C_XD_B = 54
+W_C_SD_B = 55
+W_C_RESIDUAL = 56
+W_C_FRESH = 57      # 1 during the first step of a contact, which starts on the stop
 # Run accumulators of compliant contacts, since the accumulators were reset.
-W_CF_MAX = 59       # largest peak force, per unit m1 [N/kg]
-W_CD_MIN = 60       # shortest duration of a contact that ended in separation [s]
-W_PEN_MAX = 61      # largest penetration [m]
-W_SIZE = 62
+W_CF_MAX = 58       # largest peak force, per unit m1 [N/kg]
+W_CD_MIN = 59       # shortest duration of a contact that ended in separation [s]
+W_PEN_MAX = 60      # largest penetration [m]
+W_SIZE = 61
 
 # Status codes returned by the drivers: >= 0 to be called again, < 0 a failure.
 DONE = 0
