@@ -31,7 +31,9 @@ from typing import Any, Callable, Iterator, Sequence
 
 import numpy as np
 from pendimpact_ros.core.errors import ConfigError, PendimpactError
-from pendimpact_ros.core.metrics import compute_metrics, SeriesExtrema
+from pendimpact_ros.core.metrics import (
+    compute_metrics, CONTACT_METRIC_NAMES, METRIC_NAMES, SeriesExtrema,
+)
 from pendimpact_ros.core.params import NODE_ONLY_PREFIXES, Params, SPEC_BY_NAME, SPECS
 from pendimpact_ros.core.params import STRUCTURAL
 from pendimpact_ros.sweep.schema import Sweep
@@ -325,7 +327,9 @@ class LiveBackend:
             return values, (f'incomplete: {lost} of {expected} samples were lost (the node '
                             'publishes faster than the sweep reads: lower '
                             'sim.real_time_factor)')
-        if not all(math.isfinite(v) for v in values):
+        # The metrics of compliant contacts are NaN with rigid stops.
+        if not all(math.isfinite(v) for name, v in zip(METRIC_NAMES, values)
+                   if name not in CONTACT_METRIC_NAMES):
             return values, 'non-finite metrics from the samples'
         return values, OK
 

@@ -35,8 +35,9 @@ READ_LIMIT = 1.0
 #: What an installed program may take to start and refuse a file [s]: it starts Python,
 #: numpy and (sim) rclpy first. The programs used to take 20 to 35 s on these files.
 PROGRAM_LIMIT = 20.0
-#: Largest resident memory a refusing program may reach [bytes]; one took 2.6 GB.
-PROGRAM_MEMORY = 600e6
+#: Largest resident memory a refusing program may reach [bytes]; one took 2.6 GB. `sim`
+#: alone (rclpy, the DDS libraries, numpy) takes 100 to 700 MB to start, by load.
+PROGRAM_MEMORY = 1.2e9
 #: Address space a program is given, so that a regression cannot take the machine [bytes].
 ADDRESS_SPACE = 4 * 1024 ** 3
 #: Longest error message, beyond the file's name [characters].

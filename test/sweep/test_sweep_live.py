@@ -100,10 +100,11 @@ SWEEP = f"""\
 def test_live_sweep_matches_the_offline_one(sim: Path, tmp_path: Path) -> None:
     path = tmp_path / 'sweep.yaml'
     path.write_text(textwrap.dedent(SWEEP))
-    # As fast as possible the node publishes faster than the sweep reads: 50 times real
-    # time for the sweep.
+    # As fast as possible the node publishes faster than the sweep reads: 10 times real
+    # time for the sweep (at 50 a loaded 2-core machine loses samples, which the sweep
+    # then reports as an incomplete run).
     live = sweep(path, '--out', tmp_path / 'live', '--live', '--node', NODE,
-                 '--live-real-time-factor', '50')
+                 '--live-real-time-factor', '10')
     assert live.returncode == 0, live.stderr + sim.read_text()
     assert f'live on {NODE}' in live.stderr
     offline = sweep(path, '--out', tmp_path / 'offline', '--no-plots')

@@ -162,3 +162,21 @@ def first_descent_root(c: np.ndarray, n: int) -> float:
             return monotone_root(c, n, a, b, fa, fb)
         a, fa = b, fb
     return -1.0
+
+
+@njit
+def divide_start_root(c: np.ndarray, n: int, k: int) -> int:
+    """
+    Divide the polynomial c, which vanishes at 0, by theta^k in place; return its degree.
+
+    If the leading coefficient left is not positive (the polynomial leaves 0 within
+    round-off of flat), divide once more, so that the start itself is never reported as
+    a root by :func:`first_descent_root`; -1 when nothing is left.
+    """
+    while k <= n and c[k] <= 0.0:
+        k += 1
+    if k > n:
+        return -1
+    for i in range(n - k + 1):
+        c[i] = c[i + k]
+    return n - k
