@@ -135,7 +135,7 @@ def test_log_reads_back_completely(tmp_path: Path, single: tuple[Params, Output]
 def test_state_payloads_are_the_nodes_messages() -> None:
     # The bulk encoding must give exactly what the node publishes: its own message
     # builder's messages, serialized one by one.
-    ros_messages = pytest.importorskip('pendimpact_ros.node.messages')
+    from pendimpact_ros.node import messages as ros_messages
 
     rng = np.random.default_rng(7)
     for kind in ('single', 'double', 'classical', 'none'):
@@ -267,7 +267,7 @@ def test_cannot_create_in_a_missing_folder(tmp_path: Path) -> None:
 
 
 def test_topics_have_the_nodes_qos() -> None:
-    qos = pytest.importorskip('pendimpact_ros.node.qos')
+    from pendimpact_ros.node import qos
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
 
     # Every topic of the node, and besides them only what tf2's broadcasters would publish.

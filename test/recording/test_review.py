@@ -11,11 +11,9 @@ from pendimpact_ros.core import records as R
 from pendimpact_ros.core.params import Params
 from pendimpact_ros.core.records import ImpactEvents, Output, Samples
 from pendimpact_ros.core.simulator import Simulator
+from pendimpact_ros.recording import reader as review
 from pendimpact_ros.recording.recorder import Recorder
-import pytest
-
-visualiser = pytest.importorskip('pendimpact_ros.viz.visualiser')
-review = pytest.importorskip('pendimpact_ros.recording.reader')
+from pendimpact_ros.viz import visualiser
 
 RATE = 200.0
 

@@ -21,7 +21,8 @@ from pendimpact_ros.core.simulator import Simulator
 import pytest
 
 rr = pytest.importorskip('rerun')
-visualiser = pytest.importorskip('pendimpact_ros.viz.visualiser')
+# Our own module after rerun, an optional package: a broken visualiser fails, never skips.
+from pendimpact_ros.viz import visualiser  # noqa: E402, I100
 
 RATE = 250.0
 SERIES = {'/structure/x', '/structure/xd', '/structure/xdd', '/structure/force',
