@@ -24,6 +24,7 @@ from typing import Any, Sequence
 
 import numpy as np
 from pendimpact_ros.cli import common as cli
+from pendimpact_ros.cli import extras
 from pendimpact_ros.core.errors import ConfigError
 from pendimpact_ros.core.params import load
 
@@ -170,7 +171,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``analyze`` / ``pendimpact-analyze``."""
     prog = cli.program_name('analyze')
     args = build_parser(prog).parse_args(argv)
-    return cli.run_main(f'{prog} {args.command}', lambda: COMMANDS[args.command](args))
+    return cli.run_main(f'{prog} {args.command}', lambda: _checked(args))
+
+
+def _checked(args: argparse.Namespace) -> int:
+    # orbit and continuation shoot with scipy's root finders; every plot is matplotlib's.
+    if args.command in ('orbit', 'continuation'):
+        extras.require(f'analyze {args.command}', 'analysis', ('scipy',))
+    if not getattr(args, 'no_plots', True):
+        extras.require(extras.PLOTS, 'analysis', ('matplotlib',))
+    return COMMANDS[args.command](args)
 
 
 def parse_state(text: str) -> tuple[float, float, float, float]:

@@ -11,6 +11,7 @@ import sys
 from typing import Sequence
 
 from pendimpact_ros.cli import common as cli
+from pendimpact_ros.cli import extras
 
 DESCRIPTION = """\
 Rebuild an MCAP log whose writer was killed: keep every complete chunk (and the
@@ -38,6 +39,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _recover(args: argparse.Namespace) -> int:
+    extras.require('mcap-recover', 'record')
     from pendimpact_ros.recording.recover import recover
 
     result = recover(args.broken, args.fixed, overwrite=args.overwrite)

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import importlib.util
 import math
 from pathlib import Path
 import signal
@@ -18,6 +17,7 @@ from types import FrameType
 from typing import Sequence
 
 from pendimpact_ros.cli import common as cli
+from pendimpact_ros.cli import extras
 from pendimpact_ros.core.errors import ConfigError
 from pendimpact_ros.optimize import evaluate, history as hist, outputs, search
 from pendimpact_ros.optimize import problem as prob
@@ -130,9 +130,11 @@ def _optimize(prog: str, args: argparse.Namespace,
     if args.check:
         print(prob.plan(problem))
         return cli.EXIT_OK
-    if not args.no_plots and importlib.util.find_spec('matplotlib') is None:
-        raise ConfigError('the plots need matplotlib: install the plot extra, pip install '
-                          "'pendimpact_ros[plot]', or pass --no-plots")
+    extras.require('optimize', 'optimize')
+    if args.dask:
+        extras.require('--dask', 'dask')
+    if not args.no_plots:
+        extras.require(extras.PLOTS, 'plot')
     signal.signal(signal.SIGTERM, _interrupt)
     jobs = 1 if args.dask else (args.jobs if args.jobs is not None else default_jobs())
     where = f'on the Dask cluster at {args.dask}' if args.dask else (

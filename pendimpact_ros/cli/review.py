@@ -11,6 +11,7 @@ import sys
 from typing import Sequence
 
 from pendimpact_ros.cli import common as cli
+from pendimpact_ros.cli import extras
 
 DESCRIPTION = """\
 Replay an MCAP log written by the node (record.path) or by simulate --record in the
@@ -44,6 +45,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _review(args: argparse.Namespace) -> int:
+    extras.require('review', 'viz')
     from pendimpact_ros.recording.reader import review
 
     if args.save is not None:

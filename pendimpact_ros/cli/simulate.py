@@ -18,6 +18,7 @@ import sys
 from typing import Any, Sequence
 
 from pendimpact_ros.cli import common as cli
+from pendimpact_ros.cli import extras
 from pendimpact_ros.core.errors import ConfigError, IntegrationError
 from pendimpact_ros.core.metrics import METRIC_DESCRIPTIONS, METRIC_NAMES, METRIC_UNITS
 from pendimpact_ros.core.params import load, Params
@@ -75,6 +76,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _simulate(args: argparse.Namespace) -> int:
+    _require_extras(args)
     params = load(args.config, args.overrides)
     if not (math.isfinite(args.duration) and args.duration > 0):
         raise ConfigError(f'--duration {args.duration!r} is invalid: allowed is a finite '
@@ -115,6 +117,15 @@ def _simulate(args: argparse.Namespace) -> int:
               f'(real-time factor {args.duration / max(result.wall_time, 1e-12):.3g})')
     sys.stdout.flush()
     return cli.EXIT_OK
+
+
+def _require_extras(args: argparse.Namespace) -> None:
+    if args.record is not None:
+        extras.require_output('record', '--record')
+    if args.rerun is not None:
+        extras.require_output('rerun', '--rerun')
+    if args.sections is not None:
+        extras.require('--sections', 'plot')
 
 
 def _sections_path(args: argparse.Namespace) -> Path | None:

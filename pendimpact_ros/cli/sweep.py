@@ -16,6 +16,7 @@ from types import FrameType
 from typing import Sequence
 
 from pendimpact_ros.cli import common as cli
+from pendimpact_ros.cli import extras
 from pendimpact_ros.core.errors import ConfigError
 from pendimpact_ros.sweep.backends import Backend, DaskBackend, default_jobs, ForkBackend
 from pendimpact_ros.sweep.bare import bare_runs
@@ -105,6 +106,8 @@ def _interrupt(signum: int, frame: FrameType | None) -> None:
 
 def _sweep(prog: str, args: argparse.Namespace) -> int:
     sweep = load_sweep(args.file)
+    extras.require_for_sweep(list(sweep.outputs), plots=not args.no_plots,
+                             live=args.live, dask=args.executor == 'dask')
     if args.check:
         print(describe(sweep))
         return cli.EXIT_OK

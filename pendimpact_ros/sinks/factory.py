@@ -20,6 +20,7 @@ from __future__ import annotations
 import os
 from typing import Any
 
+from pendimpact_ros.cli.extras import require_output
 from pendimpact_ros.core.errors import ConfigError
 from pendimpact_ros.core.params import Params
 from pendimpact_ros.core.records import Output
@@ -103,12 +104,18 @@ def open_sinks(params: Params, *, namespace: str = '', description: str | None =
     RecorderError
         If a file exists (and overwriting was not allowed) or cannot be created.
     ConfigError
-        If ``rerun.*`` is inconsistent (``save`` without a path, a bad address), or a
-        path is a folder or the same for both (:func:`check_output_paths`).
+        If ``rerun.*`` is inconsistent (``save`` without a path, a bad address), a
+        path is a folder or the same for both (:func:`check_output_paths`), or the extra
+        a sink needs is not installed.
 
     """
     check_output_paths(str(params['record.path']),
                        str(params['rerun.path']) if params['rerun.mode'] == 'save' else '')
+    # Both import their libraries late (the view in its own process): look them up now.
+    if params['record.path']:
+        require_output('record', 'record.path')
+    if params['rerun.mode'] != 'off':
+        require_output('rerun', f'rerun.mode {params["rerun.mode"]}')
     sinks: list[Any] = []
     try:
         if params['record.path']:

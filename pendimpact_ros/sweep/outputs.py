@@ -16,6 +16,7 @@ import importlib.util
 from pathlib import Path
 from typing import Any
 
+from pendimpact_ros.cli.extras import require_output
 from pendimpact_ros.core.errors import ConfigError
 from pendimpact_ros.core.params import Params
 from pendimpact_ros.core.records import Output
@@ -40,6 +41,8 @@ def output_writer(key: str) -> Any:
 
     """
     module_name, class_name, suffix, extra = OUTPUT_WRITERS[key]
+    # The writers import their libraries only when they open a file: look them up now.
+    require_output(key, f'writing a {suffix} file per run')
     if importlib.util.find_spec(module_name) is None:
         raise ConfigError(f'per-run {suffix} files are not available: this '
                           f'installation has no {module_name}')

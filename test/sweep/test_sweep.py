@@ -244,7 +244,8 @@ def test_outputs_need_their_writer(tmp_path: Path, monkeypatch: pytest.MonkeyPat
                         ('pendimpact_ros.viz.visualiser', 'Visualiser', '.rrd', 'viz'))
     monkeypatch.setitem(sys.modules, 'rerun', None)      # as if rerun-sdk were absent
     monkeypatch.delitem(sys.modules, 'pendimpact_ros.viz.visualiser', raising=False)
-    with pytest.raises(ConfigError, match=r"install the package's 'viz' extra"):
+    with pytest.raises(ConfigError, match=r"needs the 'viz' extra, and rerun cannot be "
+                                          r"imported here: pip install '\.\[viz\]'"):
         load_sweep(small(tmp_path, 'rerun: true\n'))
 
 
