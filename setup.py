@@ -14,10 +14,10 @@ HERE = os.path.dirname(os.path.realpath(__file__))
 # One line per program: name -> 'module:function'.  A colcon build installs it as
 # lib/pendimpact_ros/NAME (what `ros2 run pendimpact_ros NAME` looks for), a pip install as
 # the console script pendimpact-NAME in the environment's bin/.  Add a line only together
-# with its module, e.g. 'sim': 'pendimpact_ros.node.sim_node:main'.
+# with its module, e.g. 'simulate': 'pendimpact_ros.cli.simulate:main'.
 PROGRAMS = {
     'simulate': 'pendimpact_ros.cli.simulate:main',
-    'sim': 'pendimpact_ros.node.sim_node:main',
+    'sim': 'pendimpact_ros.cli.sim:main',
     'sweep': 'pendimpact_ros.cli.sweep:main',
     'mcap-recover': 'pendimpact_ros.cli.mcap_recover:main',
     'review': 'pendimpact_ros.cli.review:main',

@@ -80,6 +80,7 @@ CASES = [
     (('rerun',), ('simulate', '--rerun', 'run.rrd'), 'viz', 'run.rrd'),
     (('mcap_ros2',), ('review', 'run.mcap', '--save', 'run.rrd'), 'viz', 'run.rrd'),
     (('mcap',), ('mcap-recover', 'run.mcap', 'fixed.mcap'), 'record', 'fixed.mcap'),
+    (('rclpy',), ('sim',), 'ros', None),
     (('zstandard',), ('sim', '--ros-args', '-p', 'record.path:=run.mcap'), 'record',
      'run.mcap'),
     (('scipy',), ('analyze', 'orbit'), 'analysis', None),
