@@ -95,11 +95,13 @@ from pendimpact_ros.node.diagnostics import (
 from pendimpact_ros.node.pacing import Pacer
 from pendimpact_ros.node.parameters import (
     declare_parameters, excitation_parameters, parameter_files, ParameterGate)
+from pendimpact_ros.node.refusals import undeclared_refusal
 from pendimpact_ros.sinks.factory import open_sinks
 from pendimpact_ros.sinks.fanout import Sink, SinkFanout
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks
+from rclpy.exceptions import ParameterNotDeclaredException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -222,8 +224,12 @@ class SimNode(Node):
         gate: ParameterGate | None = getattr(self, '_gate', None)
         if gate is None:        # still declaring
             return super().set_parameters_atomically(parameter_list)
-        return gate.counted(parameter_list,
-                            lambda: super(SimNode, self).set_parameters_atomically(parameter_list))
+        try:
+            return gate.counted(parameter_list, lambda: super(
+                SimNode, self).set_parameters_atomically(parameter_list))
+        except ParameterNotDeclaredException:
+            # Counted; answered with the nearest names (rclpy's service loses the names).
+            return undeclared_refusal(self, parameter_list)
 
     def set_parameters(self, parameter_list: list[Parameter]) -> list[Any]:
         """Set each of ``parameter_list`` on its own, as rclpy does, counting refusals."""
