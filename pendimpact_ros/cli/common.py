@@ -13,12 +13,12 @@ import sys
 from typing import Callable, NoReturn
 
 from pendimpact_ros import __version__
-from pendimpact_ros.core.errors import ConfigError, PendimpactError
+from pendimpact_ros.core.errors import ConfigError, OutputExistsError, PendimpactError
 
 #: Exit codes.
 EXIT_OK = 0
 EXIT_FAILED = 1      # the job ran and failed (an integration failure, for instance)
-EXIT_USAGE = 2       # the input was invalid; nothing ran
+EXIT_USAGE = 2       # the input was invalid (an output file exists, ...); nothing ran
 EXIT_INTERRUPTED = 130
 
 
@@ -52,10 +52,18 @@ def add_parameter_arguments(parser: argparse.ArgumentParser) -> None:
              'VALUE in YAML syntax)')
 
 
-def run_main(prog: str, body: Callable[[], int]) -> int:
-    """Run ``body`` and turn the package's errors into one line and an exit code."""
+def run_main(prog: str, body: Callable[[], int], *, overwrite: str = '--overwrite') -> int:
+    """
+    Run ``body`` and turn the package's errors into one line and an exit code.
+
+    ``overwrite`` is how the program allows replacing an output file that exists: the
+    refusal says it.
+    """
     try:
         return body()
+    except OutputExistsError as exc:
+        _fail(prog, f'{exc} ({overwrite} replaces it)')
+        return EXIT_USAGE
     except ConfigError as exc:
         _fail(prog, str(exc))
         return EXIT_USAGE

@@ -19,7 +19,7 @@ schemas, channels and metadata records written before it) and write them to FIXE
 complete file that every reader opens. Prints how many messages were saved.
 
 exit codes: 0 ok, 1 BROKEN cannot be read (no MCAP header) or FIXED cannot be written,
-2 invalid arguments"""
+2 invalid arguments, FIXED exists (--overwrite replaces it) or a missing extra"""
 
 
 def build_parser(prog: str) -> cli.ArgumentParser:

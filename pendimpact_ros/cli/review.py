@@ -20,7 +20,7 @@ with the impacts marked, the phase map dx/dt(x), the animated mechanism and the 
 log. Works offline, without ROS.
 
 exit codes: 0 ok, 1 the log cannot be read or the output cannot be written,
-2 invalid arguments"""
+2 invalid arguments, OUT.rrd exists (--overwrite replaces it) or a missing extra"""
 
 
 def build_parser(prog: str) -> cli.ArgumentParser:

@@ -38,7 +38,17 @@ are the paper's single-stop case. --record and --rerun write the motion sampled 
 --sample-rate as the node's MCAP log and as Rerun views (open them with `review` and
 `rerun`); --sections draws the run's Poincare sections (needs matplotlib).
 
-exit codes: 0 ok, 1 the integration failed, 2 invalid input"""
+The steady window is the last --steady-periods excitation periods of the run; one
+longer than the run is refused, and a run shorter than the default window is taken
+whole (said on stderr: a_ss then includes the transient).
+
+exit codes: 0 ok, 1 the integration failed (what was simulated before it is still
+written to --record and --rerun), 2 invalid input, an output file that exists or a
+missing extra (nothing ran)"""
+
+
+#: The steady window when --steady-periods is not given [excitation periods].
+STEADY_PERIODS = 20
 
 
 def build_parser(prog: str) -> cli.ArgumentParser:
@@ -47,9 +57,10 @@ def build_parser(prog: str) -> cli.ArgumentParser:
     cli.add_parameter_arguments(parser)
     parser.add_argument('--duration', type=float, default=300.0, metavar='T',
                         help='simulated time [s] (default: %(default)s)')
-    parser.add_argument('--steady-periods', type=int, default=20, metavar='N',
+    parser.add_argument('--steady-periods', type=int, default=None, metavar='N',
                         help='excitation periods at the end over which a_ss and '
-                             'impacts_per_period are taken (default: %(default)s)')
+                             f'impacts_per_period are taken (default: {STEADY_PERIODS}, '
+                             'or the whole run if it is shorter)')
     parser.add_argument('--json', action='store_true',
                         help='print one JSON object (metrics and run facts) instead of a table')
     parser.add_argument('--record', metavar='FILE.mcap',
@@ -81,12 +92,13 @@ def _simulate(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.duration) and args.duration > 0):
         raise ConfigError(f'--duration {args.duration!r} is invalid: allowed is a finite '
                           'number > 0 [s]')
+    steady_periods, note = _steady_periods(args, params)
     sections = _sections_path(args)
     outputs = _Outputs(args, params)
     try:
         simulator = Simulator(params, sample_rate=outputs.sample_rate)
         try:
-            result = simulator.run(args.duration, steady_periods=args.steady_periods)
+            result = simulator.run(args.duration, steady_periods=steady_periods)
         except IntegrationError as exc:
             # Keep what was simulated before the failure: it shows how it came about.
             outputs.write(exc.output)
@@ -97,7 +109,8 @@ def _simulate(args: argparse.Namespace) -> int:
     if sections is not None:
         _draw_sections(sections, params, args.duration)
     report: dict[str, object] = dict(result.metrics.to_dict())
-    report.update(status='ok', duration=args.duration, steady_periods=args.steady_periods,
+    report.update(status='ok', duration=args.duration, steady_periods=steady_periods,
+                  steady_window_periods=result.extrema.window_periods,
                   impacts=result.impacts, steps=result.steps,
                   rejected_steps=result.rejected_steps,
                   rhs_evaluations=result.rhs_evaluations,
@@ -116,7 +129,33 @@ def _simulate(args: argparse.Namespace) -> int:
         print(f'{"wall time":24s} {result.wall_time:14.4g} s '
               f'(real-time factor {args.duration / max(result.wall_time, 1e-12):.3g})')
     sys.stdout.flush()
+    if note:
+        print(f'{cli.program_name("simulate")}: note: {note}', file=sys.stderr)
     return cli.EXIT_OK
+
+
+def _steady_periods(args: argparse.Namespace, params: Params) -> tuple[int, str]:
+    """
+    Return the steady window [periods] and a note if it is the whole run.
+
+    A window asked for (--steady-periods) that is longer than the run is refused.
+    """
+    period = params.excitation_period
+    fit = math.floor(args.duration / period * (1.0 + 1e-12))
+    if args.steady_periods is None:
+        if fit >= STEADY_PERIODS:
+            return STEADY_PERIODS, ''
+        return STEADY_PERIODS, (
+            f'the run ({args.duration:g} s) is shorter than the default steady window '
+            f'({STEADY_PERIODS} excitation periods, {STEADY_PERIODS * period:.4g} s): a_ss '
+            'and impacts_per_period are taken over the whole run, the transient included')
+    if args.steady_periods > fit:
+        most = f'at most {fit} fit' if fit >= 1 else 'not even one fits'
+        raise ConfigError(f'--steady-periods {args.steady_periods}: that many excitation '
+                          f'periods are {args.steady_periods * period:.4g} s, longer than the '
+                          f'run (--duration {args.duration:g} s): {most}, and a_ss would '
+                          'include the transient')
+    return int(args.steady_periods), ''
 
 
 def _require_extras(args: argparse.Namespace) -> None:

@@ -49,5 +49,21 @@ class RecorderError(PendimpactError, OSError):
     """A log file cannot be written or read as asked."""
 
 
+class OutputExistsError(RecorderError, ConfigError):
+    """
+    An output file exists, and replacing it was not allowed: nothing was written.
+
+    Bad input rather than a failure (a ConfigError too: exit code 2). The message names
+    the file; each program says how to allow it, with its own option.
+    """
+
+    def __init__(self, path: object) -> None:
+        super().__init__(f'{path} exists: refusing to overwrite it')
+        self.path = str(path)
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (type(self), (self.path,))
+
+
 class AnalysisError(PendimpactError, RuntimeError):
     """An analysis did not reach its answer (a shooting that does not converge, ...)."""

@@ -584,7 +584,7 @@ def main(args: Sequence[str] | None = None) -> int:
     A ConfigError (invalid parameters) or RecorderError ends it with one line on stderr
     and the exit code of every program of the package (:func:`pendimpact_ros.cli.common.run_main`).
     """
-    return run_main(program_name('sim'), lambda: _run(args))
+    return run_main(program_name('sim'), lambda: _run(args), overwrite='record.overwrite:=true')
 
 
 def _run(args: Sequence[str] | None) -> int:

@@ -26,7 +26,7 @@ import numpy as np
 import numpy.typing as npt
 
 from pendimpact_ros import __version__
-from pendimpact_ros.core.errors import RecorderError
+from pendimpact_ros.core.errors import OutputExistsError, RecorderError
 from pendimpact_ros.core.topics import resolve, Topic, TOPICS
 from pendimpact_ros.recording import typestore
 
@@ -98,8 +98,7 @@ class McapLog:
         try:
             self._file: BinaryIO = open(self.path, 'wb' if overwrite else 'xb')
         except FileExistsError:
-            raise RecorderError(f'{self.path} exists: refusing to overwrite it (allow it with '
-                                '--overwrite or record.overwrite)') from None
+            raise OutputExistsError(self.path) from None
         except FileNotFoundError:
             raise RecorderError(f'cannot create {self.path}: the folder {self.path.parent} '
                                 'does not exist') from None

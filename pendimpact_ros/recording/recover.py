@@ -16,7 +16,7 @@ import dataclasses
 import os
 from pathlib import Path
 
-from pendimpact_ros.core.errors import RecorderError
+from pendimpact_ros.core.errors import OutputExistsError, RecorderError
 
 
 @dataclasses.dataclass
@@ -75,8 +75,7 @@ def recover(broken: str | os.PathLike[str], fixed: str | os.PathLike[str], *,
         try:
             fout = open(dst, 'wb' if overwrite else 'xb')
         except FileExistsError:
-            raise RecorderError(f'{dst} exists: refusing to overwrite it (allow it with '
-                                '--overwrite)') from None
+            raise OutputExistsError(dst) from None
         except OSError as exc:
             raise RecorderError(f'cannot create {dst}: {exc.strerror}') from None
         with fout:

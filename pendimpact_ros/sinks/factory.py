@@ -21,7 +21,7 @@ import os
 from typing import Any
 
 from pendimpact_ros.cli.extras import require_output
-from pendimpact_ros.core.errors import ConfigError
+from pendimpact_ros.core.errors import ConfigError, OutputExistsError
 from pendimpact_ros.core.params import Params
 from pendimpact_ros.core.records import Output
 from pendimpact_ros.sinks.pipe import WhenFull
@@ -101,8 +101,10 @@ def open_sinks(params: Params, *, namespace: str = '', description: str | None =
 
     Raises
     ------
+    OutputExistsError
+        If a file exists and ``record.overwrite`` is false.
     RecorderError
-        If a file exists (and overwriting was not allowed) or cannot be created.
+        If a file cannot be created.
     ConfigError
         If ``rerun.*`` is inconsistent (``save`` without a path, a bad address), a
         path is a folder or the same for both (:func:`check_output_paths`), or the extra
@@ -116,6 +118,9 @@ def open_sinks(params: Params, *, namespace: str = '', description: str | None =
         require_output('record', 'record.path')
     if params['rerun.mode'] != 'off':
         require_output('rerun', f'rerun.mode {params["rerun.mode"]}')
+    # The log's writer opens its file in its own process, whose refusal would come back
+    # as a string: an existing file is refused here, as the input error it is.
+    _refuse_existing(params)
     sinks: list[Any] = []
     try:
         if params['record.path']:
@@ -161,3 +166,12 @@ def check_output_paths(record: str, rerun: str, *,
     if record and rerun and os.path.realpath(record) == os.path.realpath(rerun):
         raise ConfigError(f'{names[0]} and {names[1]} are the same file ({record!r}): the MCAP '
                           'log and the Rerun view need a file each')
+
+
+def _refuse_existing(params: Params) -> None:
+    if params['record.overwrite']:
+        return
+    for path in (params['record.path'],
+                 params['rerun.path'] if params['rerun.mode'] == 'save' else ''):
+        if path and os.path.lexists(str(path)):
+            raise OutputExistsError(path)

@@ -39,7 +39,7 @@ import uuid
 import numpy as np
 import numpy.typing as npt
 from pendimpact_ros.core import records as R
-from pendimpact_ros.core.errors import ConfigError, RecorderError
+from pendimpact_ros.core.errors import ConfigError, OutputExistsError
 from pendimpact_ros.core.params import Params, RERUN_MODES
 from pendimpact_ros.core.records import ImpactEvents, Output, Samples
 from pendimpact_ros.viz.scene import (
@@ -165,8 +165,8 @@ class Visualiser:
     ------
     ConfigError
         If the mode, url or path is invalid.
-    RecorderError
-        If the .rrd file exists and ``overwrite`` is false.
+    OutputExistsError
+        If the .rrd file exists and ``overwrite`` is false (a RecorderError).
 
     """
 
@@ -189,8 +189,7 @@ class Visualiser:
                 raise ConfigError('rerun.mode save needs rerun.path (an .rrd file)')
             target = Path(path)
             if target.exists() and not overwrite:
-                raise RecorderError(f'{target} exists: refusing to overwrite it (allow it '
-                                    'with --overwrite)')
+                raise OutputExistsError(target)
             self._rec.save(target, default_blueprint=self._blueprint)
         elif mode == 'connect':
             self._rec.connect_grpc(url or None, default_blueprint=self._blueprint)

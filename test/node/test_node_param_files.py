@@ -163,7 +163,8 @@ def test_a_dump_of_the_running_node_loads_offline_as_is(
         value = node.get_parameter(spec.name).value
         assert loaded[spec.name] == (tuple(value) if spec.kind == 'float[]' else value), spec
     assert loaded['structure.damping'] == 0.125 and loaded['absorber.type'] == 'double'
-    result = subprocess.run([str(program('simulate')), str(path), '--duration', '2'],
+    # Long enough for the default steady window (20 periods of 2 pi / 1.5 s): no note.
+    result = subprocess.run([str(program('simulate')), str(path), '--duration', '90'],
                             capture_output=True, text=True, timeout=120, check=False)
     assert result.returncode == 0 and not result.stderr, result.stderr
 

@@ -131,7 +131,7 @@ def test_refuses_what_it_cannot_do(tmp_path: Path) -> None:
     assert not fixed.exists()
     fixed.write_bytes(b'precious')
     done = mcap_readers.run_program('mcap-recover', str(junk), str(fixed))
-    assert done.returncode == 1
+    assert done.returncode == 2
     assert 'refusing to overwrite' in done.stderr and len(done.stderr.splitlines()) == 1
     assert fixed.read_bytes() == b'precious'
     with pytest.raises(RecorderError, match='must not be the broken one'):

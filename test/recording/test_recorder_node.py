@@ -134,6 +134,8 @@ def test_an_existing_log_is_refused(tmp_path: Path) -> None:
     done = subprocess.run([str(mcap_readers.program('sim')), '--ros-args',
                            '-p', f'record.path:={log}'], capture_output=True, text=True,
                           timeout=60, env=env, check=False)
-    assert done.returncode == 1
-    assert 'refusing to overwrite' in done.stderr
+    # Bad input, nothing ran (exit 2); allowed with the node's parameter, not an option.
+    assert done.returncode == 2
+    assert done.stderr.splitlines()[-1] == (f'sim: error: {log} exists: refusing to overwrite '
+                                            'it (record.overwrite:=true replaces it)')
     assert log.read_bytes() == b'precious'

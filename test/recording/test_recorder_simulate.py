@@ -44,11 +44,12 @@ def test_refuses_to_overwrite_unless_asked(tmp_path: Path) -> None:
     log, views = tmp_path / 'run.mcap', tmp_path / 'run.rrd'
     log.write_bytes(b'precious')
     done = mcap_readers.run_program('simulate', '--duration', '5', '--record', str(log))
-    assert done.returncode == 1 and 'refusing to overwrite' in done.stderr
+    assert done.returncode == 2 and 'refusing to overwrite' in done.stderr
+    assert '(--overwrite replaces it)' in done.stderr
     assert len(done.stderr.splitlines()) == 1 and log.read_bytes() == b'precious'
     views.write_bytes(b'precious')
     done = mcap_readers.run_program('simulate', '--duration', '5', '--rerun', str(views))
-    assert done.returncode == 1 and views.read_bytes() == b'precious'
+    assert done.returncode == 2 and views.read_bytes() == b'precious'
     done = mcap_readers.run_program('simulate', '--duration', '5', '--record', str(log),
                                     '--rerun', str(views), '--overwrite')
     assert done.returncode == 0, done.stderr

@@ -104,6 +104,8 @@ def test_refuses_logs_it_cannot_read(tmp_path: Path) -> None:
     existing = tmp_path / 'existing.rrd'
     existing.write_bytes(b'precious')
     done = mcap_readers.run_program('review', str(log), '--save', str(existing))
-    assert done.returncode == 1 and existing.read_bytes() == b'precious'
+    # Bad input, not a failure: nothing was written.
+    assert done.returncode == 2 and existing.read_bytes() == b'precious'
+    assert '(--overwrite replaces it)' in done.stderr
     done = mcap_readers.run_program('review', str(log))
     assert done.returncode == 2
