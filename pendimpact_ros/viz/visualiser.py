@@ -44,6 +44,7 @@ from pendimpact_ros.core.params import Params, RERUN_MODES
 from pendimpact_ros.core.records import ImpactEvents, Output, Samples
 from pendimpact_ros.viz.scene import (
     absorber_names, BLACK, BLUE, GREY, ORANGE, PURPLE, RED, Scene, travel)
+from pendimpact_ros.viz.viewer import viewer_executable
 import rerun as rr
 import rerun.blueprint as rrb
 
@@ -200,7 +201,13 @@ class Visualiser:
             self._rec.set_sinks(sink, default_blueprint=self._blueprint)
             self.uri = sink.uri
         else:
-            self._rec.spawn(port=spawn_port, default_blueprint=self._blueprint)
+            # The viewer the installed SDK ships, found without PATH (viz/viewer.py).
+            viewer = viewer_executable()
+            if viewer is None:
+                raise ConfigError('rerun.mode spawn: no Rerun viewer found (rerun-sdk ships '
+                                  "one: pip install '.[viz]'); or view a saved .rrd")
+            rr.spawn(port=spawn_port, default_blueprint=self._blueprint, recording=self._rec,
+                     executable_path=viewer)
         self._buffer: list[FloatArray] = []
         self._impacts: list[FloatArray] = []
         self._buffered = 0
