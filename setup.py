@@ -74,7 +74,8 @@ EXTRAS_REQUIRE = {
         'scipy>=1.11',
         'matplotlib>=3.8',
     ],
-    # `sweep --executor dask --scheduler ADDRESS`: the cluster's workers need it too.
+    # `sweep --executor dask --scheduler ADDRESS`: the cluster's scheduler and workers need
+    # it too, and pendimpact_ros itself.
     'dask': [
         'dask[distributed]>=2024.8',
     ],

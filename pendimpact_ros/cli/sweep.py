@@ -55,7 +55,9 @@ def build_parser(prog: str) -> cli.ArgumentParser:
                         help='where offline runs go: local processes (default) or a Dask '
                              'distributed cluster (--scheduler)')
     parser.add_argument('--scheduler', metavar='ADDRESS',
-                        help='address of the Dask scheduler, e.g. tcp://127.0.0.1:8786')
+                        help='address of the Dask scheduler, e.g. tcp://127.0.0.1:8786 (the '
+                             'scheduler, like the workers, must be able to import '
+                             'pendimpact_ros)')
     parser.add_argument('--connect-timeout', type=float, default=10.0, metavar='S',
                         help='seconds to wait for the Dask scheduler (default: %(default)s)')
     parser.add_argument('--live', action='store_true',
@@ -69,8 +71,10 @@ def build_parser(prog: str) -> cli.ArgumentParser:
                              '(default: %(default)s)')
     parser.add_argument('--live-real-time-factor', type=float, default=None, metavar='R',
                         help='--live: run the node at sim.real_time_factor R during the '
-                             'sweep and put its own back after; a node at 0 (as fast as '
-                             'possible) publishes faster than the sweep reads (try 50)')
+                             'sweep and put its own back after. A node at 0 (as fast as '
+                             'possible), or faster than this machine lets the sweep read, '
+                             'loses samples: such a run is marked incomplete, and not '
+                             'plotted; lower R then')
     parser.add_argument('--no-plots', action='store_true',
                         help='write the table only (no PNGs, no bare-structure runs)')
     parser.add_argument('--check', action='store_true',

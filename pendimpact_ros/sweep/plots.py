@@ -196,7 +196,9 @@ class _Plotter:
 
 
 def _metric(row: Mapping[str, Any] | None, metric: str) -> float:
-    if row is None:
+    # A run that did not end ok is no result, whatever it left in the table (a live run
+    # that lost samples keeps the metrics of those it got): it is counted, not drawn.
+    if row is None or _failed(row):
         return math.nan
     value = row.get(metric, math.nan)
     return float(value) if isinstance(value, (int, float)) else math.nan
