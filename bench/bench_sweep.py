@@ -48,7 +48,6 @@ def environment() -> dict[str, str]:
     if env.get('PYTHONPATH'):
         paths.append(env['PYTHONPATH'])
     env['PYTHONPATH'] = os.pathsep.join(paths)
-    env.setdefault('NUMBA_CACHE_DIR', str(REPO / 'build' / 'numba-cache'))
     return env
 
 

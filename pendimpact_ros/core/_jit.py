@@ -13,6 +13,19 @@ own file only: edit a callee in one module and every caller in another would go 
 loading the old code from the cache. So the cache entries of core/'s functions are
 keyed on the text of every module of core/ as well: any edit there compiles them all
 afresh (once: ten seconds or so), and nothing stale is ever loaded.
+
+Where: NUMBA_CACHE_DIR if it is set, else numba's cache folder for the user
+(``$XDG_CACHE_HOME/numba``, ``~/.cache/numba``), never the ``__pycache__`` beside the
+modules, numba's first choice where it is writable. That folder goes whenever the install
+is remade (tools/bootstrap remakes colcon's ``install/`` copy from the sources; a pip
+reinstall does the same), and the first run after every setup would compile for ten
+seconds. The user's folder keeps the entries of each installed copy apart (by its path),
+however the program is started (``ros2 run``, a launch file, ``install/lib/...``).
+
+A program that finds no cache entry (the first run after an install or an edit of
+core/, or with a cache folder that is new to it) compiles for those ten seconds before
+its first step, which would look like a hang: the first compilation in a process says
+so on stderr, once (:data:`COMPILE_NOTICE`).
 """
 
 from __future__ import annotations
@@ -21,6 +34,7 @@ import hashlib
 import importlib
 import os
 from pathlib import Path
+import sys
 from typing import Any, Callable, cast, TypeVar
 
 F = TypeVar('F', bound=Callable[..., Any])
@@ -81,7 +95,8 @@ class _CoreSourcesLocator:
         if not os.path.abspath(py_file).startswith(str(_CORE) + os.sep):
             return None
         for alternative in cls.alternatives:
-            if alternative is not cls:
+            # Not the package's own __pycache__: see the module's docstring.
+            if alternative is not cls and 'InTree' not in alternative.__name__:
                 inner = alternative.from_function(py_func, py_file)
                 if inner is not None:
                     return cls(inner)
@@ -102,8 +117,35 @@ def _key_cache_on_core_sources() -> None:
     locators.insert(0, _CoreSourcesLocator)
 
 
+#: Printed on stderr when a process first compiles (rather than loads) a function.
+COMPILE_NOTICE = ('pendimpact_ros: compiling the engine (once, about 10 s; later runs load '
+                  "it from numba's cache)")
+
+
+def _announce_compilation() -> None:
+    events = importlib.import_module('numba.core.event')
+    listener: Any = events.Listener
+
+    class CompileNotice(listener):  # type: ignore[misc]
+        """Prints COMPILE_NOTICE at the first compilation of the process."""
+
+        said = False
+
+        def on_start(self, event: Any) -> None:
+            # numba sends this event only on a cache miss, just before it compiles.
+            if not self.said:
+                self.said = True
+                print(COMPILE_NOTICE, file=sys.stderr, flush=True)
+
+        def on_end(self, event: Any) -> None:
+            pass
+
+    events.register('numba:compile', CompileNotice())
+
+
 if COMPILED:
     _key_cache_on_core_sources()
+    _announce_compilation()
 
 
 def njit(func: F) -> F:

@@ -79,3 +79,59 @@ def test_the_fingerprint_changes_with_any_module_of_core(tmp_path: Path) -> None
         after = _jit.source_fingerprint(copy)
         assert after != before, module
         before = after
+
+
+@pytest.mark.skipif(not _jit.COMPILED, reason='numba is not installed or is disabled')
+def test_a_compilation_says_so_once_and_a_cache_hit_says_nothing(tmp_path: Path) -> None:
+    core = tmp_path / 'src' / 'pendimpact_ros' / 'core'
+    core.mkdir(parents=True)
+    (core.parent / '__init__.py').write_text('')
+    (core / '__init__.py').write_text('')
+    shutil.copy(_jit.__file__, core / '_jit.py')
+    (core / 'callee.py').write_text(CALLEE.format(shift=1.0))
+    (core / 'caller.py').write_text(CALLER)
+    env = dict(os.environ, PYTHONPATH=str(tmp_path / 'src'),
+               NUMBA_CACHE_DIR=str(tmp_path / 'cache'))
+
+    def stderr() -> list[str]:
+        done = subprocess.run([sys.executable, '-P', '-c', RUN], env=env, capture_output=True,
+                              text=True, check=True, timeout=300)
+        return done.stderr.splitlines()
+
+    # Two functions compiled (the caller and its callee), one line.
+    assert stderr() == [_jit.COMPILE_NOTICE]
+    assert stderr() == []
+
+
+@pytest.mark.skipif(not _jit.COMPILED, reason='numba is not installed or is disabled')
+def test_without_numba_cache_dir_the_cache_outlives_a_remade_install(tmp_path: Path) -> None:
+    # tools/bootstrap remakes the installed package at every build (and a pip reinstall
+    # does the same): a cache in its __pycache__ would go with it.
+    source = tmp_path / 'sources'
+    source.mkdir()
+    shutil.copy(_jit.__file__, source / '_jit.py')
+    (source / 'callee.py').write_text(CALLEE.format(shift=1.0))
+    (source / 'caller.py').write_text(CALLER)
+    core = tmp_path / 'src' / 'pendimpact_ros' / 'core'
+
+    def install() -> None:
+        shutil.rmtree(tmp_path / 'src', ignore_errors=True)
+        shutil.copytree(source, core)
+        (core.parent / '__init__.py').write_text('')
+        (core / '__init__.py').write_text('')
+
+    env = {k: v for k, v in os.environ.items() if k != 'NUMBA_CACHE_DIR'}
+    env.update(PYTHONPATH=str(tmp_path / 'src'), XDG_CACHE_HOME=str(tmp_path / 'user'))
+
+    def run() -> tuple[float, int]:
+        done = subprocess.run([sys.executable, '-P', '-c', RUN], env=env, capture_output=True,
+                              text=True, check=True, timeout=300)
+        value, hits = done.stdout.split()
+        return float(value), int(hits)
+
+    install()
+    assert run() == (4.0, 0)
+    assert not list(core.rglob('*.nbi'))                # not beside the modules
+    assert list((tmp_path / 'user' / 'numba').rglob('*.nbi'))
+    install()
+    assert run() == (4.0, 1)                            # loaded after the remake
