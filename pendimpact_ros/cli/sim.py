@@ -40,7 +40,8 @@ It runs until SIGINT (Ctrl-C) or SIGTERM, which stop it cleanly (a log written t
 record.path is closed); a second signal while it stops changes nothing.
 
 exit codes: 0 stopped by a signal, 1 a failure at start (a log that cannot be
-created), 2 invalid parameters or a missing extra (nothing ran)"""
+created), 2 invalid parameters, an existing record.path (record.overwrite:=true
+replaces it) or a missing extra (nothing ran)"""
 
 #: Parameters rclpy declares on every node, which -p may set as well.
 ROS_NODE_PARAMETERS = ('use_sim_time', 'start_type_description_service')
