@@ -14,7 +14,9 @@ import concurrent.futures
 import dataclasses
 import os
 from pathlib import Path
+import signal
 import subprocess
+import sys
 import threading
 import time
 from typing import Callable
@@ -275,24 +277,48 @@ PROGRAM_PARAMS_ONLY = ('empty_file', 'mixed_list', 'rerun_mode_off_unquoted')
 PROGRAM_SWEEP_ONLY = ('range_of_10_8',)
 
 
+# Forks and execs the command, writes the command's own peak resident memory [KiB] to
+# the file argv[1], and ends as the command did. A process started straight from this
+# one would not do: Linux counts in its peak the peak of the process it was spawned
+# from (vfork, then exec), so every program "took" the memory of pytest at its largest.
+PEAK_REPORTER = """
+import os, signal, sys
+pid = os.fork()
+if pid == 0:
+    os.execvp(sys.argv[2], sys.argv[2:])
+_, status, usage = os.wait4(pid, 0)
+with open(sys.argv[1], 'w') as out:
+    out.write(str(usage.ru_maxrss))
+if os.WIFSIGNALED(status):
+    signal.signal(os.WTERMSIG(status), signal.SIG_DFL)
+    os.kill(os.getpid(), os.WTERMSIG(status))
+sys.exit(os.waitstatus_to_exitcode(status))
+"""
+
+
 def run(command: list[str], stderr: Path) -> tuple[int, list[str], float, int]:
     """Run ``command``; return its exit code, stderr lines, wall time and peak memory."""
+    peak = stderr.with_suffix('.peak')
     with open(stderr, 'wb') as err:
         start = time.monotonic()
         # Within an address space of its own, should a file still take memory.
-        limited = ['/bin/sh', '-c', f'ulimit -v {ADDRESS_SPACE // 1024} && exec "$@"', 'sh']
+        limited = ['/bin/sh', '-c', f'ulimit -v {ADDRESS_SPACE // 1024} && exec "$@"', 'sh',
+                   sys.executable, '-c', PEAK_REPORTER, str(peak)]
         process = subprocess.Popen(limited + command, stdin=subprocess.DEVNULL,
-                                   stdout=subprocess.DEVNULL, stderr=err)
-        watchdog = threading.Timer(PROGRAM_LIMIT * 2, process.kill)
+                                   stdout=subprocess.DEVNULL, stderr=err,
+                                   start_new_session=True)
+        watchdog = threading.Timer(PROGRAM_LIMIT * 2,
+                                   lambda: os.killpg(process.pid, signal.SIGKILL))
         watchdog.start()
         try:
-            _, status, usage = os.wait4(process.pid, 0)
+            process.wait()
         finally:
             watchdog.cancel()
-        process.returncode = os.waitstatus_to_exitcode(status)
         seconds = time.monotonic() - start
     lines = stderr.read_text(encoding='utf-8', errors='replace').splitlines()
-    return process.returncode, lines, seconds, usage.ru_maxrss * 1024
+    # Killed by the watchdog, it reported nothing: counted as too much.
+    memory = int(peak.read_text()) * 1024 if peak.exists() else int(2 * PROGRAM_MEMORY)
+    return process.returncode, lines, seconds, memory
 
 
 def test_the_installed_programs_end_in_one_line_and_exit_code_2(tmp_path: Path) -> None:
