@@ -11,6 +11,7 @@ import sys
 from typing import Sequence
 
 from pendimpact_ros.cli import common as cli
+from pendimpact_ros.cli import extras
 
 DESCRIPTION = """\
 Rebuild an MCAP log whose writer was killed: keep every complete chunk (and the
@@ -18,7 +19,7 @@ schemas, channels and metadata records written before it) and write them to FIXE
 complete file that every reader opens. Prints how many messages were saved.
 
 exit codes: 0 ok, 1 BROKEN cannot be read (no MCAP header) or FIXED cannot be written,
-2 invalid arguments"""
+2 invalid arguments, FIXED exists (--overwrite replaces it) or a missing extra"""
 
 
 def build_parser(prog: str) -> cli.ArgumentParser:
@@ -38,6 +39,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _recover(args: argparse.Namespace) -> int:
+    extras.require('mcap-recover', 'record')
     from pendimpact_ros.recording.recover import recover
 
     result = recover(args.broken, args.fixed, overwrite=args.overwrite)

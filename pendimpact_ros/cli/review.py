@@ -11,6 +11,7 @@ import sys
 from typing import Sequence
 
 from pendimpact_ros.cli import common as cli
+from pendimpact_ros.cli import extras
 
 DESCRIPTION = """\
 Replay an MCAP log written by the node (record.path) or by simulate --record in the
@@ -19,7 +20,7 @@ with the impacts marked, the phase map dx/dt(x), the animated mechanism and the 
 log. Works offline, without ROS.
 
 exit codes: 0 ok, 1 the log cannot be read or the output cannot be written,
-2 invalid arguments"""
+2 invalid arguments, OUT.rrd exists (--overwrite replaces it) or a missing extra"""
 
 
 def build_parser(prog: str) -> cli.ArgumentParser:
@@ -44,6 +45,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _review(args: argparse.Namespace) -> int:
+    extras.require('review', 'viz')
     from pendimpact_ros.recording.reader import review
 
     if args.save is not None:

@@ -16,6 +16,7 @@ from types import FrameType
 from typing import Sequence
 
 from pendimpact_ros.cli import common as cli
+from pendimpact_ros.cli import extras
 from pendimpact_ros.core.errors import ConfigError
 from pendimpact_ros.sweep.backends import Backend, DaskBackend, default_jobs, ForkBackend
 from pendimpact_ros.sweep.bare import bare_runs
@@ -54,7 +55,9 @@ def build_parser(prog: str) -> cli.ArgumentParser:
                         help='where offline runs go: local processes (default) or a Dask '
                              'distributed cluster (--scheduler)')
     parser.add_argument('--scheduler', metavar='ADDRESS',
-                        help='address of the Dask scheduler, e.g. tcp://127.0.0.1:8786')
+                        help='address of the Dask scheduler, e.g. tcp://127.0.0.1:8786 (the '
+                             'scheduler, like the workers, must be able to import '
+                             'pendimpact_ros)')
     parser.add_argument('--connect-timeout', type=float, default=10.0, metavar='S',
                         help='seconds to wait for the Dask scheduler (default: %(default)s)')
     parser.add_argument('--live', action='store_true',
@@ -68,8 +71,10 @@ def build_parser(prog: str) -> cli.ArgumentParser:
                              '(default: %(default)s)')
     parser.add_argument('--live-real-time-factor', type=float, default=None, metavar='R',
                         help='--live: run the node at sim.real_time_factor R during the '
-                             'sweep and put its own back after; a node at 0 (as fast as '
-                             'possible) publishes faster than the sweep reads (try 50)')
+                             'sweep and put its own back after. A node at 0 (as fast as '
+                             'possible), or faster than this machine lets the sweep read, '
+                             'loses samples: such a run is marked incomplete, and not '
+                             'plotted; lower R then')
     parser.add_argument('--no-plots', action='store_true',
                         help='write the table only (no PNGs, no bare-structure runs)')
     parser.add_argument('--check', action='store_true',
@@ -105,6 +110,8 @@ def _interrupt(signum: int, frame: FrameType | None) -> None:
 
 def _sweep(prog: str, args: argparse.Namespace) -> int:
     sweep = load_sweep(args.file)
+    extras.require_for_sweep(list(sweep.outputs), plots=not args.no_plots,
+                             live=args.live, dask=args.executor == 'dask')
     if args.check:
         print(describe(sweep))
         return cli.EXIT_OK

@@ -39,11 +39,12 @@ import uuid
 import numpy as np
 import numpy.typing as npt
 from pendimpact_ros.core import records as R
-from pendimpact_ros.core.errors import ConfigError, RecorderError
+from pendimpact_ros.core.errors import ConfigError, OutputExistsError
 from pendimpact_ros.core.params import Params, RERUN_MODES
 from pendimpact_ros.core.records import ImpactEvents, Output, Samples
 from pendimpact_ros.viz.scene import (
     absorber_names, BLACK, BLUE, GREY, ORANGE, PURPLE, RED, Scene, travel)
+from pendimpact_ros.viz.viewer import viewer_executable
 import rerun as rr
 import rerun.blueprint as rrb
 
@@ -165,8 +166,8 @@ class Visualiser:
     ------
     ConfigError
         If the mode, url or path is invalid.
-    RecorderError
-        If the .rrd file exists and ``overwrite`` is false.
+    OutputExistsError
+        If the .rrd file exists and ``overwrite`` is false (a RecorderError).
 
     """
 
@@ -189,8 +190,7 @@ class Visualiser:
                 raise ConfigError('rerun.mode save needs rerun.path (an .rrd file)')
             target = Path(path)
             if target.exists() and not overwrite:
-                raise RecorderError(f'{target} exists: refusing to overwrite it (allow it '
-                                    'with --overwrite)')
+                raise OutputExistsError(target)
             self._rec.save(target, default_blueprint=self._blueprint)
         elif mode == 'connect':
             self._rec.connect_grpc(url or None, default_blueprint=self._blueprint)
@@ -201,7 +201,13 @@ class Visualiser:
             self._rec.set_sinks(sink, default_blueprint=self._blueprint)
             self.uri = sink.uri
         else:
-            self._rec.spawn(port=spawn_port, default_blueprint=self._blueprint)
+            # The viewer the installed SDK ships, found without PATH (viz/viewer.py).
+            viewer = viewer_executable()
+            if viewer is None:
+                raise ConfigError('rerun.mode spawn: no Rerun viewer found (rerun-sdk ships '
+                                  "one: pip install '.[viz]'); or view a saved .rrd")
+            rr.spawn(port=spawn_port, default_blueprint=self._blueprint, recording=self._rec,
+                     executable_path=viewer)
         self._buffer: list[FloatArray] = []
         self._impacts: list[FloatArray] = []
         self._buffered = 0
