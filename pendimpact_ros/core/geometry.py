@@ -17,6 +17,11 @@ so the bob is at (l sin phi, -l cos phi): that is a rotation about -y. The stops
 drawn as fixed visuals of main_mass: the single stop as the bar at the vertical (the
 pendulum swings on one side of it, 0 <= phi <= 2 pi), the double stops and the cavity
 walls where the bob (or the ball) touches them.
+The URDF also carries a ``<ros2_control>`` block for ``main_mass_joint`` (an effort
+command interface; position, velocity and effort state interfaces) that names ros-controls'
+topic-based hardware interface and the node's topics, so that a controller manager given
+this URDF drives the rig as it is (docs/ros2_control.md).
+
 Sizes are drawn in proportion to the pendulum length l = g / omega^2 (17 m with the
 paper's values) or to the cavity half-width c, so that any parameter set looks right.
 """
@@ -25,9 +30,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Mapping
 from xml.etree import ElementTree as ET
 
 from pendimpact_ros.core.params import Params
+from pendimpact_ros.core.topics import resolve
 
 ROBOT_NAME = 'pendimpact'
 # Joints whose positions joint_states carries, and the fixed one of the pendulum's bob.
@@ -43,6 +50,14 @@ MAIN_MASS_LINK = 'main_mass'
 MAIN_MASS_TRAVEL = 1e3
 # Effort and velocity limits are required attributes; the model imposes none.
 _UNLIMITED = 1e9
+#: The ros2_control hardware plugin the URDF names: ros-controls' topic_based_hardware_
+#: interfaces, JointStateTopicSystem (sensor_msgs/JointState commands out, states in).
+ROS2_CONTROL_PLUGIN = 'joint_state_topic_hardware_interface/JointStateTopicSystem'
+#: The plugin publishes a command only when the commanded positions differ from the
+#: states by more than its threshold (1e-5 by default): with an effort-only joint that
+#: is |x| > 1e-5 m, so none would go out at rest, and a lockstep rig would wait for
+#: ever. Not a positive value: it always publishes.
+ROS2_CONTROL_THRESHOLD = '-1'
 
 # Proportions of the drawing, shared by the URDF and the Rerun view: the main mass is a
 # box BODY_WIDTH x BODY_HEIGHT pendulum lengths, the bob a ball of BOB_RADIUS lengths,
@@ -190,9 +205,13 @@ def _cylinder(radius: float, length: float) -> tuple[str, dict[str, str]]:
     return 'cylinder', {'radius': _num(radius), 'length': _num(length)}
 
 
-def robot_description(params: Params) -> str:
+def robot_description(params: Params, *, topics: Mapping[str, str] | None = None) -> str:
     """
     Return the URDF of the mechanism ``params`` describe, as an XML string.
+
+    ``topics`` gives the absolute names of ``joint_commands`` and ``joint_states`` for
+    the ``<ros2_control>`` block (the node's, after namespace and remapping); by default
+    ``joint_commands.topic`` and ``joint_states`` in the root namespace.
 
     The geometry depends on ``absorber.type``, the pendulum length (from
     ``absorber.pendulum_frequency`` and ``model.gravity``), ``absorber.clearance_angle``
@@ -217,8 +236,27 @@ def robot_description(params: Params) -> str:
         _inertial(main, m1, 0.5 * size)
     for joint in joints(params):
         _joint(robot, joint)
+    names = {'joint_commands': resolve(str(params['joint_commands.topic'])),
+             'joint_states': resolve('joint_states'), **(topics or {})}
+    _ros2_control(robot, names['joint_commands'], names['joint_states'])
     ET.indent(robot)
     return '<?xml version="1.0"?>\n' + ET.tostring(robot, encoding='unicode') + '\n'
+
+
+def _ros2_control(robot: ET.Element, commands: str, states: str) -> None:
+    # The plugin's hardware parameters are the two topics (absolute, so that a controller
+    # manager in any namespace finds the rig's) and its command threshold.
+    block = ET.SubElement(robot, 'ros2_control', name=ROBOT_NAME, type='system')
+    hardware = ET.SubElement(block, 'hardware')
+    ET.SubElement(hardware, 'plugin').text = ROS2_CONTROL_PLUGIN
+    for name, value in (('joint_commands_topic', commands), ('joint_states_topic', states),
+                        ('trigger_joint_command_threshold', ROS2_CONTROL_THRESHOLD)):
+        ET.SubElement(hardware, 'param', name=name).text = value
+    joint = ET.SubElement(block, 'joint', name=MAIN_MASS_JOINT)
+    # Force-driven: effort is the only command; the states are those joint_states carries.
+    ET.SubElement(joint, 'command_interface', name='effort')
+    for interface in ('position', 'velocity', 'effort'):
+        ET.SubElement(joint, 'state_interface', name=interface)
 
 
 def _pendulum(robot: ET.Element, main: ET.Element, params: Params, m1: float,

@@ -47,6 +47,9 @@ INTEGRATORS = ('event', 'euler')
 CONTACT_MODELS = ('rigid', 'hunt_crossley', 'kelvin_voigt')
 DAMPING_MODELS = ('flores', 'lankarani_nikravesh', 'gonthier')
 RERUN_MODES = ('off', 'spawn', 'connect', 'serve', 'save')
+#: What the node does in lockstep when no controller has said step for
+#: ``sim.lockstep_timeout``: wait on (hold), or run free on the wall clock until one does.
+LOCKSTEP_TIMEOUT_ACTIONS = ('hold', 'run')
 
 
 @dataclasses.dataclass(frozen=True)
@@ -249,6 +252,24 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('external_force.timeout', 'float', 0.5, 's',
               'an external_force message is held this long (0 = until the next one)',
               low=0.0, high=1e6),
+    ParamSpec('joint_commands.topic', 'str', 'joint_commands', '-',
+              "ros2_control's topic of sensor_msgs/JointState commands (effort on "
+              'main_mass_joint); relative names are in the node namespace; remappable too',
+              read_only=True),
+    ParamSpec('joint_commands.timeout', 'float', 0.5, 's',
+              'a joint command is held this long of simulated time after its stamp, then '
+              'the actuator returns to 0 (0 = until the next one)', low=0.0, high=1e6),
+    ParamSpec('sim.lockstep', 'bool', False, '-',
+              'simulated time advances only when the controller says so: one '
+              'sim.publish_rate period per joint_commands message or ~/step call',
+              read_only=True),
+    ParamSpec('sim.lockstep_timeout', 'float', 1.0, 's',
+              'in lockstep, wall time without a joint command or ~/step after which '
+              'sim.lockstep_on_timeout applies (0 = wait for ever)', low=0.0, high=1e6),
+    ParamSpec('sim.lockstep_on_timeout', 'str', 'hold', '-',
+              'in lockstep, after sim.lockstep_timeout without a command: hold (wait on) or '
+              'run (free-run at sim.real_time_factor until the next command)',
+              choices=LOCKSTEP_TIMEOUT_ACTIONS),
     ParamSpec('sim.real_time_factor', 'float', 1.0, '-',
               'simulated seconds per wall second (0 = as fast as possible)',
               low=0.0, high=100.0),
@@ -274,7 +295,7 @@ SPEC_BY_NAME: dict[str, ParamSpec] = {spec.name: spec for spec in SPECS}
 
 #: Sections of the program that runs the simulation rather than of the mechanism: an
 #: offline run ignores them, a live sweep cannot set them, so a sweep file may not either.
-NODE_ONLY_PREFIXES = ('sim.', 'record.', 'rerun.', 'external_force.')
+NODE_ONLY_PREFIXES = ('sim.', 'record.', 'rerun.', 'external_force.', 'joint_commands.')
 
 #: Parameters a running simulation cannot change because they decide what is simulated:
 #: the read-only parameters of the mechanism (``absorber.type``, ``model.*``).

@@ -73,6 +73,11 @@ TOPICS: dict[str, Topic] = {
     # longer stall drops the pacing backlog too), so that none is lost at that rate.
     'excitation': Topic('std_msgs/msg/Float64MultiArray', COMMAND_DEPTH),
     'external_force': Topic('geometry_msgs/msg/WrenchStamped', COMMAND_DEPTH),
+    # ros2_control's topic-based hardware interface (JointStateTopicSystem) sends its
+    # commands here, at the controller manager's update rate; in lockstep each one is a
+    # step. The name the node subscribes is the parameter joint_commands.topic (and any
+    # remapping); logs keep it under this one.
+    'joint_commands': Topic('sensor_msgs/msg/JointState', COMMAND_DEPTH),
     # tf2's broadcasters: depth 100; static transforms are latched.
     '/tf': Topic('tf2_msgs/msg/TFMessage', 100, node=False),
     '/tf_static': Topic('tf2_msgs/msg/TFMessage', 1, latched=True, node=False),

@@ -19,6 +19,7 @@ import math
 from typing import Any, Sequence
 
 from pendimpact_ros.core.params import Params, SPEC_BY_NAME
+from pendimpact_ros.node.joint_commands import JointCommand
 
 TWO_PI = 2.0 * math.pi
 #: Largest external force accepted [N]: the bound of excitation.amplitude.
@@ -81,7 +82,10 @@ class Step:
     """``~/step``: while paused, advance one sample period."""
 
 
-Command = SetParams | Excitation | ExternalForce | Reset | Pause | Step
+#: A ``joint_commands`` message accepted (:mod:`pendimpact_ros.node.joint_commands`) is
+#: queued as a :class:`~pendimpact_ros.node.joint_commands.JointCommand`, except in
+#: lockstep, where it is applied and stepped at once.
+Command = SetParams | Excitation | ExternalForce | JointCommand | Reset | Pause | Step
 
 
 class CommandQueue:

@@ -8,6 +8,10 @@ about the machine), and ERROR after a failure, with the reason. Its values are t
 counters of the node (see ``SimNode.counters``) and what is in force; the names are
 part of the node's interface (docs/node.md).
 
+In lockstep (:mod:`pendimpact_ros.node.lockstep`) the real-time factor says nothing about
+the machine either (the controller sets the pace): no WARN for it while the controller
+drives time; a WARN instead when it has gone silent for ``sim.lockstep_timeout``.
+
 Each sink that reports how it keeps up (the recorder, the Rerun view) has a status of
 its own after it, ``<node>: recorder``, ``<node>: rerun view`` (docs/sinks.md).
 """
@@ -28,10 +32,13 @@ DIAGNOSTICS_PERIOD = 1.0
 BEHIND_SHARE = 0.95
 #: The command topics, each with counters ``commands_TOPIC`` (received) and
 #: ``refused_commands_TOPIC``.
-COMMAND_TOPICS = ('excitation', 'external_force')
-#: The counters reported by kind, besides the fixed ones: commands by topic, and
-#: ``refused_parameter_sets_by_KIND`` (KIND of parameters.REFUSAL_KINDS).
-BY_KIND = ('commands_', 'refused_commands_', 'refused_parameter_sets_by_')
+COMMAND_TOPICS = ('excitation', 'external_force', 'joint_commands')
+#: The counters reported by kind, besides the fixed ones: commands by topic,
+#: ``refused_parameter_sets_by_KIND`` (KIND of parameters.REFUSAL_KINDS),
+#: ``refused_joint_commands_by_KIND`` (KIND of joint_commands.REFUSAL_KINDS), and the
+#: counts of the joint commands' watchdog and of lockstep.
+BY_KIND = ('commands_', 'refused_commands_', 'refused_parameter_sets_by_',
+           'refused_joint_commands_by_', 'joint_commands_', 'lockstep_')
 
 
 class SimulationDiagnostics:
@@ -64,13 +71,18 @@ class SimulationDiagnostics:
         return wall - self._wall >= DIAGNOSTICS_PERIOD
 
     def build(self, wall: float, *, sim: Simulator, pacer: Pacer, failure: str | None,
-              counters: Mapping[str, int], sinks: Sequence[SinkStatus] = ()
-              ) -> DiagnosticArray:
+              counters: Mapping[str, int], sinks: Sequence[SinkStatus] = (),
+              inputs: Mapping[str, str] | None = None, lockstep: str = 'off',
+              lockstep_warning: str | None = None) -> DiagnosticArray:
         """
         Return the status at steady wall time ``wall`` [s], stamped with simulated time.
 
         ``failure`` is the reason the simulation stopped, or None; ``counters`` are the
-        node's; ``sinks`` are the sinks' statuses, each one more status in the array. The
+        node's; ``sinks`` are the sinks' statuses, each one more status in the array;
+        ``inputs`` the forces in force, by name, as text (they replace the simulator's
+        ``external_force``, which is their sum); ``lockstep`` the state of
+        :data:`pendimpact_ros.node.lockstep.STATES` and ``lockstep_warning`` what the
+        controller's silence led to, or None. The
         measurement of the real-time factor starts again from here, and so does the tick
         lateness the pacer reports.
         """
@@ -83,11 +95,13 @@ class SimulationDiagnostics:
         level, message = DiagnosticStatus.OK, state
         if failure is not None:
             level, message = DiagnosticStatus.ERROR, f'failed: {failure}'
+        elif lockstep_warning is not None:
+            level, message = DiagnosticStatus.WARN, lockstep_warning
         elif (state == 'running' and target > 0.0 and measured < BEHIND_SHARE * target
-              and not self._interrupted):
+              and not self._interrupted and lockstep in ('off', 'running free')):
             level = DiagnosticStatus.WARN
             message = f'behind real time: real-time factor {measured:.3g} of {target:g}'
-        self._interrupted = state != 'running'
+        self._interrupted = state != 'running' or lockstep not in ('off', 'running free')
         amplitude, frequency = sim.excitation
         values = {
             'sim_time': f'{sim.t:.9g}',
@@ -108,6 +122,8 @@ class SimulationDiagnostics:
             **{k: str(n) for k, n in counters.items() if k.startswith(BY_KIND)},
             'external_force': f'{sim.external_force:g}',
             'external_force_timeouts': str(counters['external_force_timeouts']),
+            **(inputs or {}),
+            'lockstep': lockstep,
             'excitation_amplitude': f'{amplitude:g}',
             'excitation_frequency': f'{frequency:g}',
             'failure': failure or '',

@@ -41,6 +41,9 @@ CLOCK = PROFILES['/clock']
 DIAGNOSTICS = PROFILES['/diagnostics']
 #: excitation and external_force, the commands the node receives.
 COMMANDS = PROFILES['excitation']
+#: joint_commands, ros2_control's commands: as deep as the others, and reliable, which
+#: serves the topic-based hardware interface's reliable publisher of depth 1.
+JOINT_COMMANDS = PROFILES['joint_commands']
 
 #: Calls that may wait for an answer on each service (~/reset, ~/pause, ~/step), in its
 #: request queue and in its reply queue: a burst of this many concurrent calls is

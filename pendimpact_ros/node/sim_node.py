@@ -54,6 +54,15 @@ The external force
     means "now". A message older than the timeout, or stamped in the future by more
     than one publish period (a wall-clock stamp), is refused.
 
+The joint commands and lockstep
+    ``joint_commands`` (sensor_msgs/JointState, ros2_control's topic-based hardware
+    interface): ``effort`` on ``main_mass_joint`` is an actuator force on the main mass,
+    added to the excitation and the external force, checked and held as
+    :mod:`pendimpact_ros.node.joint_commands` says. With ``sim.lockstep`` each accepted
+    one (or a ``~/step`` call) advances one publish period at once, in its callback,
+    with what was queued before it applied first (:mod:`pendimpact_ros.node.lockstep`);
+    the tick then only applies the queue, watches the controller's silence and reports.
+
 A failure
     A non-finite state stops the simulation with an ERROR diagnostic; the node stays
     up and ``~/reset`` recovers. ``~/reset`` restarts the mechanism from
@@ -80,7 +89,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from pendimpact_ros.cli.common import EXIT_OK, program_name, run_main
 from pendimpact_ros.core.errors import ConfigError, IntegrationError, PendimpactError
-from pendimpact_ros.core.geometry import robot_description
+from pendimpact_ros.core.geometry import joint_names, robot_description
 from pendimpact_ros.core.param_files import check_param_files
 from pendimpact_ros.core.params import NODE_NAME, Params
 from pendimpact_ros.core.records import NS_PER_S, Output
@@ -92,6 +101,9 @@ from pendimpact_ros.node.commands import (
     pause_reply, refusal, Reset, reset_reply, SetParams, Step, step_reply, TWO_PI)
 from pendimpact_ros.node.diagnostics import (
     COMMAND_TOPICS, DIAGNOSTICS_PERIOD, SimulationDiagnostics)
+from pendimpact_ros.node.joint_commands import (
+    Actuator, check_joint_command, JointCommand, Refusal, REFUSAL_KINDS)
+from pendimpact_ros.node.lockstep import Lockstep
 from pendimpact_ros.node.pacing import Pacer
 from pendimpact_ros.node.parameters import (
     declare_parameters, excitation_parameters, parameter_files, ParameterGate)
@@ -101,7 +113,7 @@ from pendimpact_ros.sinks.fanout import Sink, SinkFanout
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks
-from rclpy.exceptions import ParameterNotDeclaredException
+from rclpy.exceptions import InvalidTopicNameException, ParameterNotDeclaredException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -115,6 +127,8 @@ WARNING_PERIOD = 1.0
 #: ~/step calls queued before a tick beyond which a call is refused (``busy``): the tick
 #: applies every queued step at once, so this bounds the time one tick can take.
 MAX_QUEUED_STEPS = 100
+#: What the start-up line says of lockstep.
+LOCKSTEP_NOTE = ', lockstep: each joint command or ~/step advances one period'
 
 
 class _Throttle:
@@ -162,14 +176,18 @@ class SimNode(Node):
         self._fresh_state = True            # the state at the current time is unpublished
         self._force_stamp = 0.0             # simulated time the held force counts from
         self._force_held = False
+        self._external = 0.0                # external_force's part of the force [N]
+        self._actuator = Actuator()         # joint_commands' part
+        self._joints = joint_names(params.absorber_type)
+        self._lockstep = Lockstep(bool(params['sim.lockstep']), wall=time.monotonic())
         self._switch: Excitation | None = None  # waiting for its phase
         self._failure: str | None = None
-        self._description = robot_description(params)
 
         # Counters for diagnostics.
         self._impacts = 0
         self._commands = dict.fromkeys(COMMAND_TOPICS, 0)
         self._rejected_commands = dict.fromkeys(COMMAND_TOPICS, 0)
+        self._refused_joint_commands = dict.fromkeys(REFUSAL_KINDS, 0)
         self._force_timeouts = 0
         self._diagnostics = SimulationDiagnostics(self.get_fully_qualified_name(),
                                                   wall=time.monotonic())
@@ -203,9 +221,20 @@ class SimNode(Node):
                                  qos.COMMANDS)
         self.create_subscription(WrenchStamped, 'external_force', self._on_force,
                                  qos.COMMANDS)
+        topic = str(params['joint_commands.topic'])
+        try:
+            joint_commands = self.create_subscription(
+                JointState, topic, self._on_joint_command, qos.JOINT_COMMANDS)
+        except InvalidTopicNameException as exc:
+            raise ConfigError(f'joint_commands.topic = {topic!r} is invalid: '
+                              f'{str(exc).splitlines()[0]}') from None
         self.create_service(Trigger, '~/reset', self._on_reset, qos_profile=qos.SERVICES)
         self.create_service(SetBool, '~/pause', self._on_pause, qos_profile=qos.SERVICES)
         self.create_service(Trigger, '~/step', self._on_step, qos_profile=qos.SERVICES)
+        # The URDF's <ros2_control> block names the topics as resolved (namespace, remaps).
+        self._topics = {'joint_commands': joint_commands.topic_name,
+                        'joint_states': self._pub_joints.topic_name}
+        self._description = robot_description(params, topics=self._topics)
         self._pub_fields.publish(rm.impact_fields_message())
         self._pub_urdf.publish(String(data=self._description))
 
@@ -275,6 +304,21 @@ class SimNode(Node):
             return
         self._queue.put(ExternalForce(force, stamp))
 
+    def _on_joint_command(self, msg: JointState) -> None:
+        self._sinks.command('joint_commands', msg, self._sim.t)
+        self._commands['joint_commands'] += 1
+        checked = check_joint_command(
+            msg.name, msg.position, msg.velocity, msg.effort, rm.stamp_seconds(msg.header.stamp),
+            joints=self._joints, now=self._sim.t, period=1.0 / self._rate,
+            timeout=float(self._gate.accepted['joint_commands.timeout']))
+        if isinstance(checked, Refusal):
+            self._refused_joint_commands[checked.kind] += 1
+            self._reject('joint_commands', f'{checked.kind}: {checked.reason}')
+        elif self._lockstep.enabled:
+            self._lockstep_step(checked)
+        else:
+            self._queue.put(checked)
+
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:
         self._sinks.command('~/reset', request, self._sim.t)
@@ -298,7 +342,12 @@ class SimNode(Node):
                  ) -> Trigger.Response:
         self._sinks.command('~/step', request, self._sim.t)
         steps = self._queue.count(Step)
-        if not self._queue.paused_after(self._paused):
+        if self._lockstep.enabled and (self._failure is None or self._queue.count(Reset)):
+            # In lockstep a step is the controller's word, paused or not: taken at once.
+            self._lockstep_step(None)
+            response.success = True
+            response.message = step_reply(self._sim.t)
+        elif not self._queue.paused_after(self._paused) and not self._lockstep.enabled:
             response.success = False
             response.message = refusal('not_paused',
                                        'not paused: call ~/pause with data: true first')
@@ -344,6 +393,13 @@ class SimNode(Node):
         if self._fresh_state and not pacer.halted:
             self._fresh_state = False
             self._run_to(self._sim.t)
+        if self._lockstep.enabled:
+            self._watch_controller()
+        if self._lockstep.drives_time:
+            self._publish_clock()
+            if self._diagnostics.due(time.monotonic()):
+                self._publish_diagnostics()
+            return
         behind = pacer.plan()
         if behind is not None:
             self._warn('slip', f'{behind:.3f} s behind real time: dropped the backlog '
@@ -358,6 +414,45 @@ class SimNode(Node):
     def _advance_to_sample(self, k: int) -> None:
         if self._run_to(k / self._rate):
             self._pacer.reached(k)
+
+    # -- lockstep: the controller's word moves time ----------------------------------
+
+    def _lockstep_step(self, command: JointCommand | None) -> None:
+        """Apply what is queued, then ``command``, then advance one period (unless paused)."""
+        self._lockstep.heard(time.monotonic())
+        self._apply_queue()
+        if command is not None:
+            self._set_actuator(command)
+        if self._failure is not None or (command is not None and self._paused):
+            return
+        if self._fresh_state:
+            self._fresh_state = False
+            if not self._run_to(self._sim.t):
+                return
+        self._lockstep.stepped()
+        self._advance_to_sample(self._pacer.k + 1)
+        self._publish_clock()
+
+    def _watch_controller(self) -> None:
+        p = self._sim.params
+        action = self._lockstep.check(time.monotonic(), action=str(p['sim.lockstep_on_timeout']),
+                                      timeout=float(p['sim.lockstep_timeout']))
+        if action is None:
+            return
+        warning = self._lockstep.warning(time.monotonic())
+        self._warn('lockstep', str(warning))
+        if action == 'run' and self._failure is None:
+            # The wall clock takes over from the sample reached, as after a reset.
+            self._pacer.reset(self._sim.t)
+        self._publish_diagnostics()
+
+    def _set_actuator(self, command: JointCommand) -> None:
+        self._actuator.command(command)
+        self._apply_forces()
+
+    def _apply_forces(self) -> None:
+        # The engine's external force is the sum of the two inputs that push the main mass.
+        self._sim.set_external_force(self._external + self._actuator.force)
 
     def _apply_queue(self) -> None:
         for command in self._queue.take():
@@ -374,9 +469,12 @@ class SimNode(Node):
                     if k is not None:
                         self._advance_to_sample(k)
                 case ExternalForce(force=force, stamp=stamp):
-                    self._sim.set_external_force(force)
+                    self._external = force
+                    self._apply_forces()
                     self._force_stamp = stamp
                     self._force_held = True
+                case JointCommand():
+                    self._set_actuator(command)
                 case Excitation(phase=phase):
                     self._switch = command if phase is not None else None
 
@@ -395,7 +493,7 @@ class SimNode(Node):
             self._timer.timer_period_ns = self._pacer.period_ns
             self._timer.reset()
             self._diagnostics.interrupt()
-        description = robot_description(params)
+        description = robot_description(params, topics=self._topics)
         if description != self._description:
             self._description = description
             self._pub_urdf.publish(String(data=description))
@@ -409,6 +507,12 @@ class SimNode(Node):
 
     def _next_event(self) -> tuple[float, str]:
         """Return the simulated time and kind of the next switch or force timeout."""
+        t_joint = self._actuator.deadline(float(self._sim.params['joint_commands.timeout']),
+                                          self._sim.t)
+        t_other, kind = self._next_switch_or_force()
+        return (t_joint, 'joint') if t_joint < t_other else (t_other, kind)
+
+    def _next_switch_or_force(self) -> tuple[float, str]:
         t_force = math.inf
         timeout = float(self._sim.params['external_force.timeout'])
         if self._force_held and timeout > 0.0:
@@ -433,8 +537,12 @@ class SimNode(Node):
                 return False
             if kind == 'switch':
                 self._do_switch()
+            elif kind == 'joint':
+                self._actuator.expire(self._sim.t)
+                self._apply_forces()
             else:
-                self._sim.set_external_force(0.0)
+                self._external = 0.0
+                self._apply_forces()
                 self._force_held = False
                 self._force_timeouts += 1
 
@@ -498,9 +606,16 @@ class SimNode(Node):
     # -- diagnostics --------------------------------------------------------------
 
     def _publish_diagnostics(self) -> None:
-        array = self._diagnostics.build(time.monotonic(), sim=self._sim, pacer=self._pacer,
+        wall = time.monotonic()
+        timeout = float(self._sim.params['joint_commands.timeout'])
+        inputs = {'external_force': f'{self._external:g}',
+                  'joint_commands_effort': f'{self._actuator.force:g}',
+                  'joint_commands_hold': self._actuator.describe(timeout)}
+        array = self._diagnostics.build(wall, sim=self._sim, pacer=self._pacer,
                                         failure=self._failure, counters=self.counters,
-                                        sinks=self._sinks.statuses())
+                                        sinks=self._sinks.statuses(), inputs=inputs,
+                                        lockstep=self._lockstep.state,
+                                        lockstep_warning=self._lockstep.warning(wall))
         self._pub_diag.publish(array)
         self._sinks.published('/diagnostics', array, self._sim.t)
 
@@ -530,7 +645,11 @@ class SimNode(Node):
         set refused among them), rejected_commands their sum; refused_parameter_sets_by_KIND:
         sets from outside refused, by kind (parameters.REFUSAL_KINDS: rclpy's checks and
         the validation), refused_parameter_sets their sum; external_force_timeouts: holds
-        ended by the watchdog.
+        ended by the watchdog; refused_joint_commands_by_KIND: joint commands refused, by
+        kind (joint_commands.REFUSAL_KINDS; their sum is refused_commands_joint_commands);
+        joint_commands_timeouts: joint commands ended by their watchdog; lockstep_steps:
+        periods advanced on a controller's word; lockstep_timeouts: its silences that
+        reached sim.lockstep_timeout.
         """
         return {
             'ticks': self._pacer.ticks,
@@ -544,6 +663,11 @@ class SimNode(Node):
             'refused_parameter_sets': sum(self._gate.refused.values()),
             **{f'refused_parameter_sets_by_{k}': n for k, n in self._gate.refused.items()},
             'external_force_timeouts': self._force_timeouts,
+            **{f'refused_joint_commands_by_{k}': n
+               for k, n in self._refused_joint_commands.items()},
+            'joint_commands_timeouts': self._actuator.timeouts,
+            'lockstep_steps': self._lockstep.steps,
+            'lockstep_timeouts': self._lockstep.timeouts,
         }
 
     @property
@@ -570,7 +694,8 @@ class SimNode(Node):
         self.get_logger().info(
             f'absorber {p.absorber_type}, {self._rate:g} Hz, real-time factor '
             f'{rtf:g}{" (as fast as possible)" if rtf == 0.0 else ""}'
-            f'{", paused" if self._paused else ""}')
+            f'{", paused" if self._paused else ""}'
+            f'{LOCKSTEP_NOTE if self._lockstep.enabled else ""}')
         if p['record.path']:
             self.get_logger().info(f'recording to {p["record.path"]}')
         if p['rerun.mode'] != 'off':

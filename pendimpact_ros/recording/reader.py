@@ -31,7 +31,7 @@ from pendimpact_ros.recording.recorder import METADATA_NAME
 
 FloatArray = npt.NDArray[np.float64]
 
-_COMMANDS = ('excitation', 'external_force')
+_COMMANDS = ('excitation', 'external_force', 'joint_commands')
 
 
 @dataclasses.dataclass

@@ -44,7 +44,7 @@ def test_the_urdf_has_exactly_these_joints(kind: str) -> None:
                      'absorber.gap': 0.8})
     robot = ElementTree.fromstring(geometry.robot_description(params))
     written = []
-    for element in robot.iter('joint'):
+    for element in robot.findall('joint'):
         axis, limit = element.find('axis'), element.find('limit')
         written.append((
             _attr(element, 'name'), _attr(element, 'type'),

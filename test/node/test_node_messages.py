@@ -93,6 +93,8 @@ def test_clock_message() -> None:
     ('impacts/fields', 1, True), ('robot_description', 1, True), ('/clock', 1, False),
     # The command queues hold a second at 1 kHz (docs/node.md, issue 9), not DESIGN's 10.
     ('excitation', 1000, False), ('external_force', 1000, False),
+    # ros2_control's commands, as deep: the plugin sends one per controller update.
+    ('joint_commands', 1000, False),
 ])
 def test_qos_profiles_are_design_section_4(topic: str, depth: int, latched: bool) -> None:
     profile = qos.PROFILES[topic]

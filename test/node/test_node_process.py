@@ -194,7 +194,7 @@ def test_latched_topics_reach_a_late_subscriber(rig: Rig) -> None:
     fields = rig.observer.record(String, 'impacts/fields', latched=True)
     rig.observer.spin_until(lambda: bool(urdf) and bool(fields))
     robot = ElementTree.fromstring(urdf[0][1].data)
-    joints = {j.get('name'): j.get('type') for j in robot.iter('joint')}
+    joints = {j.get('name'): j.get('type') for j in robot.findall('joint')}
     assert joints['main_mass_joint'] == 'prismatic'
     assert joints['pendulum_joint'] == 'revolute'
     assert json.loads(fields[0][1].data) == IMPACT_FIELDS

@@ -34,7 +34,7 @@ def rotation(axis: np.ndarray, angle: float) -> np.ndarray:
 
 def position(robot: ElementTree.Element, link: str, joints: dict[str, float]) -> np.ndarray:
     """Return the origin of ``link`` in world, for the given joint values."""
-    by_child = {j.find('child').get('link'): j for j in robot.iter('joint')}
+    by_child = {j.find('child').get('link'): j for j in robot.findall('joint')}
     chain = []
     while link != 'world':
         joint = by_child[link]
@@ -60,8 +60,8 @@ def test_every_joint_connects_declared_links_into_one_tree() -> None:
     for kind in ('none', 'single', 'double', 'classical'):
         robot = parse(Params({'absorber.type': kind}))
         links = {link.get('name') for link in robot.iter('link')}
-        children = [j.find('child').get('link') for j in robot.iter('joint')]
-        parents = {j.find('parent').get('link') for j in robot.iter('joint')}
+        children = [j.find('child').get('link') for j in robot.findall('joint')]
+        parents = {j.find('parent').get('link') for j in robot.findall('joint')}
         assert len(children) == len(set(children)) == len(links) - 1
         assert parents | set(children) <= links and 'world' not in children
         for visual in robot.iter('visual'):
@@ -79,7 +79,7 @@ def test_every_joint_connects_declared_links_into_one_tree() -> None:
 ])
 def test_joints_are_the_joint_states_names(kind: str, joints: dict[str, str]) -> None:
     robot = parse(Params({'absorber.type': kind}))
-    assert {j.get('name'): j.get('type') for j in robot.iter('joint')} == joints
+    assert {j.get('name'): j.get('type') for j in robot.findall('joint')} == joints
 
 
 @pytest.mark.parametrize('kind', ['single', 'double'])
@@ -96,7 +96,7 @@ def test_the_bob_moves_as_the_model_says(kind: str) -> None:
 
 def test_joint_limits_are_the_stops() -> None:
     def limits(robot: ElementTree.Element, name: str) -> tuple[float, float]:
-        (joint,) = [j for j in robot.iter('joint') if j.get('name') == name]
+        (joint,) = [j for j in robot.findall('joint') if j.get('name') == name]
         limit = joint.find('limit')
         return float(limit.get('lower')), float(limit.get('upper'))
 
