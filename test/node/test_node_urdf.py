@@ -152,3 +152,40 @@ def test_masses_are_the_parameters() -> None:
     masses = {link.get('name'): float(link.find('inertial/mass').get('value'))
               for link in robot.iter('link') if link.find('inertial') is not None}
     assert masses == pytest.approx({'main_mass': 2.0, 'bob': 0.1})
+
+
+@pytest.mark.parametrize('kind', ['none', 'single', 'double', 'classical'])
+def test_the_ros2_control_block_drives_main_mass_joint_through_the_topic_plugin(
+        kind: str) -> None:
+    robot = parse(Params({'absorber.type': kind}))
+    (block,) = robot.findall('ros2_control')
+    assert block.get('type') == 'system' and block.get('name')
+    hardware = block.find('hardware')
+    assert hardware is not None
+    assert hardware.findtext('plugin') == \
+        'joint_state_topic_hardware_interface/JointStateTopicSystem'
+    params = {p.get('name'): p.text for p in hardware.findall('param')}
+    assert params['joint_commands_topic'] == '/joint_commands'
+    assert params['joint_states_topic'] == '/joint_states'
+    # The plugin skips a command while |position state - command| <= its threshold.
+    assert float(params['trigger_joint_command_threshold'] or 'nan') <= 0.0
+    # One joint, force-driven, with the states joint_states carries; a real URDF joint.
+    (joint,) = block.findall('joint')
+    assert joint.get('name') == 'main_mass_joint'
+    assert [c.get('name') for c in joint.findall('command_interface')] == ['effort']
+    assert [s.get('name') for s in joint.findall('state_interface')] == \
+        ['position', 'velocity', 'effort']
+    assert 'main_mass_joint' in {j.get('name') for j in robot.findall('joint')}
+
+
+def test_the_ros2_control_block_names_the_topics_it_is_given() -> None:
+    params = Params({'joint_commands.topic': 'ros2_control/commands'})
+    assert '<param name="joint_commands_topic">/ros2_control/commands</param>' in \
+        robot_description(params)
+    urdf = robot_description(params, topics={'joint_commands': '/rig1/cmd',
+                                             'joint_states': '/rig1/joint_states'})
+    hardware = ElementTree.fromstring(urdf).find('ros2_control/hardware')
+    assert hardware is not None
+    params_ = {p.get('name'): p.text for p in hardware.findall('param')}
+    assert params_['joint_commands_topic'] == '/rig1/cmd'
+    assert params_['joint_states_topic'] == '/rig1/joint_states'
