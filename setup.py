@@ -130,6 +130,7 @@ def data_files():
         ('share/' + PACKAGE + '/config', files('config/*.yaml')),
         ('share/' + PACKAGE + '/config/sweeps', files('config/sweeps/*.yaml')),
         ('share/' + PACKAGE + '/config/designs', files('config/designs/*.yaml')),
+        ('share/' + PACKAGE + '/config/ros2_control', files('config/ros2_control/*.yaml')),
         ('share/' + PACKAGE + '/launch', files('launch/*.py')),
     ]
     return [(folder, paths) for folder, paths in mapping if paths]

@@ -29,7 +29,8 @@ COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 
 
 def hardware(urdf: str) -> tuple[dict[str, str], dict[str, dict[str, list[str]]]]:
-    """Return the ``<ros2_control>`` block's hardware parameters (plugin included) and joints.
+    """
+    Return the ``<ros2_control>`` block's hardware parameters (plugin included) and joints.
 
     Joints map to ``{'command': [interfaces], 'state': [interfaces]}``.
     """
