@@ -60,7 +60,8 @@ def start_rig(namespace: str, log: Any) -> subprocess.Popen[bytes]:
     program = install / 'lib' / 'pendimpact_ros' / 'sim'
     if not program.is_file():
         sys.exit(f'bench: {program} is missing: run tools/bootstrap setup first')
-    args = [str(program), '--ros-args', '--params-file', str(REPO / 'config' / 'paper_single.yaml'),
+    config = REPO / 'config' / 'paper_single.yaml'
+    args = [str(program), '--ros-args', '--params-file', str(config),
             '-r', f'__ns:={namespace}', '-p', 'sim.lockstep:=true',
             '-p', f'sim.publish_rate:={RATE}', '-p', 'sim.lockstep_timeout:=0.0']
     return subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT, env=environment())
