@@ -450,13 +450,21 @@ def impact_line(t: float, stop: int, v_before: float, v_after: float,
 
 
 def describe(message: Any) -> str:
-    """Return a short text for a command message (excitation, external_force, services)."""
+    """Return a short text for a command message (excitation, forces, joint commands, services)."""
     data = getattr(message, 'data', None)
     if data is not None and not isinstance(data, (str, bytes, bool, int, float)):
         return '[' + ', '.join(f'{float(v):.6g}' for v in data) + ']'
     wrench = getattr(message, 'wrench', None)
     if wrench is not None:
         return f'force.x = {float(wrench.force.x):.6g} N'
+    effort = getattr(message, 'effort', None)
+    if effort is not None and hasattr(message, 'name'):
+        # A joint command (ros2_control's JointState): what each joint is driven with.
+        driven = [f'{name} effort {float(value):.6g} N'
+                  for name, value in zip(message.name, effort)]
+        others = [f for f in ('position', 'velocity') if len(getattr(message, f, ()))]
+        return ', '.join(driven + [f'{f} {list(getattr(message, f))}' for f in others]) or \
+            'no joint driven'
     fields = getattr(message, '__slots__', ())
     parts = [f'{f.lstrip("_")}={getattr(message, f)!r}' for f in fields
              if not f.startswith('_check')]

@@ -34,6 +34,7 @@ def _drive(namespace: str, domain: int) -> None:
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
     from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
     context = Context()
@@ -45,6 +46,7 @@ def _drive(namespace: str, domain: int) -> None:
         executor.add_node(node)
         excitation = node.create_publisher(Float64MultiArray, 'excitation', 10)
         force = node.create_publisher(WrenchStamped, 'external_force', 10)
+        joints = node.create_publisher(JointState, 'joint_commands', 10)
         clock: list[float] = [0.0]
         diagnostics: list[Any] = []
         node.create_subscription(
@@ -53,11 +55,14 @@ def _drive(namespace: str, domain: int) -> None:
         # Waited for on the node's own clock, not for a time of this process: a loaded
         # machine can take seconds to start it.
         spin_until(executor, lambda: excitation.get_subscription_count() > 0
-                   and force.get_subscription_count() > 0, timeout=60.0)
+                   and force.get_subscription_count() > 0
+                   and joints.get_subscription_count() > 0, timeout=60.0)
         excitation.publish(Float64MultiArray(data=[0.5, 1.4]))
         message = WrenchStamped()
         message.wrench.force.x = 0.25
         force.publish(message)
+        # ros2_control's actuator force, recorded as the external force is.
+        joints.publish(JointState(name=['main_mass_joint'], effort=[0.75]))
         spin_until(executor, lambda: clock[-1] >= 1.5 and bool(diagnostics), timeout=60.0)
         node.destroy_node()
     finally:
@@ -95,6 +100,7 @@ def test_a_stopped_node_leaves_a_complete_log(tmp_path: Path, stop: signal.Signa
         f'{ns}/robot_description': 'std_msgs/msg/String',
         f'{ns}/excitation': 'std_msgs/msg/Float64MultiArray',
         f'{ns}/external_force': 'geometry_msgs/msg/WrenchStamped',
+        f'{ns}/joint_commands': 'sensor_msgs/msg/JointState',
         '/clock': 'rosgraph_msgs/msg/Clock',
         '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
         '/tf': 'tf2_msgs/msg/TFMessage', '/tf_static': 'tf2_msgs/msg/TFMessage'}
@@ -110,6 +116,9 @@ def test_a_stopped_node_leaves_a_complete_log(tmp_path: Path, stop: signal.Signa
     assert counts['/diagnostics'] >= 1
     assert [list(m.data) for m in content.messages[f'{ns}/excitation']] == [[0.5, 1.4]]
     assert [m.wrench.force.x for m in content.messages[f'{ns}/external_force']] == [0.25]
+    (command,) = content.messages[f'{ns}/joint_commands']
+    assert list(command.name) == ['main_mass_joint'] and list(command.effort) == [0.75]
+    assert times[0] <= content.times[f'{ns}/joint_commands'][0] <= times[-1]
     # The commands are logged at the simulated time they arrived.
     assert times[0] <= content.times[f'{ns}/excitation'][0] <= times[-1]
     same, metadata, _ = mcap_readers.read_mcap(log)
