@@ -28,11 +28,12 @@ usage: {prog} [-h] [--version] [--ros-args [--params-file FILE] [-p NAME:=VALUE]
            [-r __ns:=/NAMESPACE] [-r __node:=NAME] ...]
 
 The absorber simulated in real time as the ROS 2 node {node}: joint_states,
-main_mass/accel and impacts out; excitation, external_force and the services ~/reset,
-~/pause, ~/step in (docs/node.md). Parameters come from a parameter file
-(config/paper_single.yaml) and -p; docs/parameters.md lists them all, and
-`ros2 param describe /{node} NAME` tells one's unit and range. A -p name the node
-does not have is refused.
+main_mass/accel and impacts out; excitation, external_force, joint_commands (ros2_control's
+topic interface) and the services ~/reset, ~/pause, ~/step in (docs/node.md); with
+sim.lockstep:=true each joint command or ~/step advances one period (docs/ros2_control.md).
+Parameters come from a parameter file (config/paper_single.yaml) and -p;
+docs/parameters.md lists them all, and `ros2 param describe /{node} NAME` tells one's
+unit and range. A -p name the node does not have is refused.
 
   {prog} --ros-args --params-file config/paper_single.yaml -p sim.publish_rate:=1000.0
 
