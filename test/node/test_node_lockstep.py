@@ -38,10 +38,11 @@ PERIOD_NS = 10_000_000
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
 
-def skyhook(steps: int) -> Any:
+def skyhook(steps: int, delay: float) -> Any:
     def law(state: JointState) -> float | None:
         if stamp_ns(state.header.stamp) >= steps * PERIOD_NS:
             return None         # done: the rig should now wait
+        time.sleep(delay)       # a slower controller: a think time per step [s]
         return -SKYHOOK * state.velocity[0]
     return law
 
@@ -60,14 +61,15 @@ def stop(process: subprocess.Popen[bytes]) -> None:
     assert process.wait(timeout=30) == 0
 
 
-def run_skyhook(tmp_path: Path, namespace: str) -> tuple[list[JointState], list[dict[str, str]]]:
+def run_skyhook(tmp_path: Path, namespace: str, delay: float = 0.0
+                ) -> tuple[list[JointState], list[dict[str, str]]]:
     """Run the rig in lockstep under the skyhook; return its states and its statuses."""
     process = start_sim(tmp_path / f'{namespace.strip("/")}.log', namespace,
                         '-p', 'sim.lockstep:=true', '-p', 'sim.lockstep_timeout:=0.5')
     observer = Observer(namespace)
     try:
         diagnostics = observer.record(DiagnosticArray, '/diagnostics')
-        controller = TopicController(observer, skyhook(STEPS), states_qos=RELIABLE)
+        controller = TopicController(observer, skyhook(STEPS, delay), states_qos=RELIABLE)
         controller.wait_for_rig()
         controller.start(0.0)        # at rest: -c * 0
         observer.spin_until(lambda: any(stamp_ns(s.header.stamp) == STEPS * PERIOD_NS
@@ -91,7 +93,9 @@ def by_stamp(states: list[JointState]) -> dict[int, tuple[tuple[float, ...], ...
 def test_two_lockstep_runs_are_bit_identical_and_the_engine_gives_them(tmp_path: Path) -> None:
     pid = os.getpid()
     first, held = run_skyhook(tmp_path, f'/test_lockstep_a_{pid}')
-    second, _ = run_skyhook(tmp_path, f'/test_lockstep_b_{pid}')
+    # The second controller takes 3 ms to think at each step: at 100 Hz, a third of real
+    # time. Lockstep makes that invisible in the trajectory.
+    second, _ = run_skyhook(tmp_path, f'/test_lockstep_b_{pid}', delay=0.003)
     a, b = by_stamp(first), by_stamp(second)
     # Every state from the first step on, stamped exactly k / rate, each once.
     expected = [k * PERIOD_NS for k in range(1, STEPS + 1)]
