@@ -47,6 +47,7 @@ INTEGRATORS = ('event', 'euler')
 CONTACT_MODELS = ('rigid', 'hunt_crossley', 'kelvin_voigt')
 DAMPING_MODELS = ('flores', 'lankarani_nikravesh', 'gonthier')
 RERUN_MODES = ('off', 'spawn', 'connect', 'serve', 'save')
+LOG_TIMES = ('wall', 'sim')
 
 
 @dataclasses.dataclass(frozen=True)
@@ -258,10 +259,20 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('sim.publish_clock', 'bool', True, '-', 'publish simulated time on /clock'),
     ParamSpec('sim.start_paused', 'bool', False, '-', 'start paused (resume with ~/pause)',
               read_only=True),
+    ParamSpec('tf.rate', 'float', 50.0, 'Hz', "rate of the node's /tf, in simulated time: "
+              'the first sample at or after each multiple of 1/tf.rate (0 = no /tf)',
+              low=0.0, high=10000.0),
+    ParamSpec('tf.frame_prefix', 'str', '', '-', 'prefix of every frame on /tf and '
+              '/tf_static (and in the log), e.g. rig1/; the URDF keeps the bare link names, '
+              "as robot_state_publisher's frame_prefix expects", read_only=True),
     ParamSpec('record.path', 'str', '', '-', 'MCAP file to record to (empty = off)',
               read_only=True),
     ParamSpec('record.overwrite', 'bool', False, '-',
               'allow record.path to replace an existing file', read_only=True),
+    ParamSpec('record.log_time', 'str', 'wall', '-', 'log time of the MCAP messages: wall '
+              '(the wall-clock time the recording began plus simulated time) or sim '
+              '(simulated time from 0); header stamps are simulated time either way',
+              choices=LOG_TIMES, read_only=True),
     ParamSpec('rerun.mode', 'str', 'off', '-', 'live Rerun view: off, spawn, connect, serve '
               'or save', choices=RERUN_MODES, read_only=True),
     ParamSpec('rerun.url', 'str', '', '-', 'viewer address for rerun.mode connect (empty = '
@@ -274,7 +285,7 @@ SPEC_BY_NAME: dict[str, ParamSpec] = {spec.name: spec for spec in SPECS}
 
 #: Sections of the program that runs the simulation rather than of the mechanism: an
 #: offline run ignores them, a live sweep cannot set them, so a sweep file may not either.
-NODE_ONLY_PREFIXES = ('sim.', 'record.', 'rerun.', 'external_force.')
+NODE_ONLY_PREFIXES = ('sim.', 'record.', 'rerun.', 'external_force.', 'tf.')
 
 #: Parameters a running simulation cannot change because they decide what is simulated:
 #: the read-only parameters of the mechanism (``absorber.type``, ``model.*``).
@@ -426,6 +437,11 @@ def _check_consistency(v: Mapping[str, Any]) -> None:
         raise ConfigError(
             f'{state}absorber.type none has no absorber coordinate, so s and ds/dt must be 0')
     _check_contact(v)
+    prefix = v['tf.frame_prefix']
+    if prefix.startswith('/') or any(c.isspace() for c in prefix):
+        # tf2 refuses frame names that start with a slash; a space would split them.
+        raise ConfigError(f'tf.frame_prefix = {quote(prefix)} is invalid: allowed is a '
+                          'prefix without spaces that does not start with /, such as rig1/')
     if (v['model.formulation'] == 'paper' and kind in ('single', 'double')
             and v['absorber.mass_ratio'] >= 1.0):
         # The paper's mass matrix [[1, mu l cos], [mu l cos, mu l^2]] is singular at

@@ -86,6 +86,39 @@ JOINT_STATE_COLUMNS = ((R.S_X, R.S_XD, R.S_FORCE), (R.S_S, R.S_SD, R.S_CONTACT))
 #: The sample column of main_mass/accel's linear_acceleration.x.
 ACCEL_COLUMN = R.S_XDD
 
+#: The values of an ``excitation`` command, in order, with their units: the first two, or
+#: all three (docs/node.md).
+EXCITATION_FIELDS = (('amplitude', 'N'), ('frequency', 'rad/s'), ('phase', 'rad'))
+#: The separator of the names in a Float64MultiArray's one layout label.
+LABEL_SEPARATOR = ','
+
+
+def impacts_label() -> str:
+    """Return the layout label of an ``impacts`` message: its field names, in order."""
+    return LABEL_SEPARATOR.join(name for name, _ in R.ImpactEvent.FIELDS)
+
+
+def excitation_label(count: int) -> str:
+    """Return the layout label of an ``excitation`` command of ``count`` (2 or 3) values."""
+    return LABEL_SEPARATOR.join(name for name, _ in EXCITATION_FIELDS[:count])
+
+
+def excitation_label_error(label: str, count: int) -> str | None:
+    """
+    Say what is wrong with the layout label of an ``excitation`` command, or None.
+
+    An unlabelled command (``label`` empty) is taken as it is. A labelled one must name
+    its values as :func:`excitation_label` does: a command that says
+    ``frequency,amplitude`` means something other than what the node would apply.
+    """
+    parts = [part.strip() for part in label.split(LABEL_SEPARATOR)]
+    if not any(parts) or count not in (2, 3):
+        return None
+    expected = excitation_label(count)
+    if LABEL_SEPARATOR.join(parts) != expected:
+        return f'its layout label is {label!r}: the values must be {expected}, in that order'
+    return None
+
 
 def resolve(name: str, namespace: str = '') -> str:
     """Return the absolute topic name of ``name`` in ``namespace`` (``'/rig1'`` or ``''``)."""

@@ -19,6 +19,7 @@ import math
 from typing import Any, Sequence
 
 from pendimpact_ros.core.params import Params, SPEC_BY_NAME
+from pendimpact_ros.core.topics import excitation_label_error
 
 TWO_PI = 2.0 * math.pi
 #: Largest external force accepted [N]: the bound of excitation.amplitude.
@@ -121,14 +122,19 @@ class CommandQueue:
         return len(self._commands)
 
 
-def excitation_error(values: Sequence[float]) -> str | None:
-    """Say what is wrong with an ``excitation`` command's data, or None."""
+def excitation_error(values: Sequence[float], label: str = '') -> str | None:
+    """
+    Say what is wrong with an ``excitation`` command's data, or None.
+
+    ``label``: the names its layout gives the values (the labels of its dimensions,
+    comma-separated; empty: unlabelled), which must be those the node reads them as.
+    """
     if len(values) not in (2, 3):
         return (f'expected [amplitude N, frequency rad/s] or [amplitude, frequency, '
                 f'phase rad], got {len(values)} values')
     if not all(math.isfinite(v) for v in values):
         return f'every value must be finite, got {list(values)}'
-    return None
+    return excitation_label_error(label, len(values))
 
 
 def external_force_error(force: float, stamp: float, *, now: float, timeout: float,

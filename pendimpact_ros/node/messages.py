@@ -20,11 +20,12 @@ from pendimpact_ros.core import records as R
 from pendimpact_ros.core.geometry import joint_names, MAIN_MASS_LINK
 from pendimpact_ros.core.records import (
     impact_fields_json, ImpactEvent, NS_PER_S, to_nanoseconds)
-from pendimpact_ros.core.topics import ACCEL_COLUMN, JOINT_STATE_COLUMNS
+from pendimpact_ros.core.topics import (
+    ACCEL_COLUMN, excitation_label, impacts_label, JOINT_STATE_COLUMNS)
 from pendimpact_ros.sinks.worker import SinkStatus
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
-from std_msgs.msg import Float64MultiArray, String
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout, String
 
 #: Frame of the virtual accelerometer: the main mass link of the URDF.
 ACCEL_FRAME = MAIN_MASS_LINK
@@ -95,9 +96,32 @@ class StateMessages:
         self._accel.x = row[ACCEL_COLUMN]
 
 
+def labelled_layout(label: str, size: int) -> MultiArrayLayout:
+    """
+    Return the layout of a one-dimensional array of ``size`` named values.
+
+    One dimension, as the values are (a list of ``size``, stride ``size``), whose label
+    names them in order, comma-separated: ``ros2 topic echo`` and Foxglove then show the
+    names with every message, and a consumer that reads the layout's shape still finds
+    the true one (a dimension per value would make it a 1 x 1 x ... array).
+    """
+    return MultiArrayLayout(dim=[MultiArrayDimension(label=label, size=size, stride=size)],
+                            data_offset=0)
+
+
 def impact_message(event: ImpactEvent) -> Float64MultiArray:
     """Return the ``impacts`` message of one impact (fields in ImpactEvent.FIELDS order)."""
-    return Float64MultiArray(data=event.message_values())
+    values = event.message_values()
+    return Float64MultiArray(layout=labelled_layout(impacts_label(), len(values)),
+                             data=values)
+
+
+def excitation_message(amplitude: float, frequency: float,
+                       phase: float | None = None) -> Float64MultiArray:
+    """Return an ``excitation`` command [amplitude N, frequency rad/s(, phase rad)], labelled."""
+    values = [amplitude, frequency] + ([] if phase is None else [phase])
+    return Float64MultiArray(layout=labelled_layout(excitation_label(len(values)),
+                                                    len(values)), data=values)
 
 
 def impact_fields_message() -> String:

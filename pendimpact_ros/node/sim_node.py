@@ -243,7 +243,7 @@ class SimNode(Node):
         self._sinks.command('excitation', msg, self._sim.t)
         self._commands['excitation'] += 1
         values = list(msg.data)
-        error = excitation_error(values)
+        error = excitation_error(values, ','.join(d.label for d in msg.layout.dim))
         if error is None and len(values) == 2:
             result = self._set_own(excitation_parameters(values[0], values[1]))
             error = None if result.successful else result.reason

@@ -72,6 +72,9 @@ class McapLog:
         Uncompressed bytes per chunk.
     flush_interval
         Wall time [s] after which buffered data is written out.
+    log_time_offset
+        Added to every time written [ns]: the log (and publish) time of a message is this
+        plus its simulated time (docs/recording.md, ``record.log_time``).
 
     Raises
     ------
@@ -82,13 +85,14 @@ class McapLog:
 
     def __init__(self, path: str | os.PathLike[str], *, overwrite: bool = False,
                  namespace: str = '', chunk_size: int = CHUNK_SIZE,
-                 flush_interval: float = FLUSH_INTERVAL) -> None:
+                 flush_interval: float = FLUSH_INTERVAL, log_time_offset: int = 0) -> None:
         import zstandard  # mcap's own dependency, so the `record` extra's
 
         self.path = Path(path)
         self._namespace = namespace
         self._chunk_size = chunk_size
         self._flush_interval = flush_interval
+        self.log_time_offset = int(log_time_offset)
         self._closed = False
         self._broken = False
         if self.path.is_dir():
@@ -188,7 +192,9 @@ class McapLog:
     def write_batch(self, t_ns: npt.NDArray[np.int64], channels: npt.NDArray[np.int64],
                     payloads: Sequence[bytes]) -> None:
         """
-        Write messages: log time [ns], channel id and payload of each, in time order.
+        Write messages: simulated time [ns], channel id and payload of each, in time order.
+
+        Each is logged at its simulated time plus the log's ``log_time_offset``.
 
         A chunk that fills up ends between two log times, never among the messages of
         one time (a sample's joint_states, accel, /tf and /clock), so that whatever a
@@ -198,6 +204,7 @@ class McapLog:
         n = len(payloads)
         if n == 0:
             return
+        t_ns = np.asarray(t_ns, dtype=np.int64) + self.log_time_offset
         sizes = np.fromiter(map(len, payloads), dtype=np.int64, count=n) + _MESSAGE_HEAD.itemsize
         ends = np.cumsum(sizes)
         start = 0

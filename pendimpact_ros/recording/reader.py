@@ -95,6 +95,8 @@ def read(path: str | os.PathLike[str]) -> Run:
             meta = records[METADATA_NAME]
             params = Params(json.loads(meta['parameters']))
             namespace = meta.get('namespace', '')
+            # Log time is simulated time plus this (0 in logs written before it was kept).
+            offset = int(meta.get('log_time_offset', '0'))
             changes = [(float(m.metadata['t']), Params(json.loads(m.metadata['parameters'])))
                        for m in reader.iter_metadata()
                        if m.name == f'{METADATA_NAME}.parameters']
@@ -114,7 +116,7 @@ def read(path: str | os.PathLike[str]) -> Run:
                 elif name == 'impacts':
                     impacts.append(list(decoded.data))
                 else:
-                    commands.append((message.log_time / NS_PER_S, name, decoded))
+                    commands.append(((message.log_time - offset) / NS_PER_S, name, decoded))
         except (McapError, OSError, ValueError, KeyError) as exc:
             raise RecorderError(f'cannot read {path}: {type(exc).__name__}: {exc} (a log cut '
                                 'short by a crash: try mcap-recover)') from None

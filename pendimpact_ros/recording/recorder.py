@@ -4,8 +4,10 @@ The MCAP recorder: the node's topics, as rosbag2 would record them, in one bare 
 The file is laid out as rosbag2 Jazzy writes it (docs/recording.md;
 :mod:`pendimpact_ros.recording.mcap_log`), with CDR payloads encoded by rosbags
 (:mod:`pendimpact_ros.recording.typestore`; the state at every sample in bulk,
-:mod:`pendimpact_ros.recording.bulk_cdr`). Log and publish time are the simulated time
-in nanoseconds, and every header stamp is that time too.
+:mod:`pendimpact_ros.recording.bulk_cdr`). Every header stamp is the simulated time;
+log and publish time are the simulated time in nanoseconds plus the offset
+``record.log_time`` chooses (by default the wall-clock time the recording began, so that
+viewers show the run's date; the ``pendimpact`` metadata record holds the offset).
 
 What goes in: the state at every sample (``joint_states``, ``main_mass/accel``),
 ``/tf`` computed from it as robot_state_publisher would (``/tf_static`` for fixed
@@ -44,6 +46,7 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+import time
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -57,7 +60,7 @@ from pendimpact_ros.core.params import Params
 from pendimpact_ros.core.records import (
     impact_fields_json, ImpactEvent, ImpactEvents, NS_PER_S, Output, to_nanoseconds,
     to_nanoseconds_array)
-from pendimpact_ros.core.topics import TOPICS
+from pendimpact_ros.core.topics import impacts_label, TOPICS
 from pendimpact_ros.recording import typestore
 from pendimpact_ros.recording.bulk_cdr import StateEncoder
 from pendimpact_ros.recording.mcap_log import McapLog
@@ -96,11 +99,16 @@ class MessageFactory:
         return [joint_states, accel, self.tf.encode(samples, t_ns), clock]
 
     def impact(self, event: ImpactEvent) -> bytes:
-        """Return the ``impacts`` payload of one event: its eight message values."""
+        """Return the ``impacts`` payload of one event: its message values, labelled."""
         msg = typestore.types()
+        values = event.message_values()
+        # The node's layout (pendimpact_ros.node.messages.labelled_layout): one dimension
+        # whose label names the fields.
+        dim = msg['std_msgs/msg/MultiArrayDimension'](label=impacts_label(), size=len(values),
+                                                      stride=len(values))
         return typestore.encode(msg['std_msgs/msg/Float64MultiArray'](
-            layout=msg['std_msgs/msg/MultiArrayLayout'](dim=[], data_offset=0),
-            data=np.array(event.message_values(), dtype=np.float64)))
+            layout=msg['std_msgs/msg/MultiArrayLayout'](dim=[dim], data_offset=0),
+            data=np.array(values, dtype=np.float64)))
 
     def impact_fields(self) -> bytes:
         """Return the ``impacts/fields`` payload."""
@@ -115,15 +123,40 @@ def _string(text: str) -> bytes:
     return typestore.encode(typestore.types()['std_msgs/msg/String'](data=text))
 
 
-def metadata(params: Params, *, sample_rate: float, namespace: str = '') -> dict[str, str]:
-    """Return the ``pendimpact`` metadata record of a run (all values strings)."""
+def metadata(params: Params, *, sample_rate: float, namespace: str = '',
+             log_time_offset: int = 0) -> dict[str, str]:
+    """
+    Return the ``pendimpact`` metadata record of a run (all values strings).
+
+    ``log_time_offset`` [ns]: what the log time of every message adds to its simulated
+    time (:func:`log_time_offset`); a reader subtracts it. Logs written before it was
+    recorded have none, and their offset is 0.
+    """
     return {
         'version': __version__,
         'parameters': json.dumps(params.to_flat(), sort_keys=True),
         'impact_fields': impact_fields_json(),
         'sample_rate': repr(float(sample_rate)),
         'namespace': namespace,
+        'log_time_offset': str(int(log_time_offset)),
     }
+
+
+def log_time_offset(params: Params, *, start_time: float = 0.0,
+                    wall_ns: int | None = None) -> int:
+    """
+    Return the offset [ns] of a log's times from simulated time, as ``record.log_time`` says.
+
+    ``sim``: 0, log time is simulated time (1970 in a viewer that reads it as a date).
+    ``wall``: the wall-clock time ``wall_ns`` (default: now) at which the recording
+    begins, at simulated time ``start_time`` [s]; simulated time is then counted on from
+    there, so a viewer shows the date and hour of the run, and at a real-time factor of
+    1 each message near the wall-clock time it was published.
+    """
+    if params['record.log_time'] == 'sim':
+        return 0
+    now = time.time_ns() if wall_ns is None else wall_ns
+    return now - to_nanoseconds(start_time)
 
 
 class _Writer:
@@ -134,7 +167,8 @@ class _Writer:
         self.log = log
         self.factory = MessageFactory(params, robot_description)
         log.add_metadata(METADATA_NAME, metadata(params, sample_rate=sample_rate,
-                                                 namespace=namespace))
+                                                 namespace=namespace,
+                                                 log_time_offset=log.log_time_offset))
         t_ns = to_nanoseconds(start_time)
         log.write('robot_description', self.factory.description(), t_ns)
         log.write('impacts/fields', self.factory.impact_fields(), t_ns)
@@ -241,8 +275,11 @@ class Recorder:
         self.path = Path(path)
         self._params = params
         self._closed = False
+        # Taken here, where the run is, not in the writer process (which starts later).
+        offset = log_time_offset(params, start_time=start_time)
         options = {'overwrite': overwrite, 'namespace': namespace, 'sample_rate': sample_rate,
-                   'robot_description': robot_description, 'start_time': start_time}
+                   'robot_description': robot_description, 'start_time': start_time,
+                   'log_time_offset': offset}
         # The same sink either way: in a writer process, or here (written at every call).
         self._worker: WorkerClient | None = None
         self._local: _WriterSink | None = None
@@ -396,7 +433,8 @@ class _WriterSink:
     def __init__(self, path: str, params: Params, options: Mapping[str, Any]) -> None:
         self._options = dict(options)
         self.log = McapLog(path, overwrite=self._options.pop('overwrite'),
-                           namespace=self._options['namespace'])
+                           namespace=self._options['namespace'],
+                           log_time_offset=self._options.pop('log_time_offset'))
         self._params = params
         self._writer: _Writer | None = None
 

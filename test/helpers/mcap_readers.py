@@ -43,16 +43,34 @@ def rerun(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess[str
 
 @dataclasses.dataclass
 class Content:
-    """What a reader saw: per topic the type, the log times [ns] and the decoded messages."""
+    """
+    What a reader saw: per topic the type, the times [ns] and the decoded messages.
+
+    ``times`` are the simulated times the messages were logged at: their log times less
+    ``log_time_offset``, which the file's ``pendimpact`` metadata record gives (read with
+    mcap's reader; 0 in a file without it).
+    """
 
     types: dict[str, str]
     times: dict[str, list[int]]
     messages: dict[str, list[Any]]
     qos: dict[str, Any]
+    log_time_offset: int = 0
 
     def counts(self) -> dict[str, int]:
         """Return the number of messages per topic."""
         return {topic: len(times) for topic, times in self.times.items()}
+
+
+def log_time_offset(path: Path) -> int:
+    """Return the offset [ns] of the log times from simulated time that ``path`` records."""
+    from mcap.reader import make_reader
+
+    with open(path, 'rb') as stream:
+        for record in make_reader(stream).iter_metadata():
+            if record.name == 'pendimpact':
+                return int(record.metadata.get('log_time_offset', '0'))
+    return 0
 
 
 def read_rosbags(path: Path) -> Content:
@@ -69,10 +87,11 @@ def read_rosbags(path: Path) -> Content:
             types[connection.topic] = connection.msgtype
             assert isinstance(connection.ext, ConnectionExtRosbag2)    # an MCAP file
             qos[connection.topic] = connection.ext.offered_qos_profiles
+        offset = log_time_offset(path)
         for connection, t_ns, raw in reader.messages():
             messages[connection.topic].append(reader.deserialize(raw, connection.msgtype))
-            times[connection.topic].append(t_ns)
-    return Content(types, dict(times), dict(messages), qos)
+            times[connection.topic].append(t_ns - offset)
+    return Content(types, dict(times), dict(messages), qos, offset)
 
 
 def read_mcap(path: Path) -> tuple[Content, dict[str, dict[str, str]], Any]:
@@ -84,6 +103,7 @@ def read_mcap(path: Path) -> tuple[Content, dict[str, dict[str, str]], Any]:
     times: dict[str, list[int]] = collections.defaultdict(list)
     messages: dict[str, list[Any]] = collections.defaultdict(list)
     qos: dict[str, Any] = {}
+    offset = log_time_offset(path)
     with open(path, 'rb') as stream:
         reader = make_reader(stream, decoder_factories=[DecoderFactory()])
         header = reader.get_header()
@@ -96,11 +116,11 @@ def read_mcap(path: Path) -> tuple[Content, dict[str, dict[str, str]], Any]:
             assert channel.message_encoding == 'cdr' and schema.encoding == 'ros2msg'
             assert channel.metadata['topic_type_hash'].startswith('RIHS01_')
             assert message.publish_time == message.log_time
-            times[channel.topic].append(message.log_time)
+            times[channel.topic].append(message.log_time - offset)
             messages[channel.topic].append(decoded)
         metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
         summary = reader.get_summary()
-    return Content(types, dict(times), dict(messages), qos), metadata, summary
+    return Content(types, dict(times), dict(messages), qos, offset), metadata, summary
 
 
 def check_with_rerun(path: Path, tmp: Path) -> None:

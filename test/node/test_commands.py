@@ -53,6 +53,24 @@ def test_a_good_excitation_passes() -> None:
     assert excitation_error([0.5, 1.5, 7.0]) is None
 
 
+@pytest.mark.parametrize('values, label', [
+    ([0.5, 1.5], 'amplitude,frequency'), ([0.5, 1.5, 3.0], 'amplitude, frequency, phase'),
+    # One dimension per value (a common way to name them): their labels, joined.
+    ([0.5, 1.5], 'amplitude,frequency'), ([0.5, 1.5], ''), ([0.5, 1.5], ',')])
+def test_an_excitation_labelled_as_the_node_reads_it_passes(values: list[float],
+                                                            label: str) -> None:
+    assert excitation_error(values, label) is None
+
+
+@pytest.mark.parametrize('values, label', [
+    ([1.5, 0.5], 'frequency,amplitude'), ([0.5, 1.5, 3.0], 'amplitude,frequency'),
+    ([0.5, 1.5], 'amplitude,omega')])
+def test_an_excitation_labelled_otherwise_is_refused(values: list[float], label: str) -> None:
+    error = excitation_error(values, label)
+    assert error is not None and repr(label) in error
+    assert ('amplitude,frequency,phase' if len(values) == 3 else 'amplitude,frequency') in error
+
+
 def test_external_force_checks_its_value_and_its_stamp() -> None:
     now, timeout, period = 10.0, 0.5, 0.01
 

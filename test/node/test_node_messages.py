@@ -83,6 +83,28 @@ def test_impact_messages_and_their_field_list() -> None:
         {'name': 'penetration_max', 'unit': 'm'}]
 
 
+def test_impact_messages_name_their_fields_in_their_layout() -> None:
+    simulator = Simulator(Params({'absorber.type': 'double'}))
+    (event, *_) = simulator.advance_to(20.0).impacts
+    message = rm.impact_message(event)
+    (dim,) = message.layout.dim
+    # One dimension of the true shape, whose label names the values as impacts/fields.
+    assert dim.size == dim.stride == len(message.data) == 11
+    assert message.layout.data_offset == 0
+    fields = [f['name'] for f in json.loads(rm.impact_fields_message().data)]
+    assert dim.label.split(',') == fields
+    assert dim.label.startswith('t,stop,v_before,v_after,')
+
+
+def test_excitation_messages_are_labelled_as_the_node_reads_them() -> None:
+    two = rm.excitation_message(0.5, 1.5)
+    three = rm.excitation_message(0.5, 1.5, 3.0)
+    assert list(two.data) == [0.5, 1.5] and list(three.data) == [0.5, 1.5, 3.0]
+    assert [(d.label, d.size, d.stride) for d in two.layout.dim] == [
+        ('amplitude,frequency', 2, 2)]
+    assert three.layout.dim[0].label == 'amplitude,frequency,phase'
+
+
 def test_clock_message() -> None:
     assert rm.clock_message(12.25).clock.sec == 12
     assert rm.clock_message(12.25).clock.nanosec == 250_000_000

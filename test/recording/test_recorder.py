@@ -25,7 +25,7 @@ from pendimpact_ros.core.topics import TOPICS
 from pendimpact_ros.recording import typestore
 from pendimpact_ros.recording.bulk_cdr import FixedLayout, StateEncoder
 from pendimpact_ros.recording.mcap_log import McapLog
-from pendimpact_ros.recording.recorder import MessageFactory, Recorder
+from pendimpact_ros.recording.recorder import log_time_offset, MessageFactory, Recorder
 from pendimpact_ros.recording.tf import TransformBuilder
 import pytest
 from rosbags.typesys import get_typestore, Stores
@@ -60,6 +60,7 @@ def test_log_reads_back_completely(tmp_path: Path, single: tuple[Params, Output]
     params, output = single
     path = tmp_path / 'run.mcap'
     samples, impacts = output.samples, output.impacts
+    before = time.time_ns()
     with Recorder(path, params, sample_rate=RATE, background=background) as recorder:
         # Handed over in pieces, as the node's ticks do.
         for a in range(0, len(samples), 137):
@@ -89,7 +90,11 @@ def test_log_reads_back_completely(tmp_path: Path, single: tuple[Params, Output]
         '/robot_description': 'std_msgs/msg/String', '/tf_static': 'tf2_msgs/msg/TFMessage',
         '/excitation': 'std_msgs/msg/Float64MultiArray',
         '/external_force': 'geometry_msgs/msg/WrenchStamped'}
-    # Log time is simulated time, on the sample grid, and so is every header stamp.
+    # Log time is the wall-clock time the recording began plus simulated time (the
+    # default record.log_time), the same offset for both readers.
+    assert before <= content.log_time_offset == same.log_time_offset <= time.time_ns()
+    # Less that offset, log time is simulated time, on the sample grid, and so is every
+    # header stamp.
     grid = [round(k * 1e9 / RATE) for k in range(n)]
     for topic in STATE_TOPICS:
         assert content.times[topic] == grid, topic
@@ -114,6 +119,11 @@ def test_log_reads_back_completely(tmp_path: Path, single: tuple[Params, Output]
                                   [e.message_values() for e in impacts])
     fields = json.loads(content.messages['/impacts/fields'][0].data)
     assert [(f['name'], f['unit']) for f in fields] == list(ImpactEvent.FIELDS)
+    # Each impacts message names its fields itself, in its one dimension's label.
+    for message in content.messages['/impacts']:
+        (dim,) = message.layout.dim
+        assert dim.label.split(',') == [f['name'] for f in fields]
+        assert dim.size == dim.stride == len(message.data)
     assert content.messages['/robot_description'][0].data.startswith('<?xml')
     # rosbag2's layout: QoS in the channel metadata, zstd chunks, statistics.
     # rosbags parses the QoS text as rosbag2 would.
@@ -129,7 +139,27 @@ def test_log_reads_back_completely(tmp_path: Path, single: tuple[Params, Output]
     assert json.loads(record['parameters']) == params.to_flat()
     assert json.loads(record['impact_fields']) == fields
     assert record['version'] and float(record['sample_rate']) == RATE
+    assert int(record['log_time_offset']) == content.log_time_offset
     mcap_readers.check_with_rerun(path, tmp_path)
+
+
+def test_log_time_can_be_simulated_time(tmp_path: Path, single: tuple[Params, Output]) -> None:
+    params, output = single
+    path = tmp_path / 'sim.mcap'
+    with Recorder(path, params.with_overrides({'record.log_time': 'sim'}),
+                  sample_rate=RATE) as recorder:
+        recorder.record_output(output)
+    content = mcap_readers.read_rosbags(path)
+    assert content.log_time_offset == 0
+    assert content.times['/joint_states'] == [round(t * 1e9) for t in output.samples.t]
+
+
+def test_the_wall_clock_offset_counts_from_the_first_simulated_time() -> None:
+    wall = 1_781_000_000_123_456_789
+    params = Params()
+    assert log_time_offset(params, start_time=2.5, wall_ns=wall) == wall - 2_500_000_000
+    assert log_time_offset(params.with_overrides({'record.log_time': 'sim'}),
+                           start_time=2.5, wall_ns=wall) == 0
 
 
 def test_state_payloads_are_the_nodes_messages() -> None:
@@ -154,6 +184,12 @@ def test_state_payloads_are_the_nodes_messages() -> None:
             assert clock[i] == typestore.serialize(
                 'rosgraph_msgs/msg/Clock', ros_messages.clock_message(row[R.S_T]))
         assert len(tf) == len(rows)
+    # And an impact, labelled, is the node's impacts message too.
+    params, output = Params({'absorber.type': 'double'}), simulate(Params(
+        {'absorber.type': 'double'}), duration=20.0)
+    for event in list(output.impacts)[:5]:
+        assert MessageFactory(params).impact(event) == typestore.serialize(
+            'std_msgs/msg/Float64MultiArray', ros_messages.impact_message(event))
 
 
 def test_bulk_payloads_are_the_serializers() -> None:

@@ -14,6 +14,7 @@ from pendimpact_ros.core.simulator import Simulator
 from pendimpact_ros.recording import reader as review
 from pendimpact_ros.recording.recorder import Recorder
 from pendimpact_ros.viz import visualiser
+import pytest
 
 RATE = 200.0
 
@@ -47,8 +48,11 @@ def test_review_gives_the_live_views(tmp_path: Path) -> None:
                 == mcap_readers.rrd_column(live, entity, component)), entity
 
 
-def test_resets_parameter_sets_and_commands(tmp_path: Path) -> None:
-    params = Params()
+# Logs logged at the wall-clock start plus simulated time, and at simulated time alone
+# (as every log was before record.log_time): read back in simulated time either way.
+@pytest.mark.parametrize('log_time', ['wall', 'sim'])
+def test_resets_parameter_sets_and_commands(tmp_path: Path, log_time: str) -> None:
+    params = Params({'record.log_time': log_time})
     changed = params.with_overrides({'excitation.frequency': 1.2})
     log, out = tmp_path / 'run.mcap', tmp_path / 'run.rrd'
     sim = Simulator(params, sample_rate=RATE)
