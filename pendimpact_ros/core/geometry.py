@@ -2,8 +2,9 @@
 The mechanism's geometry: its kinematic tree as data, and the URDF made from it.
 
 :func:`joints` is the one description of the joints (names, parents, origins, axes,
-limits): the URDF published on ``robot_description`` is written from it, and the MCAP
-recorder computes ``/tf`` from it; the Rerun drawing takes the same proportions.
+limits): the URDF published on ``robot_description`` is written from it, and the node
+and the MCAP recorder compute ``/tf`` from it (:func:`joint_pose`); the Rerun drawing
+takes the same proportions.
 
 Kinematic tree (joint names are those of ``joint_states``)::
 
@@ -27,6 +28,8 @@ import dataclasses
 import math
 from xml.etree import ElementTree as ET
 
+import numpy as np
+import numpy.typing as npt
 from pendimpact_ros.core.params import Params
 
 ROBOT_NAME = 'pendimpact'
@@ -53,6 +56,7 @@ BOB_RADIUS = 0.05
 BALL_RADIUS = 0.25
 
 Vector = tuple[float, float, float]
+FloatArray = npt.NDArray[np.float64]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -84,6 +88,34 @@ class Joint:
     xyz: Vector = (0.0, 0.0, 0.0)
     axis: Vector | None = None
     limits: tuple[float, float] | None = None
+
+
+def joint_pose(joint: Joint, q: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """
+    Return the child frame's pose in the parent's for joint positions ``q``, shape (n,).
+
+    As robot_state_publisher computes it: the origin ``xyz``, then the motion, a
+    translation q * axis (prismatic) or a rotation by q about the axis (revolute); a
+    fixed joint gives its origin. Returns the translation, shape (n, 3) [m], and the
+    rotation as a unit quaternion (x, y, z, w), shape (n, 4).
+    """
+    q = np.asarray(q, dtype=np.float64)
+    n = len(q)
+    xyz = np.tile(np.array(joint.xyz, dtype=np.float64), (n, 1))
+    quat = np.tile(np.array([0.0, 0.0, 0.0, 1.0]), (n, 1))
+    if joint.kind == 'fixed' or joint.axis is None:
+        return xyz, quat
+    axis = np.array(joint.axis, dtype=np.float64)
+    axis /= np.linalg.norm(axis)
+    if joint.kind == 'prismatic':
+        xyz += q[:, None] * axis[None, :]
+    elif joint.kind == 'revolute':
+        quat[:, :3] = np.sin(0.5 * q)[:, None] * axis[None, :]
+        quat[:, 3] = np.cos(0.5 * q)
+    else:
+        raise ValueError(f'joint {joint.name} is {joint.kind}: only prismatic, revolute and '
+                         'fixed joints are supported')
+    return xyz, quat
 
 
 def joint_names(absorber_type: str) -> list[str]:

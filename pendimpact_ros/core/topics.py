@@ -32,9 +32,9 @@ class Topic:
     latched
         True for transient local durability (sent once, kept for late subscribers).
     node
-        True if the node publishes or subscribes it; False for what only a log holds
-        (``/tf``, ``/tf_static``, which the recorder computes as robot_state_publisher
-        would).
+        True if the node publishes or subscribes it; False for what only a log would
+        hold. (``/tf`` and ``/tf_static`` are the node's where tf2_msgs is installed;
+        the recorder computes its own, at every sample.)
 
     """
 
@@ -73,9 +73,11 @@ TOPICS: dict[str, Topic] = {
     # longer stall drops the pacing backlog too), so that none is lost at that rate.
     'excitation': Topic('std_msgs/msg/Float64MultiArray', COMMAND_DEPTH),
     'external_force': Topic('geometry_msgs/msg/WrenchStamped', COMMAND_DEPTH),
-    # tf2's broadcasters: depth 100; static transforms are latched.
-    '/tf': Topic('tf2_msgs/msg/TFMessage', 100, node=False),
-    '/tf_static': Topic('tf2_msgs/msg/TFMessage', 1, latched=True, node=False),
+    # As tf2's broadcasters offer them: depth 100; static transforms latched. The node
+    # publishes them where tf2_msgs is installed (node/tf_publisher.py); a log always has
+    # them, computed by the recorder.
+    '/tf': Topic('tf2_msgs/msg/TFMessage', 100),
+    '/tf_static': Topic('tf2_msgs/msg/TFMessage', 1, latched=True),
 }
 
 

@@ -28,6 +28,9 @@ def profile(topic: Topic) -> QoSProfile:
 #: Every topic the node publishes or subscribes, and its profile.
 PROFILES: dict[str, QoSProfile] = {
     name: profile(topic) for name, topic in TOPICS.items() if topic.node}
+#: /tf and /tf_static, as tf2's broadcasters offer them.
+TF = PROFILES['/tf']
+TF_STATIC = PROFILES['/tf_static']
 
 #: joint_states and main_mass/accel: the state at every sample.
 STATE = PROFILES['joint_states']

@@ -96,6 +96,7 @@ from pendimpact_ros.node.pacing import Pacer
 from pendimpact_ros.node.parameters import (
     declare_parameters, excitation_parameters, parameter_files, ParameterGate)
 from pendimpact_ros.node.refusals import undeclared_refusal
+from pendimpact_ros.node.tf_publisher import TfPublisher
 from pendimpact_ros.sinks.factory import open_sinks
 from pendimpact_ros.sinks.fanout import Sink, SinkFanout
 import rclpy
@@ -208,6 +209,8 @@ class SimNode(Node):
         self.create_service(Trigger, '~/step', self._on_step, qos_profile=qos.SERVICES)
         self._pub_fields.publish(rm.impact_fields_message())
         self._pub_urdf.publish(String(data=self._description))
+        # Info, not a warning: a pip install has no tf2_msgs, and the rest works as usual.
+        self._tf = TfPublisher(self, params, self.get_logger().info, t=self._sim.t)
 
         self._gate = ParameterGate(self, params, check=self._check_params,
                                    commit=lambda p: self._queue.put(SetParams(p)))
@@ -399,6 +402,7 @@ class SimNode(Node):
         if description != self._description:
             self._description = description
             self._pub_urdf.publish(String(data=description))
+            self._tf.geometry_changed(params, self._sim.t)
 
     def _apply_reset(self) -> None:
         self._diagnostics.interrupt()
@@ -476,6 +480,7 @@ class SimNode(Node):
                 fill(row)
                 pub_joints(joints)
                 pub_accel(accel)
+            self._tf.publish(output.samples, self._sim.params)
         if len(output.impacts):
             self._impacts += len(output.impacts)
             for event in output.impacts:

@@ -6,7 +6,9 @@ URDF on ``robot_description`` is written from, so a viewer that loads the URDF a
 follows ``/tf`` draws the mechanism where the model has it. Each moving joint gives
 parent -> child: its origin, then its motion q (a translation q * axis for a prismatic
 joint, a rotation by q about the axis for a revolute one), q read from the sample
-column joint_states carries for it; fixed joints go to ``/tf_static``, once.
+column joint_states carries for it (:func:`pendimpact_ros.core.geometry.joint_pose`, which
+the node's ``/tf`` uses too); fixed joints go to ``/tf_static``, once. Every frame name
+has ``tf.frame_prefix`` in front, as on the node's topics.
 """
 
 from __future__ import annotations
@@ -31,12 +33,13 @@ _FIELDS = ('tx', 'ty', 'tz', 'qx', 'qy', 'qz', 'qw')
 
 
 def _transform(joint: geometry.Joint, t_ns: int, xyz: Sequence[float],
-               quat: Sequence[float]) -> Any:
+               quat: Sequence[float], prefix: str) -> Any:
     msg = typestore.types()
     translation = msg['geometry_msgs/msg/Vector3'](x=xyz[0], y=xyz[1], z=xyz[2])
     rotation = msg['geometry_msgs/msg/Quaternion'](x=quat[0], y=quat[1], z=quat[2], w=quat[3])
     return msg['geometry_msgs/msg/TransformStamped'](
-        header=typestore.header(joint.parent, t_ns), child_frame_id=joint.child,
+        header=typestore.header(prefix + joint.parent, t_ns),
+        child_frame_id=prefix + joint.child,
         transform=msg['geometry_msgs/msg/Transform'](translation=translation,
                                                      rotation=rotation))
 
@@ -52,7 +55,8 @@ class TransformBuilder:
     Parameters
     ----------
     params
-        The parameters the mechanism's geometry comes from.
+        The parameters the mechanism's geometry comes from, and ``tf.frame_prefix``, which
+        every frame name gets, as on the node's ``/tf``.
 
     Raises
     ------
@@ -72,6 +76,7 @@ class TransformBuilder:
                 raise RecorderError(f'joint {joint.name} is {joint.kind}: only prismatic, '
                                     'revolute and fixed joints are supported')
         self._columns = [column[j.name] for j in self.moving]
+        self.prefix = str(params['tf.frame_prefix'])
         names = [f'{i}.{field}' for i in range(len(self.moving)) for field in _FIELDS]
         self.layout = FixedLayout(self.message, names) if self.moving else None
 
@@ -81,30 +86,21 @@ class TransformBuilder:
         for i, joint in enumerate(self.moving):
             xyz = [values[f'{i}.{field}'] for field in _FIELDS[:3]]
             quat = [values[f'{i}.{field}'] for field in _FIELDS[3:]]
-            transforms.append(_transform(joint, t_ns, xyz, quat))
+            transforms.append(_transform(joint, t_ns, xyz, quat, self.prefix))
         return _tf_message(transforms)
 
     def static_message(self, t_ns: int) -> bytes | None:
         """Return the ``/tf_static`` payload of the fixed joints, or None if there are none."""
         if not self.fixed:
             return None
-        return _tf_message([_transform(j, t_ns, j.xyz, _IDENTITY) for j in self.fixed])
+        return _tf_message([_transform(j, t_ns, j.xyz, _IDENTITY, self.prefix)
+                            for j in self.fixed])
 
     def columns(self, samples: FloatArray) -> dict[str, FloatArray]:
         """Return the transform values of every row, ``'<joint>.<field>'`` -> column."""
-        n = len(samples)
         columns: dict[str, FloatArray] = {}
         for i, (joint, col) in enumerate(zip(self.moving, self._columns)):
-            q = samples[:, col]
-            assert joint.axis is not None
-            axis = np.array(joint.axis) / np.linalg.norm(joint.axis)
-            xyz = np.broadcast_to(np.array(joint.xyz), (n, 3)).copy()
-            quat = np.broadcast_to(np.array(_IDENTITY), (n, 4)).copy()
-            if joint.kind == 'prismatic':
-                xyz += q[:, None] * axis[None, :]
-            else:
-                quat[:, :3] = np.sin(0.5 * q)[:, None] * axis[None, :]
-                quat[:, 3] = np.cos(0.5 * q)
+            xyz, quat = geometry.joint_pose(joint, samples[:, col])
             for k, field in enumerate(_FIELDS):
                 columns[f'{i}.{field}'] = (xyz[:, k] if k < 3 else quat[:, k - 3])
         return columns

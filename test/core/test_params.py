@@ -149,6 +149,8 @@ def test_each_invalid_value_names_parameter_value_and_allowed(name: str) -> None
     ({'absorber.type': 'double', 'absorber.clearance_angle': 1.5,
       'initial.state': [0, 0, 1.58, 0]}, 'clearance_angle'),
     ({'model.formulation': 'paper', 'absorber.mass_ratio': 1.0}, 'singular'),
+    ({'tf.frame_prefix': '/rig1/'}, 'does not start with /'),
+    ({'tf.frame_prefix': 'rig 1/'}, 'without spaces'),
 ])
 def test_cross_parameter_rules(values: dict[str, object], words: str) -> None:
     with pytest.raises(ConfigError, match=words):

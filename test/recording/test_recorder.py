@@ -306,8 +306,12 @@ def test_topics_have_the_nodes_qos() -> None:
     from pendimpact_ros.node import qos
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
 
-    # Every topic of the node, and besides them only what tf2's broadcasters would publish.
-    assert set(qos.PROFILES) == set(TOPICS) - {'/tf', '/tf_static'}
+    # Every topic of the log is the node's (/tf and /tf_static where tf2_msgs is there).
+    assert set(qos.PROFILES) == set(TOPICS)
+    # /tf and /tf_static as tf2's broadcasters offer them.
+    assert (qos.TF.depth, qos.TF.durability) == (100, DurabilityPolicy.VOLATILE)
+    assert (qos.TF_STATIC.depth, qos.TF_STATIC.durability) == (
+        1, DurabilityPolicy.TRANSIENT_LOCAL)
     for name, profile in qos.PROFILES.items():
         topic = TOPICS[name]
         assert profile.history == HistoryPolicy.KEEP_LAST, name
