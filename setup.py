@@ -23,6 +23,7 @@ PROGRAMS = {
     'review': 'pendimpact_ros.cli.review:main',
     'analyze': 'pendimpact_ros.cli.analyze:main',
     'optimize': 'pendimpact_ros.cli.optimize:main',
+    'urdf': 'pendimpact_ros.cli.urdf:main',
 }
 
 INSTALL_REQUIRES = [
