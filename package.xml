@@ -20,6 +20,14 @@
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <!-- /tf and /tf_static (node/tf_publisher.py; without it the node publishes no /tf). -->
+  <exec_depend>tf2_msgs</exec_depend>
+  <!-- What the launch files use (launch/*.launch.py, launch/rig_actions.py). -->
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <exec_depend>robot_state_publisher</exec_depend>
+  <exec_depend>rviz2</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 

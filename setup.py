@@ -131,6 +131,7 @@ def data_files():
         ('share/' + PACKAGE + '/config', files('config/*.yaml')),
         ('share/' + PACKAGE + '/config/sweeps', files('config/sweeps/*.yaml')),
         ('share/' + PACKAGE + '/config/designs', files('config/designs/*.yaml')),
+        ('share/' + PACKAGE + '/config/rviz', files('config/rviz/*.rviz')),
         ('share/' + PACKAGE + '/launch', files('launch/*.py')),
     ]
     return [(folder, paths) for folder, paths in mapping if paths]

@@ -1,37 +1,36 @@
 """
-Launch the sim node on a parameter file, optionally in a namespace.
+Launch one rig: the sim node, and robot_state_publisher and RViz if asked for.
 
     ros2 launch pendimpact_ros sim.launch.py
     ros2 launch pendimpact_ros sim.launch.py namespace:=rig1 \
-        params_file:=/path/to/my_rig.yaml
+        params_file:=/path/to/my_rig.yaml real_time_factor:=5 rviz:=true
 
-``params_file`` defaults to the installed config/paper_single.yaml. Needs a ROS 2
-installation with launch_ros (not part of the pip path, which has no launch).
+Every argument and what it sets: ``ros2 launch pendimpact_ros sim.launch.py --show-args``
+and docs/ros-integration.md. The decisions (which parameter an argument sets, when
+robot_state_publisher starts, the frame prefix) are pendimpact_ros.node.launch_plan's,
+which the tests run without launch; this file only turns its processes into Nodes
+(rig_actions.py, beside it).
 """
 
 import os
+import sys
 
-from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
+from launch.actions import OpaqueFunction
 from launch.substitutions import LaunchConfiguration
-from launch_ros.actions import Node
+from pendimpact_ros.node import launch_plan
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import rig_actions  # noqa: E402, I100
+
+
+def _start(context):
+    args = {a.name: LaunchConfiguration(a.name).perform(context)
+            for a in launch_plan.SIM_ARGUMENTS}
+    return [rig_actions.node_action(p) for p in launch_plan.sim(args, **rig_actions.installed())]
 
 
 def generate_launch_description():
-    """Return the launch description: one pendimpact_sim node."""
-    config = os.path.join(get_package_share_directory('pendimpact_ros'), 'config',
-                          'paper_single.yaml')
-    return LaunchDescription([
-        DeclareLaunchArgument(
-            'params_file', default_value=config,
-            description='ROS 2 parameter file with a pendimpact_sim: section'),
-        DeclareLaunchArgument(
-            'namespace', default_value='',
-            description='namespace of the node and its relative topics (several rigs)'),
-        Node(
-            package='pendimpact_ros', executable='sim', name='pendimpact_sim',
-            namespace=LaunchConfiguration('namespace'),
-            parameters=[LaunchConfiguration('params_file')],
-            output='screen', emulate_tty=True),
-    ])
+    """Return the launch description: the arguments, then the rig they describe."""
+    return LaunchDescription([*rig_actions.declare(launch_plan.SIM_ARGUMENTS),
+                              OpaqueFunction(function=_start)])

@@ -19,7 +19,7 @@ from pendimpact_ros.cli import common as cli
 from pendimpact_ros.core.errors import ConfigError
 from pendimpact_ros.core.geometry import robot_description
 from pendimpact_ros.core.params import (
-    NODE_NAME, parse_overrides, Params, read_param_file, spec)
+    NODE_NAME, Params, parse_overrides, read_param_file, spec)
 
 DESCRIPTION = f"""\
 Print the URDF of the mechanism a parameter file describes: what node {NODE_NAME}
