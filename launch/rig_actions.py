@@ -6,6 +6,7 @@ two_rigs.launch.py import it from beside them.
 """
 
 import os
+import tempfile
 
 from ament_index_python.packages import get_package_prefix, get_package_share_directory
 from launch.actions import DeclareLaunchArgument
@@ -17,9 +18,10 @@ from pendimpact_ros.node import launch_plan
 PACKAGE = 'pendimpact_ros'
 
 
-def node_action(process):
-    """Return the launch_ros Node that starts a launch_plan.Process."""
-    parameters = list(process.parameters)
+def node_action(process, folder=None):
+    """Return the launch_ros Node that starts a launch_plan.Process (files in ``folder``)."""
+    folder = folder or tempfile.mkdtemp(prefix='pendimpact_launch_')
+    parameters = launch_plan.parameter_files(process, folder)
     if process.urdf_command is not None:
         # robot_state_publisher takes the URDF as a parameter: the urdf program's output.
         parameters.append({'robot_description': ParameterValue(

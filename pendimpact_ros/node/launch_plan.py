@@ -284,6 +284,27 @@ def rviz_config(template: str, *, prefix: str, namespace: str) -> str:
     return str(yaml.safe_dump(config, sort_keys=False))
 
 
+def parameter_files(process: Process, folder: str) -> list[str]:
+    """
+    Return the parameter files of ``process``, its mapping of values written to ``folder``.
+
+    A file, not the mapping itself, goes to launch_ros: launch_ros reads every string in
+    a mapping as YAML, which would make ``tf.frame_prefix: ''`` nothing and
+    ``rerun.mode: off`` false; a file written here keeps each value's type.
+    """
+    paths = []
+    for index, parameters in enumerate(process.parameters):
+        if isinstance(parameters, Mapping):
+            where = (process.namespace or 'root').strip('/').replace('/', '_')
+            path = os.path.join(folder, f'{where}_{process.name}_{index}.yaml')
+            with open(path, 'w', encoding='utf-8') as stream:
+                yaml.safe_dump({'/**': {'ros__parameters': dict(parameters)}}, stream)
+            paths.append(path)
+        else:
+            paths.append(str(parameters))
+    return paths
+
+
 def command_text(command: tuple[str, ...]) -> str:
     """Return a command as the one string a launch ``Command`` substitution splits."""
     return ' '.join(shlex.quote(part) for part in command)

@@ -109,6 +109,15 @@ def test_a_bad_argument_is_refused_in_one_line(args: dict[str, str], words: str)
     assert '\n' not in str(info.value)
 
 
+def test_parameter_values_keep_their_types_in_the_files(tmp_path: Path) -> None:
+    # What launch_ros would read as YAML (an empty string, off) goes in a file as it is.
+    (node,) = launch_plan.sim({'rerun_mode': 'off', 'publish_clock': 'false'}, **FOLDERS)
+    *files, written = launch_plan.parameter_files(node, str(tmp_path))
+    assert files == [str(SHARE / 'config' / 'paper_single.yaml')]
+    section = yaml.safe_load(Path(written).read_text())['/**']['ros__parameters']
+    assert section == {'rerun.mode': 'off', 'sim.publish_clock': False, 'tf.frame_prefix': ''}
+
+
 def test_robot_state_publisher_takes_over_tf_with_the_same_prefix() -> None:
     node, rsp = launch_plan.sim({'namespace': 'rig1', 'robot_state_publisher': 'true',
                                  'use_sim_time': 'true'}, **FOLDERS)
@@ -146,17 +155,14 @@ def test_rviz_opens_the_shipped_config_or_the_rigs_copy(tmp_path: Path) -> None:
 
 
 def command_line(process: launch_plan.Process, folder: Path) -> list[str]:
-    """Return the command line launch_ros starts a Node with (mappings written to files)."""
+    """Return the command line launch_ros starts a Node with (its parameters as files)."""
     line = [str(LIB / process.executable), *process.arguments, '--ros-args',
             '-r', f'__node:={process.name}']
     if process.namespace:
         line += ['-r', f'__ns:=/{process.namespace.strip("/")}']
-    for i, parameters in enumerate(process.parameters):
-        if isinstance(parameters, dict):
-            path = folder / f'{process.namespace or "root"}_{i}.yaml'
-            path.write_text(yaml.safe_dump({'/**': {'ros__parameters': parameters}}))
-            parameters = str(path)
-        line += ['--params-file', str(parameters)]
+    # The files launch/rig_actions.py hands to launch_ros, which passes each so.
+    for path in launch_plan.parameter_files(process, str(folder)):
+        line += ['--params-file', path]
     return [*line, *process.ros_arguments]
 
 
