@@ -26,8 +26,10 @@ def test_every_topic_names_a_full_type_and_a_positive_depth() -> None:
         assert topic.depth >= 1, name
 
 
-def test_only_the_logs_own_topics_are_not_the_nodes() -> None:
-    assert {name for name, topic in TOPICS.items() if not topic.node} == {'/tf', '/tf_static'}
+def test_every_topic_of_the_log_is_the_nodes() -> None:
+    # /tf and /tf_static too (where tf2_msgs is installed: node/tf_publisher.py).
+    assert all(topic.node for topic in TOPICS.values())
+    assert TOPICS['/tf_static'].latched and not TOPICS['/tf'].latched
     # What is sent once is latched, with nothing to keep but the last.
     for name, topic in TOPICS.items():
         if topic.latched:
