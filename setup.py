@@ -23,6 +23,7 @@ PROGRAMS = {
     'review': 'pendimpact_ros.cli.review:main',
     'analyze': 'pendimpact_ros.cli.analyze:main',
     'optimize': 'pendimpact_ros.cli.optimize:main',
+    'urdf': 'pendimpact_ros.cli.urdf:main',
 }
 
 INSTALL_REQUIRES = [
@@ -131,6 +132,7 @@ def data_files():
         ('share/' + PACKAGE + '/config/sweeps', files('config/sweeps/*.yaml')),
         ('share/' + PACKAGE + '/config/designs', files('config/designs/*.yaml')),
         ('share/' + PACKAGE + '/config/ros2_control', files('config/ros2_control/*.yaml')),
+        ('share/' + PACKAGE + '/config/rviz', files('config/rviz/*.rviz')),
         ('share/' + PACKAGE + '/launch', files('launch/*.py')),
     ]
     return [(folder, paths) for folder, paths in mapping if paths]

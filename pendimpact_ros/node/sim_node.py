@@ -108,6 +108,7 @@ from pendimpact_ros.node.pacing import Pacer
 from pendimpact_ros.node.parameters import (
     declare_parameters, excitation_parameters, parameter_files, ParameterGate)
 from pendimpact_ros.node.refusals import undeclared_refusal
+from pendimpact_ros.node.tf_publisher import TfPublisher
 from pendimpact_ros.sinks.factory import open_sinks
 from pendimpact_ros.sinks.fanout import Sink, SinkFanout
 import rclpy
@@ -237,6 +238,8 @@ class SimNode(Node):
         self._description = robot_description(params, topics=self._topics)
         self._pub_fields.publish(rm.impact_fields_message())
         self._pub_urdf.publish(String(data=self._description))
+        # Info, not a warning: a pip install has no tf2_msgs, and the rest works as usual.
+        self._tf = TfPublisher(self, params, self.get_logger().info, t=self._sim.t)
 
         self._gate = ParameterGate(self, params, check=self._check_params,
                                    commit=lambda p: self._queue.put(SetParams(p)))
@@ -272,7 +275,7 @@ class SimNode(Node):
         self._sinks.command('excitation', msg, self._sim.t)
         self._commands['excitation'] += 1
         values = list(msg.data)
-        error = excitation_error(values)
+        error = excitation_error(values, ','.join(d.label for d in msg.layout.dim))
         if error is None and len(values) == 2:
             result = self._set_own(excitation_parameters(values[0], values[1]))
             error = None if result.successful else result.reason
@@ -497,6 +500,7 @@ class SimNode(Node):
         if description != self._description:
             self._description = description
             self._pub_urdf.publish(String(data=description))
+            self._tf.geometry_changed(params, self._sim.t)
 
     def _apply_reset(self) -> None:
         self._diagnostics.interrupt()
@@ -584,6 +588,7 @@ class SimNode(Node):
                 fill(row)
                 pub_joints(joints)
                 pub_accel(accel)
+            self._tf.publish(output.samples, self._sim.params)
         if len(output.impacts):
             self._impacts += len(output.impacts)
             for event in output.impacts:
