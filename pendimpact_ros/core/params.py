@@ -258,6 +258,10 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('sim.publish_clock', 'bool', True, '-', 'publish simulated time on /clock'),
     ParamSpec('sim.start_paused', 'bool', False, '-', 'start paused (resume with ~/pause)',
               read_only=True),
+    ParamSpec('sim.realtime_priority', 'int', 0, '-',
+              'SCHED_FIFO priority of the timing thread of the node (0 = normal scheduling); '
+              'where not permitted, a warning and normal scheduling', low=0, high=99,
+              read_only=True),
     ParamSpec('record.path', 'str', '', '-', 'MCAP file to record to (empty = off)',
               read_only=True),
     ParamSpec('record.overwrite', 'bool', False, '-',

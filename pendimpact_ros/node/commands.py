@@ -16,7 +16,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 from pendimpact_ros.core.params import Params, SPEC_BY_NAME
 
@@ -85,14 +85,22 @@ Command = SetParams | Excitation | ExternalForce | Reset | Pause | Step
 
 
 class CommandQueue:
-    """The commands received since the last tick, in arrival order."""
+    """
+    The commands received since the last tick, in arrival order.
 
-    def __init__(self) -> None:
+    ``on_put`` is called after each command queued (the node wakes its timing thread).
+    The queue is not locked: the node holds its state lock around every use.
+    """
+
+    def __init__(self, on_put: Callable[[], None] | None = None) -> None:
         self._commands: list[Command] = []
+        self._on_put = on_put
 
     def put(self, command: Command) -> None:
         """Queue ``command`` for the next tick."""
         self._commands.append(command)
+        if self._on_put is not None:
+            self._on_put()
 
     def take(self) -> list[Command]:
         """Return every queued command, oldest first, and empty the queue."""

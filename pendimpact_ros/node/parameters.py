@@ -28,7 +28,8 @@ from pendimpact_ros.core.param_files import parameter_files, ROS_NODE_PARAMETERS
 from pendimpact_ros.core.params import (
     check_declared, NODE_NAME, Params, ParamSpec, read_param_file, SPEC_BY_NAME, SPECS,
     unknown_name_message)
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import (
+    FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
 from rclpy.exceptions import ParameterNotDeclaredException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -53,6 +54,9 @@ def parameter_descriptor(spec: ParamSpec) -> ParameterDescriptor:
         descriptor.floating_point_range = [FloatingPointRange(
             from_value=-math.inf if spec.low is None else float(spec.low),
             to_value=math.inf if spec.high is None else float(spec.high), step=0.0)]
+    if spec.kind == 'int' and spec.low is not None and spec.high is not None:
+        descriptor.integer_range = [IntegerRange(
+            from_value=int(spec.low), to_value=int(spec.high), step=0)]
     return descriptor
 
 

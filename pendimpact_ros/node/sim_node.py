@@ -6,14 +6,25 @@ node ``pendimpact_sim`` with the interface of docs/node.md (topics, services,
 parameters, QoS from :mod:`pendimpact_ros.node.qos`).
 
 How time goes
-    One timer on the steady clock. At each tick a
-    :class:`~pendimpact_ros.node.pacing.Pacer` works out, from the timer slot the tick
-    stands for and ``sim.real_time_factor``, the sample times k / ``sim.publish_rate``
-    due; the node advances the :class:`~pendimpact_ros.core.simulator.Simulator` to
-    them and publishes every sample and every impact it produced, each stamped with its
-    own simulated time. Simulated time therefore always rests on the sample grid between
+    A timing thread of the node's own (:mod:`pendimpact_ros.node.timing`) sleeps to the
+    absolute deadline at which the next sample is due, on CLOCK_MONOTONIC, and runs the
+    tick, which publishes; the executor serves the callbacks only. At each tick a
+    :class:`~pendimpact_ros.node.pacing.Pacer` works out, from the slot the tick stands
+    for and ``sim.real_time_factor``, the sample times k / ``sim.publish_rate`` due; the
+    node advances the :class:`~pendimpact_ros.core.simulator.Simulator` to them and
+    publishes every sample and every impact it produced, each stamped with its own
+    simulated time. Simulated time therefore always rests on the sample grid between
     ticks. Overruns, catching up within a wall-time budget, slips and free running are
-    described in :mod:`pendimpact_ros.node.pacing`.
+    described in :mod:`pendimpact_ros.node.pacing`. The thread starts with the first
+    spin of the executor, so that sinks added before it receive everything from t = 0.
+
+Two threads
+    The timing thread and the executor share the node's state through one reentrant
+    lock (:class:`~pendimpact_ros.node.timing.StateLock`): the thread holds it for a
+    whole tick, each callback for its whole body (``_locked``). So a callback sees the
+    state between two ticks, and the tick applies what the callbacks queued at a tick
+    boundary. rclpy's publish is thread-safe (rcl_publish is); every publisher here is
+    used by the tick alone.
 
 The commands
     Subscription and service callbacks only check their input and queue it, as one of
@@ -71,10 +82,11 @@ The sinks
 
 from __future__ import annotations
 
+import functools
 import math
 import sys
 import time
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Sequence, TypeVar
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
@@ -83,7 +95,7 @@ from pendimpact_ros.core.errors import ConfigError, IntegrationError, Pendimpact
 from pendimpact_ros.core.geometry import robot_description
 from pendimpact_ros.core.param_files import check_param_files
 from pendimpact_ros.core.params import NODE_NAME, Params
-from pendimpact_ros.core.records import NS_PER_S, Output
+from pendimpact_ros.core.records import Output
 from pendimpact_ros.core.simulator import Simulator, Status
 from pendimpact_ros.node import messages as rm
 from pendimpact_ros.node import qos
@@ -96,6 +108,7 @@ from pendimpact_ros.node.pacing import Pacer
 from pendimpact_ros.node.parameters import (
     declare_parameters, excitation_parameters, parameter_files, ParameterGate)
 from pendimpact_ros.node.refusals import undeclared_refusal
+from pendimpact_ros.node.timing import AT_ONCE, StateLock, TimingThread
 from pendimpact_ros.sinks.factory import open_sinks
 from pendimpact_ros.sinks.fanout import Sink, SinkFanout
 import rclpy
@@ -115,6 +128,17 @@ WARNING_PERIOD = 1.0
 #: ~/step calls queued before a tick beyond which a call is refused (``busy``): the tick
 #: applies every queued step at once, so this bounds the time one tick can take.
 MAX_QUEUED_STEPS = 100
+
+_Callback = TypeVar('_Callback', bound=Callable[..., Any])
+
+
+def _locked(method: _Callback) -> _Callback:
+    """Run a callback of the node with its state lock held: between two ticks."""
+    @functools.wraps(method)
+    def locked(self: SimNode, *args: Any, **kwargs: Any) -> Any:
+        with self._lock:
+            return method(self, *args, **kwargs)
+    return locked  # type: ignore[return-value]
 
 
 class _Throttle:
@@ -156,7 +180,14 @@ class SimNode(Node):
         self._sim = Simulator(params, sample_rate=self._rate)
         self._sinks = SinkFanout(self.get_logger().error)
 
-        self._queue = CommandQueue()
+        self._lock = StateLock()
+        self._timing = TimingThread(
+            tick=self._tick, next_deadline=self._next_deadline,
+            period_ns=lambda: self._pacer.period_ns, lock=self._lock,
+            on_error=self._on_timing_error, priority=int(params['sim.realtime_priority']),
+            warn=self.get_logger().warning)
+        self._timing_error: BaseException | None = None
+        self._queue = CommandQueue(on_put=self._timing.wake)
         self._pacer = Pacer(self._rate, float(params['sim.real_time_factor']),
                             paused=bool(params['sim.start_paused']))
         self._fresh_state = True            # the state at the current time is unpublished
@@ -212,9 +243,9 @@ class SimNode(Node):
         self._gate = ParameterGate(self, params, check=self._check_params,
                                    commit=lambda p: self._queue.put(SetParams(p)))
 
-        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._timer = self.create_timer(self._pacer.period_ns / NS_PER_S, self._tick,
-                                        clock=self._steady)
+        # The timing thread starts when the executor first spins this node.
+        self._start_timer = self.create_timer(
+            0.0, self._start_timing, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._log_start()
 
     # -- callbacks: check and queue -----------------------------------------------
@@ -224,12 +255,13 @@ class SimNode(Node):
         gate: ParameterGate | None = getattr(self, '_gate', None)
         if gate is None:        # still declaring
             return super().set_parameters_atomically(parameter_list)
-        try:
-            return gate.counted(parameter_list, lambda: super(
-                SimNode, self).set_parameters_atomically(parameter_list))
-        except ParameterNotDeclaredException:
-            # Counted; answered with the nearest names (rclpy's service loses the names).
-            return undeclared_refusal(self, parameter_list)
+        with self._lock:
+            try:
+                return gate.counted(parameter_list, lambda: super(
+                    SimNode, self).set_parameters_atomically(parameter_list))
+            except ParameterNotDeclaredException:
+                # Counted; answered with the nearest names (rclpy's service loses them).
+                return undeclared_refusal(self, parameter_list)
 
     def set_parameters(self, parameter_list: list[Parameter]) -> list[Any]:
         """Set each of ``parameter_list`` on its own, as rclpy does, counting refusals."""
@@ -239,6 +271,7 @@ class SimNode(Node):
         # The node's own set (the excitation topic's): a refusal is a refused command.
         return Node.set_parameters_atomically(self, parameters)
 
+    @_locked
     def _on_excitation(self, msg: Float64MultiArray) -> None:
         self._sinks.command('excitation', msg, self._sim.t)
         self._commands['excitation'] += 1
@@ -259,6 +292,7 @@ class SimNode(Node):
         if error is not None:
             self._reject('excitation', error)
 
+    @_locked
     def _on_force(self, msg: WrenchStamped) -> None:
         self._sinks.command('external_force', msg, self._sim.t)
         self._commands['external_force'] += 1
@@ -275,6 +309,7 @@ class SimNode(Node):
             return
         self._queue.put(ExternalForce(force, stamp))
 
+    @_locked
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:
         self._sinks.command('~/reset', request, self._sim.t)
@@ -285,6 +320,7 @@ class SimNode(Node):
         response.message = reset_reply(episode, self._sim.t)
         return response
 
+    @_locked
     def _on_pause(self, request: SetBool.Request, response: SetBool.Response
                   ) -> SetBool.Response:
         self._sinks.command('~/pause', request, self._sim.t)
@@ -294,6 +330,7 @@ class SimNode(Node):
         response.message = pause_reply(pause, self._sim.t)
         return response
 
+    @_locked
     def _on_step(self, request: Trigger.Request, response: Trigger.Response
                  ) -> Trigger.Response:
         self._sinks.command('~/step', request, self._sim.t)
@@ -329,17 +366,41 @@ class SimNode(Node):
 
     # -- the tick: apply, advance, publish ----------------------------------------
 
-    def _slot(self, now: int) -> int:
-        """Return the steady time [ns] of the timer slot this tick stands for."""
-        until = self._timer.time_until_next_call()
-        if until is None:
-            return now
-        return now + until - self._timer.timer_period_ns
+    def _start_timing(self) -> None:
+        self._start_timer.cancel()
+        self.destroy_timer(self._start_timer)
+        self._timing.start()
 
-    def _tick(self) -> None:
-        now = time.monotonic_ns()
+    def _next_deadline(self) -> int | None:
+        """Return when the next tick is due [ns of CLOCK_MONOTONIC], for the timing thread."""
         pacer = self._pacer
-        pacer.start_tick(self._slot(now), now)
+        if not pacer.running:
+            return None         # a command wakes the thread
+        if pacer.real_time_factor == 0.0:
+            return AT_ONCE
+        due = pacer.due_ns(pacer.k + 1)
+        return AT_ONCE if due is None else due
+
+    def _on_timing_error(self, exc: BaseException) -> None:
+        if not self.context.ok():
+            # rclpy's signal handler shut the context down, possibly in the middle of a
+            # tick, whose next publish then failed: that is the shutdown asked for.
+            return
+        self._timing_error = exc
+        self.get_logger().error(f'the timing thread stopped: {type(exc).__name__}: {exc}')
+        # Ends the spin of main(), which raises it.
+        self.context.try_shutdown()
+
+    def _tick(self, slot_ns: int, now_ns: int) -> None:
+        """
+        One tick: apply the queued commands, advance to what is due at ``slot_ns``, publish.
+
+        ``slot_ns`` is the wall time the tick stands for, ``now_ns`` when it began [ns of
+        CLOCK_MONOTONIC]. Called with the state lock held, by the timing thread (or by
+        any driver of the ticks that holds it).
+        """
+        pacer = self._pacer
+        pacer.start_tick(slot_ns, now_ns)
         self._apply_queue()
         if self._fresh_state and not pacer.halted:
             self._fresh_state = False
@@ -392,8 +453,6 @@ class SimNode(Node):
             return
         if params['sim.real_time_factor'] != old['sim.real_time_factor']:
             self._pacer.set_real_time_factor(float(params['sim.real_time_factor']))
-            self._timer.timer_period_ns = self._pacer.period_ns
-            self._timer.reset()
             self._diagnostics.interrupt()
         description = robot_description(params)
         if description != self._description:
@@ -521,9 +580,9 @@ class SimNode(Node):
         """
         Return the counts since the start, as /diagnostics reports them.
 
-        ticks: timer callbacks; overruns: timer slots that passed without a tick of their
-        own (the tick before ran long, or the process was held up), whose samples the
-        next tick published; backlog_ticks: ticks that used up their wall-time budget
+        ticks: ticks of the timing thread; overruns: slots that passed without a tick of
+        their own (the tick before ran long, or the process was held up), whose samples
+        the next tick published; backlog_ticks: ticks that used up their wall-time budget
         before publishing all that was due; slips: backlogs over pacing.MAX_BACKLOG
         dropped; impacts; commands_TOPIC: excitation and external_force messages
         received; refused_commands_TOPIC: those refused (an excitation that its parameter
@@ -556,13 +615,27 @@ class SimNode(Node):
         """OK, or FAILED until ``~/reset``."""
         return self._sim.status
 
+    @_locked
     def add_sink(self, sink: Sink) -> None:
         """Send every output and command from now on to ``sink`` as well."""
         self._sinks.add(sink)
 
     def close(self) -> None:
-        """Close every sink; safe to call more than once."""
+        """Stop the ticks, then close every sink; safe to call more than once."""
+        self._timing.stop()
         self._sinks.close()
+
+    def destroy_node(self) -> None:
+        """Stop the ticks and destroy the node as rclpy does."""
+        timing: TimingThread | None = getattr(self, '_timing', None)
+        if timing is not None:
+            timing.stop()
+        super().destroy_node()
+
+    @property
+    def timing_error(self) -> BaseException | None:
+        """Return what stopped the timing thread other than a shutdown, or None."""
+        return self._timing_error
 
     def _log_start(self) -> None:
         p = self._sim.params
@@ -613,6 +686,8 @@ def _run(args: Sequence[str] | None) -> int:
             node.close()
             node.destroy_node()
         rclpy.try_shutdown()
+    if node is not None and node.timing_error is not None:
+        raise node.timing_error
     return EXIT_OK
 
 

@@ -121,6 +121,8 @@ def _bad_values(spec_name: str) -> list[object]:
         if spec.high is not None:
             bad.append(spec.high if spec.high_open else spec.high * 2 + 1.0)
         return bad
+    if spec.kind == 'int':
+        return [1.5, 'one', None, True, int(spec.low or 0) - 1, int(spec.high or 0) + 1]
     if spec.kind == 'bool':
         return [1, 'true', None]
     if spec.kind == 'str':

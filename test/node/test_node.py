@@ -346,12 +346,21 @@ def test_an_overrun_is_counted_and_caught_up_and_a_stall_is_dropped(make_rig) ->
     rig.spin_until(lambda: rig.node._sim.t >= 0.2)
     stalls: list[float] = []
 
-    def stall() -> None:
-        # Holds up the executor, hence the sim's tick, as a busy machine would.
-        if stalls:
-            time.sleep(stalls.pop())
+    class Stalling:
+        """A sink that holds up the tick it is called from, as a busy machine would."""
 
-    rig.observer.create_timer(0.02, stall)
+        def on_output(self, output: Output, params: Params, episode: int) -> None:
+            if stalls:
+                time.sleep(stalls[-1])
+                stalls.pop()
+
+        def on_command(self, topic: str, message: Any, sim_time: float) -> None:
+            pass
+
+        def close(self) -> None:
+            pass
+
+    rig.node.add_sink(Stalling())
     stalls.append(0.25)
     rig.spin_until(lambda: not stalls)
     rig.spin_for(0.1)
