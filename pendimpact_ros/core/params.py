@@ -259,8 +259,8 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('sim.start_paused', 'bool', False, '-', 'start paused (resume with ~/pause)',
               read_only=True),
     ParamSpec('sim.realtime_priority', 'int', 0, '-',
-              'SCHED_FIFO priority of the timing thread of the node (0 = normal scheduling); '
-              'where not permitted, a warning and normal scheduling', low=0, high=99,
+              'SCHED_FIFO priority of the node process, every thread (0 = normal '
+              'scheduling); where not permitted, a warning and normal scheduling', low=0, high=99,
               read_only=True),
     ParamSpec('record.path', 'str', '', '-', 'MCAP file to record to (empty = off)',
               read_only=True),

@@ -22,9 +22,10 @@ How it sleeps
     bench/bench_timing.py measures the three against each other.
 
 Priority
-    ``priority`` > 0 asks for SCHED_FIFO at that priority, for this thread alone. Where
-    that is not permitted (no CAP_SYS_NICE, no rtprio limit) it is refused with a
-    warning and the thread runs at normal priority.
+    ``priority`` > 0 asks for SCHED_FIFO at that priority for the node's process (every
+    thread: see :func:`set_fifo_priority`). Where that is not permitted (no
+    CAP_SYS_NICE, no rtprio limit) it is refused with a warning and the node runs at
+    normal priority.
 
 The hand-over
     Everything the tick touches is guarded by one :class:`StateLock`, held by the
@@ -64,6 +65,7 @@ AT_ONCE = 0
 _CLOCK_MONOTONIC = 1
 _TIMER_ABSTIME = 1
 _EINTR = 4
+_PR_SET_NAME = 15
 _PR_SET_TIMERSLACK = 29
 _NS_PER_S = 1_000_000_000
 
@@ -119,20 +121,48 @@ def set_timer_slack(slack_ns: int) -> bool:
         return False
 
 
+def set_thread_name(name: str) -> None:
+    """Name the calling thread for ``top -H`` and ``ps -L`` (Linux; 15 bytes at most)."""
+    if _LIBC is not None:
+        try:
+            _LIBC.prctl(_PR_SET_NAME, ctypes.c_char_p(name.encode()[:15]), 0, 0, 0)
+        except AttributeError:
+            pass
+
+
 def set_fifo_priority(priority: int) -> str | None:
     """
-    Put the calling thread under SCHED_FIFO at ``priority`` (1..99).
+    Put every thread of this process under SCHED_FIFO at ``priority`` (1..99).
 
-    Returns None if done, else why not, in words (never raises: a refusal leaves the
-    thread at normal priority).
+    Every thread, as ``chrt --fifo`` would, not the timing thread alone: the tick waits
+    for the GIL and for DDS's own threads (Fast DDS sends from a thread of its own), and
+    a real-time thread that waits for one at normal priority, preempted by the load, is
+    no better off (priority inversion). Threads started later inherit it from the thread
+    that starts them. Returns None if done, else why not, in words; never raises (a
+    refusal leaves the process at normal priority).
     """
     try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        tasks = [int(task) for task in os.listdir('/proc/self/task')]
+    except OSError:
+        tasks = [0]
+    done: list[int] = []
+    try:
+        for task in tasks:
+            try:
+                os.sched_setscheduler(task, os.SCHED_FIFO, os.sched_param(priority))
+            except ProcessLookupError:
+                continue            # ended in the meantime
+            done.append(task)
     except (OSError, AttributeError, ValueError) as exc:
+        for task in done:           # all or nothing
+            try:
+                os.sched_setscheduler(task, os.SCHED_OTHER, os.sched_param(0))
+            except OSError:
+                pass
         reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
-        return (f'SCHED_FIFO priority {priority} refused ({reason}): the timing thread '
-                'runs at normal priority (it needs CAP_SYS_NICE or an rtprio limit, '
-                'see docs/node.md)')
+        return (f'SCHED_FIFO priority {priority} refused ({reason}): the node runs at '
+                'normal priority (it needs CAP_SYS_NICE or an rtprio limit, see '
+                'docs/node.md)')
     return None
 
 
@@ -260,6 +290,7 @@ class TimingThread:
             thread.join(timeout)
 
     def _run(self) -> None:
+        set_thread_name('pendimpact tick')
         set_timer_slack(TIMER_SLACK_NS)
         if self._priority > 0:
             refused = set_fifo_priority(self._priority)

@@ -378,6 +378,20 @@ def test_an_overrun_is_counted_and_caught_up_and_a_stall_is_dropped(make_rig) ->
     assert np.array_equal(np.round(t * 100.0), np.arange(len(t))), 'no sample skipped'
 
 
+def test_the_ticks_do_not_wait_for_the_executor(make_rig) -> None:
+    # The timing thread ticks and publishes on its own: an executor held up (here: not
+    # spun at all) holds up the callbacks, not the simulation.
+    rig = make_rig(**{'sim.publish_rate': 200.0})
+    rig.spin_until(lambda: rig.node._sim.t >= 0.1)
+    before = len(rig.sink.samples())
+    time.sleep(0.3)
+    assert len(rig.sink.samples()) > before
+    rig.spin_for(0.1)
+    t = rig.sink.samples()[:, R.S_T]
+    assert np.array_equal(np.round(t * 200.0), np.arange(len(t))), 'none skipped, none twice'
+    assert np.all(t == np.round(t * 200.0) / 200.0), 'stamps exact'
+
+
 def test_the_real_time_factor_can_change_while_running(make_rig) -> None:
     rig = make_rig(**{'sim.real_time_factor': 1.0})
     rig.spin_until(lambda: rig.node._sim.t >= 0.1)

@@ -382,6 +382,84 @@ def test_a_signal_in_the_middle_of_a_tick_still_exits_with_0(tmp_path: Path, nam
     assert 'Traceback' not in result.stderr
 
 
+PRIORITY_IN_A_TICK = """
+import os, signal, sys, threading
+from pendimpact_ros.node import sim_node as node
+
+class Policies:
+    outputs = 0
+
+    def on_output(self, output, params, episode):
+        self.outputs += 1
+        if self.outputs == 50:
+            tasks = os.listdir('/proc/self/task')
+            policies = {os.sched_getscheduler(int(t)) for t in tasks}
+            print('policies', *sorted(policies), flush=True)
+            os.kill(os.getpid(), signal.SIGINT)
+
+    def on_command(self, topic, message, sim_time):
+        pass
+
+    def close(self):
+        pass
+
+start = node.SimNode.__init__
+
+def init(self, **kwargs):
+    start(self, **kwargs)
+    self.add_sink(Policies())
+
+node.SimNode.__init__ = init
+sys.exit(node.main())
+"""
+
+
+def test_a_realtime_priority_is_set_for_the_whole_node_or_refused_with_a_warning() -> None:
+    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    result = subprocess.run(
+        [sys.executable, '-P', '-c', PRIORITY_IN_A_TICK, '--ros-args',
+         '-r', f'__ns:={NAMESPACE}_fifo', '-p', 'sim.realtime_priority:=1',
+         '-p', 'sim.publish_rate:=1000.0'],
+        capture_output=True, text=True, env=env, timeout=120)
+    assert result.returncode == 0, result.stderr
+    output = result.stdout + result.stderr
+    assert 'Traceback' not in output
+    (line,) = [line for line in result.stdout.splitlines() if line.startswith('policies')]
+    if 'refused' in output:
+        assert line.split()[1:] == [str(os.SCHED_OTHER)], output
+        assert 'runs at normal priority' in output
+    else:
+        assert line.split()[1:] == [str(os.SCHED_FIFO)], 'every thread of the node'
+
+
+BUG_IN_A_TICK = """
+import sys
+from pendimpact_ros.node import sim_node as node
+
+clock = node.SimNode._publish_clock
+calls = []
+
+def publish_clock(self):
+    calls.append(1)
+    if len(calls) == 20:
+        raise RuntimeError('a bug in the tick')
+    clock(self)
+
+node.SimNode._publish_clock = publish_clock
+sys.exit(node.main())
+"""
+
+
+def test_a_bug_in_the_tick_ends_the_node_with_its_error_not_a_silent_hang() -> None:
+    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    result = subprocess.run(
+        [sys.executable, '-P', '-c', BUG_IN_A_TICK, '--ros-args', '-r', f'__ns:={NAMESPACE}_bug'],
+        capture_output=True, text=True, env=env, timeout=120)
+    assert result.returncode != 0
+    assert 'the timing thread stopped: RuntimeError: a bug in the tick' in result.stderr
+    assert result.stderr.rstrip().endswith('RuntimeError: a bug in the tick')
+
+
 def test_an_invalid_parameter_ends_it_with_exit_code_2(tmp_path: Path) -> None:
     log = tmp_path / 'bad.log'
     process = start_sim(log, f'{NAMESPACE}_bad', '-p', 'structure.mass:=-1.0')
