@@ -2,7 +2,7 @@
 Pacing: which sample times are due, from readings of a wall clock. No rclpy, no clock.
 
 The node samples the simulation at the times k / ``sim.publish_rate`` and wakes up
-periodically (a tick, from a timer or, later, a timing thread of its own). At each tick
+periodically (a tick, from the timing thread of node/timing.py). At each tick
 a :class:`Pacer` says up to which sample index k the simulation must advance, given the
 wall time the tick stands for (its timer slot, in integer nanoseconds of a steady clock)
 and ``sim.real_time_factor``. It reads no clock itself: the caller passes every reading,
