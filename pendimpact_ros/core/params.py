@@ -286,6 +286,10 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('tf.frame_prefix', 'str', '', '-', 'prefix of every frame on /tf and '
               '/tf_static (and in the log), e.g. rig1/; the URDF keeps the bare link names, '
               "as robot_state_publisher's frame_prefix expects", read_only=True),
+    ParamSpec('sim.realtime_priority', 'int', 0, '-',
+              'SCHED_FIFO priority of the node process, every thread (0 = normal '
+              'scheduling); where not permitted, a warning and normal scheduling', low=0, high=99,
+              read_only=True),
     ParamSpec('record.path', 'str', '', '-', 'MCAP file to record to (empty = off)',
               read_only=True),
     ParamSpec('record.overwrite', 'bool', False, '-',
