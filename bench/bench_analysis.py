@@ -30,6 +30,7 @@ from pendimpact_ros.analysis.continuation import continuation
 from pendimpact_ros.analysis.orbit import find_orbit
 from pendimpact_ros.core.params import load, Params
 from pendimpact_ros.core.simulator import Simulator
+from pendimpact_ros.sweep import backends
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
 SETTLE = 200
@@ -100,8 +101,10 @@ def bench_basins(size: int, jobs: int) -> dict[str, float]:
     """Time a basin map of the classical absorber at Omega = 1.2 on ``jobs`` cores."""
     params = load(CONFIG / 'paper_classical.yaml', ['excitation.frequency=1.2'])
     grid = att.default_grid(params, size)
+    att.warm_up(params)
     start, start_cpu = time.perf_counter(), cpu()
-    basins = att.find_attractors(params, grid, settle_periods=SETTLE, jobs=jobs)
+    with backends.open_executor(jobs=jobs) as pool:
+        basins = att.find_attractors(params, grid, settle_periods=SETTLE, executor=pool)
     t_basin, cpu_basin = time.perf_counter() - start, cpu() - start_cpu
     # Plain runs from every 8th grid state, scaled to the grid and shared over the cores.
     states = [list(s) for s in grid.states().reshape(-1, 4)[::8]]

@@ -21,6 +21,7 @@ The endings are grouped:
 
 from __future__ import annotations
 
+from concurrent import futures
 import csv
 import dataclasses
 import functools
@@ -31,10 +32,10 @@ from typing import Any, Sequence
 import numpy as np
 import numpy.typing as npt
 from pendimpact_ros.analysis import stroboscopic as strobo
-from pendimpact_ros.analysis.parallel import parallel_map
 from pendimpact_ros.core.errors import ConfigError
 from pendimpact_ros.core.metrics import bare_amplitude
 from pendimpact_ros.core.params import Params
+from pendimpact_ros.sweep import backends
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -206,13 +207,15 @@ class Basins:
 
 def find_attractors(params: Params, grid: Grid, *, settle_periods: int = 200,
                     steady_periods: int = 20, max_periods: int | None = None,
-                    jobs: int = 1) -> Basins:
+                    executor: futures.Executor | None = None) -> Basins:
     """
     Run from every grid state and group the endings into attractors.
 
     ``max_periods`` (default 4 x ``settle_periods``) bounds how long a run that does
-    not repeat goes on (see :func:`stroboscopic.settle`). Runs go to ``jobs`` processes
-    a grid row at a time.
+    not repeat goes on (see :func:`stroboscopic.settle`). The runs go to ``executor``,
+    a pool of the sweep's backends (:func:`pendimpact_ros.sweep.backends.open_executor`:
+    local processes or a Dask cluster), or run here, in order, without one. A run that
+    kills its worker process is a failed ending, with the reason; the others go on.
     """
     if not 1 <= steady_periods <= settle_periods:
         raise ConfigError(f'steady periods {steady_periods!r} is invalid: allowed is an '
@@ -221,24 +224,36 @@ def find_attractors(params: Params, grid: Grid, *, settle_periods: int = 200,
     if limit < settle_periods:
         raise ConfigError(f'max periods {limit!r} is invalid: allowed is an integer >= '
                           f'settle periods = {settle_periods}')
-    states = grid.states()
-    # Load the compiled engine here, once, so that the forked workers inherit it.
-    strobo.settle(params, grid.base, 1, 1)
-    task = functools.partial(_run_row, params.to_flat(), settle_periods, steady_periods,
-                             limit)
-    rows = parallel_map(task, [states[j] for j in range(grid.size)], jobs)
-    endings = [e for row in rows for e in row]
-    labels, attractors = group(endings, states.reshape(-1, 4),
-                               float(params['excitation.frequency']))
+    states = grid.states().reshape(-1, 4)
+    run = functools.partial(_run_from, params.to_flat(), settle_periods, steady_periods,
+                            limit)
+    if executor is None:
+        endings = [run(state) for state in states]
+    else:
+        endings = backends.map_tasks(
+            executor, run, list(states),
+            on_crash=functools.partial(_worker_died, settle_periods))
+    labels, attractors = group(endings, states, float(params['excitation.frequency']))
     return Basins(grid=grid, labels=labels.reshape(grid.size, grid.size),
                   attractors=attractors, endings=endings)
 
 
-def _run_row(flat: dict[str, Any], settle_periods: int, steady_periods: int,
-             max_periods: int, row: FloatArray) -> list[strobo.Ending]:
-    params = Params(flat)
-    return [strobo.settle(params, state, settle_periods, steady_periods,
-                          max_periods=max_periods) for state in row]
+def warm_up(params: Params) -> None:
+    """Load the compiled engine here (one period), so that forked workers inherit it."""
+    strobo.settle(params, np.array(params['initial.state'], dtype=float), 1, 1)
+
+
+def _run_from(flat: dict[str, Any], settle_periods: int, steady_periods: int,
+              max_periods: int, state: FloatArray) -> strobo.Ending:
+    return strobo.settle(Params(flat), state, settle_periods, steady_periods,
+                         max_periods=max_periods)
+
+
+def _worker_died(settle_periods: int, state: FloatArray, reason: str) -> strobo.Ending:
+    # Called here by the sweep's crash isolation for the one run that took its worker
+    # down: a failed ending (attractor -1 in the map), as an integration failure is.
+    return strobo.failed(settle_periods, f'the worker process died during this run '
+                                         f'({reason})')
 
 
 def _signature(ending: strobo.Ending) -> FloatArray:

@@ -134,6 +134,13 @@ class Ending:
         return np.asarray(self.strobe[-1], dtype=float)
 
 
+def failed(periods: int, reason: str) -> Ending:
+    """Return the ending of a run that failed after ``periods`` periods, for ``reason``."""
+    nan = math.nan
+    return Ending(nan, nan, nan, nan, 0, np.empty((0, 4)), np.empty(0), np.empty(0), periods,
+                  status=reason)
+
+
 def settle(params: Params, state: npt.ArrayLike, settle_periods: int, steady_periods: int,
            *, max_periods: int | None = None) -> Ending:
     """
@@ -165,9 +172,7 @@ def _settle_once(params: Params, settle_periods: int, steady_periods: int) -> En
     try:
         result = sim.run(settle_periods * T, steady_periods=steady_periods)
     except IntegrationError as exc:
-        nan = math.nan
-        return Ending(nan, nan, nan, nan, 0, np.empty((0, 4)), np.empty(0), np.empty(0),
-                      settle_periods, status=str(exc))
+        return failed(settle_periods, str(exc))
     samples = result.output.samples
     # The samples at whole periods in the window, less the last (the sample grid k / rate
     # may or may not round onto the end time): the final state is that one.

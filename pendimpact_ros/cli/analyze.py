@@ -118,7 +118,12 @@ def build_parser(prog: str) -> cli.ArgumentParser:
                      help='how long a run that does not repeat goes on (default: 4 x '
                           '--settle-periods)')
     att.add_argument('--jobs', '-j', type=int, default=None, metavar='N',
-                     help='worker processes (default: all cores)')
+                     help='local worker processes (default: all cores)')
+    att.add_argument('--dask', metavar='ADDRESS',
+                     help='run the grid on a Dask cluster, e.g. tcp://127.0.0.1:8786, '
+                          'instead of local processes')
+    att.add_argument('--connect-timeout', type=float, default=10.0, metavar='S',
+                     help='seconds to wait for the Dask scheduler (default: %(default)s)')
     _add_output(att, out_required=True,
                 out_help='folder for attractors.json, basins.csv, basins.png, sections.png')
     att.add_argument('--no-plots', action='store_true', help='write the tables only')
@@ -282,7 +287,7 @@ def _continuation(args: argparse.Namespace) -> int:
 def _attractors(args: argparse.Namespace) -> int:
     params = load(args.config, args.overrides)
     from pendimpact_ros.analysis import attractors as att
-    from pendimpact_ros.analysis.parallel import default_jobs
+    from pendimpact_ros.sweep import backends
 
     grid = att.parse_grid(params, args.grid, args.over)
     _check_settle(args)
@@ -292,14 +297,24 @@ def _attractors(args: argparse.Namespace) -> int:
     if args.max_periods is not None and args.max_periods < args.settle_periods:
         raise ConfigError(f'--max-periods {args.max_periods} is invalid: allowed is an '
                           f'integer >= --settle-periods = {args.settle_periods}')
-    jobs = default_jobs() if args.jobs is None else args.jobs
-    if jobs < 1:
-        raise ConfigError(f'--jobs {jobs} is invalid: allowed is an integer >= 1')
+    if args.jobs is not None and args.dask:
+        raise ConfigError('--jobs is for local workers (a Dask cluster has its own)')
+    if args.jobs is not None and args.jobs < 1:
+        raise ConfigError(f'--jobs {args.jobs} is invalid: allowed is an integer >= 1')
+    if args.dask:
+        extras.require('--dask', 'dask')
     out = _prepare_out(args.out)
     assert out is not None
-    basins = att.find_attractors(params, grid, settle_periods=args.settle_periods,
-                                 steady_periods=args.steady_periods,
-                                 max_periods=args.max_periods, jobs=jobs)
+    if not args.dask:
+        # The local workers are forked next: they inherit the engine loaded here.
+        att.warm_up(params)
+    jobs = None if args.dask else min(args.jobs or backends.default_jobs(),
+                                      grid.size * grid.size)
+    with backends.open_executor(jobs=jobs, dask=args.dask,
+                                timeout=args.connect_timeout) as pool:
+        basins = att.find_attractors(params, grid, settle_periods=args.settle_periods,
+                                     steady_periods=args.steady_periods,
+                                     max_periods=args.max_periods, executor=pool)
     report = [a.to_dict() for a in basins.attractors]
     (out / 'attractors.json').write_text(_dumps(report, indent=2) + '\n', encoding='utf-8')
     att.write_csv(out / 'basins.csv', basins)

@@ -10,6 +10,7 @@ from pendimpact_ros.analysis import attractors as att
 from pendimpact_ros.analysis import stroboscopic as strobo
 from pendimpact_ros.core.errors import ConfigError
 from pendimpact_ros.core.params import load
+from pendimpact_ros.sweep import backends
 import pytest
 
 CLASSICAL = CONFIG / 'paper_classical.yaml'
@@ -53,7 +54,9 @@ def test_mirror_image_attractors_and_reruns_from_their_basins() -> None:
     # one happens half a period after the mirrored impact of the other, as fast.
     params = load(CLASSICAL, ['excitation.frequency=1.2'])
     grid = att.default_grid(params, 6)
-    basins = att.find_attractors(params, grid, jobs=2)
+    att.warm_up(params)
+    with backends.open_executor(jobs=2) as pool:
+        basins = att.find_attractors(params, grid, executor=pool)
     assert len(basins.attractors) == 2 and np.all(basins.labels >= 0)
     one, other = basins.attractors
     assert one.share + other.share == pytest.approx(1.0)

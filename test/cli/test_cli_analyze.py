@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import logging
 import math
 from pathlib import Path
 import subprocess
@@ -95,6 +96,29 @@ def test_attractors_json_and_files_and_each_rerun_by_simulate(tmp_path: Path) ->
         assert metrics['impacts_per_period'] == pytest.approx(a['impacts_per_period'])
 
 
+def test_attractors_on_a_dask_cluster_give_the_local_answer(tmp_path: Path) -> None:
+    distributed = pytest.importorskip('distributed')
+    common = ['attractors', str(CONFIG / 'paper_classical.yaml'), '--set',
+              'excitation.frequency=1.2', '--grid', '3', '--settle-periods', '50',
+              '--no-plots']
+    local = analyze(*common, '--jobs', '1', '--out', str(tmp_path / 'local'))
+    assert local.returncode == 0, local.stderr
+    # One thread per worker: the runs hold the GIL. The workers inherit this
+    # environment, so they import the installed package as the tests do.
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                       host='127.0.0.1', dashboard_address=None,
+                                       silence_logs=logging.ERROR)
+    try:
+        remote = analyze(*common, '--dask', str(cluster.scheduler_address), '--out',
+                         str(tmp_path / 'dask'), timeout=300)
+    finally:
+        cluster.close()
+    assert remote.returncode == 0, remote.stderr
+    for name in ('attractors.json', 'basins.csv'):
+        assert (tmp_path / 'dask' / name).read_bytes() == (
+            tmp_path / 'local' / name).read_bytes(), name
+
+
 @pytest.mark.parametrize('args, words', [
     (['orbit', '--from-state', '1,2,3'], "--from-state '1,2,3' is invalid"),
     (['orbit', '--from-state', '0,0,-1,0'], 'the single stop needs'),
@@ -116,6 +140,8 @@ def test_attractors_json_and_files_and_each_rerun_by_simulate(tmp_path: Path) ->
     (['attractors', '--grid', '1', '--out', '/tmp'], 'grid 1 is invalid'),
     (['attractors', '--over', 's=0:1', '--out', '/tmp'], 'give it twice'),
     (['attractors', '--jobs', '0', '--out', '/tmp'], '--jobs 0 is invalid'),
+    (['attractors', '--jobs', '2', '--dask', 'tcp://127.0.0.1:1', '--out', '/tmp'],
+     '--jobs is for local workers'),
     (['attractors', '--max-periods', '10', '--out', '/tmp'], '--max-periods 10 is invalid'),
     (['attractors'], 'required: --out'),
     (['wobble'], "invalid choice: 'wobble'"),
