@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import os
 from pathlib import Path
 import re
 import resource
@@ -33,7 +32,11 @@ import sys
 import tempfile
 import time
 
-REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import installed  # noqa: E402  (the path above)
+from installed import program, REPO, uptime  # noqa: E402
+
 STUDY = REPO / 'config' / 'designs' / 'paper_single_speed_limit.yaml'
 BASE = REPO / 'config' / 'paper_single.yaml'
 TARGET_WALL = 60.0
@@ -41,28 +44,10 @@ RATE = re.compile(r'(\d+) runs(?: \(\+\d+ bare\))? in ([0-9.]+) s')
 
 
 def environment() -> dict[str, str]:
-    """Return the environment of the installed programs (as tools/bootstrap sets it)."""
-    env = dict(os.environ)
-    site = REPO / 'install' / 'lib' / f'python{sys.version_info[0]}.{sys.version_info[1]}'
-    paths = [str(site / 'site-packages')]
-    if env.get('PYTHONPATH'):
-        paths.append(env['PYTHONPATH'])
-    env['PYTHONPATH'] = os.pathsep.join(paths)
+    """Return the installed programs' environment, with the numba cache of env.sh."""
+    env = installed.environment()
     env.setdefault('NUMBA_CACHE_DIR', str(REPO / 'build' / 'numba-cache'))
     return env
-
-
-def program(name: str) -> Path:
-    """Return an installed program, or exit saying how to install it."""
-    path = REPO / 'install' / 'lib' / 'pendimpact_ros' / name
-    if not path.is_file():
-        sys.exit(f'{path} is missing: run tools/bootstrap setup first')
-    return path
-
-
-def uptime() -> str:
-    """Return the machine's load as ``uptime`` says it."""
-    return subprocess.run(['uptime'], capture_output=True, text=True, check=False).stdout.strip()
 
 
 def cpu_time() -> float:

@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing
-import os
 from pathlib import Path
 import re
 import shutil
@@ -34,29 +33,13 @@ import sys
 import tempfile
 import time
 
-REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from installed import environment, program, REPO  # noqa: E402  (the path above)
+
 SWEEP_FILE = REPO / 'config' / 'sweeps' / 'fig7_frequency.yaml'
 TARGET_WALL = 5.0
 TARGET_SPEEDUP = 1.8
-
-
-def environment() -> dict[str, str]:
-    """Return the environment of the installed programs (as tools/bootstrap sets it)."""
-    env = dict(os.environ)
-    site = REPO / 'install' / 'lib' / f'python{sys.version_info[0]}.{sys.version_info[1]}'
-    paths = [str(site / 'site-packages')]
-    if env.get('PYTHONPATH'):
-        paths.append(env['PYTHONPATH'])
-    env['PYTHONPATH'] = os.pathsep.join(paths)
-    return env
-
-
-def program() -> Path:
-    """Return the installed ``sweep``, or exit saying how to install it."""
-    path = REPO / 'install' / 'lib' / 'pendimpact_ros' / 'sweep'
-    if not path.is_file():
-        sys.exit(f'{path} is missing: run tools/bootstrap setup first')
-    return path
 
 
 def run_once(jobs: int, extra: list[str]) -> tuple[float, float]:
@@ -69,7 +52,7 @@ def run_once(jobs: int, extra: list[str]) -> tuple[float, float]:
     out = Path(tempfile.mkdtemp(prefix='bench_sweep_'))
     try:
         start = time.perf_counter()
-        done = subprocess.run([str(program()), str(SWEEP_FILE), '--out', str(out / 'o'),
+        done = subprocess.run([str(program('sweep')), str(SWEEP_FILE), '--out', str(out / 'o'),
                                '--jobs', str(jobs), *extra], env=environment(),
                               capture_output=True, text=True, check=False)
         wall = time.perf_counter() - start

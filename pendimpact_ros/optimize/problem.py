@@ -32,9 +32,7 @@ and the reason. The module imports no scipy and runs nothing.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import itertools
-import json
 import math
 from pathlib import Path
 from typing import Any, Mapping
@@ -42,12 +40,11 @@ from typing import Any, Mapping
 from pendimpact_ros import __version__
 from pendimpact_ros.core.errors import ConfigError
 from pendimpact_ros.core.metrics import METRIC_NAMES
-from pendimpact_ros.core.params import flatten, Params, read_yaml_file, spec, SPEC_BY_NAME
-from pendimpact_ros.core.params import NODE_ONLY_PREFIXES
-from pendimpact_ros.core.params import unknown_name_message
+from pendimpact_ros.core.params import flatten, NODE_ONLY_PREFIXES, Params, read_yaml_file
+from pendimpact_ros.core.params import spec
 # The sweep's helpers for what both files share: one wording of the same checks.
-from pendimpact_ros.sweep.schema import check_sweepable, parse_number, quote, suggest
-from pendimpact_ros.sweep.schema import parse_sweep, Sweep
+from pendimpact_ros.sweep.schema import check_keys, digest, parse_bounds, parse_name
+from pendimpact_ros.sweep.schema import parse_number, parse_sweep, quote, suggest, Sweep
 from pendimpact_ros.sweep.tasks import Run, Task
 
 #: Keys an optimization file may have.
@@ -290,8 +287,7 @@ class Problem:
 
     def fingerprint(self) -> str:
         """Return a digest of :meth:`describe`, stored beside the history."""
-        text = json.dumps(self.describe(), sort_keys=True, separators=(',', ':'))
-        return hashlib.sha256(text.encode('utf-8')).hexdigest()
+        return digest(self.describe())
 
 
 def load_problem(path: str | Path) -> Problem:
@@ -312,13 +308,7 @@ def load_problem(path: str | Path) -> Problem:
 def parse_problem(document: Any, *, path: Path) -> Problem:
     """Validate the contents of an optimization file; ``path`` is where it came from."""
     where = f'{path}: '
-    if not isinstance(document, Mapping):
-        raise ConfigError(f'{where}expected a mapping with the keys '
-                          f'{", ".join(PROBLEM_KEYS)}, got {quote(document)}')
-    for key in document:
-        if key not in PROBLEM_KEYS:
-            raise ConfigError(f'{where}{key}: unknown key{suggest(str(key), PROBLEM_KEYS)}; '
-                              f'allowed are {", ".join(PROBLEM_KEYS)}')
+    check_keys(document, PROBLEM_KEYS, where)
     if document.get('attractors') is not None:
         raise ConfigError(f'{where}attractors: not available yet (it needs the attractor '
                           'scan of the analysis tool); remove the key: a design is judged '
@@ -386,13 +376,9 @@ def _variables(vary: Any, where: str, fixed: set[str],
                           f'[low, high], e.g. absorber.mass_ratio: [0.02, 0.1], got '
                           f'{quote(vary)}')
     variables = []
-    for name, bounds in vary.items():
-        name = str(name)
-        key = f'{where}vary.{name}: '
-        if name not in SPEC_BY_NAME:
-            raise ConfigError(key + unknown_name_message(name) + ' (vary takes dotted '
-                              'names such as absorber.mass_ratio)')
-        check_sweepable(name, key)
+    for raw, bounds in vary.items():
+        key = f'{where}vary.{raw}: '
+        name = parse_name(raw, key)
         declared = spec(name)
         if declared.kind != 'float':
             raise ConfigError(f'{key}a design variable is a number; {name} is '
@@ -403,19 +389,7 @@ def _variables(vary: Any, where: str, fixed: set[str],
         if name in over:
             raise ConfigError(f'{key}{name} is both a design variable and a load case '
                               'parameter (`over`): remove one')
-        if not (isinstance(bounds, list) and len(bounds) == 2):
-            raise ConfigError(f'{key}expected bounds [low, high], got {quote(bounds)}')
-        low, high = (parse_number(b, f'{key}{end}: ', 'a finite number')
-                     for b, end in zip(bounds, ('low', 'high')))
-        for value, end in ((low, 'low'), (high, 'high')):
-            try:
-                declared.check(value)
-            except ConfigError as exc:
-                raise ConfigError(f'{key}{end}: {exc}') from None
-        if not low < high:
-            raise ConfigError(f'{key}the bounds [{low:g}, {high:g}] are invalid: allowed '
-                              'is low < high')
-        variables.append(Variable(name, low, high))
+        variables.append(Variable(name, *parse_bounds(name, bounds, key)))
     return tuple(variables)
 
 
@@ -501,11 +475,8 @@ def _detuning(entries: Any, where: str) -> dict[str, float]:
                           f'{quote(entries)}')
     detuning = {}
     for name, fraction in entries.items():
-        name = str(name)
         key = f'{where}detuning.{name}: '
-        if name not in SPEC_BY_NAME:
-            raise ConfigError(key + unknown_name_message(name))
-        check_sweepable(name, key)
+        name = parse_name(name, key, key='detuning')
         if spec(name).kind != 'float':
             raise ConfigError(f'{key}only a number can be detuned; {name} is '
                               f'{spec(name).allowed()}')

@@ -9,7 +9,8 @@ interrupted sweep keeps what it did; reopened, it says which runs are still
 sweep order, so that the file does not depend on how the runs were spread over workers.
 :func:`read_results` reads a table back; :func:`prepare_output` creates the output
 folder or checks, by the fingerprint in ``sweep.json``, that it holds an earlier part
-of the same sweep.
+of the same sweep. :class:`CsvLog` and :func:`open_folder` are the resumable table and
+folder for other programs too (the optimizer's history).
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ import json
 import math
 import os
 from pathlib import Path
-from typing import Any, IO, Mapping, Sequence
+from typing import Any, Callable, IO, Iterator, Mapping, Sequence
 
 from pendimpact_ros.core.errors import ConfigError
 from pendimpact_ros.core.metrics import METRIC_NAMES
@@ -35,6 +36,79 @@ MANIFEST_FILE = 'sweep.json'
 
 #: The last column of a results table.
 STATUS = 'status'
+
+
+class CsvLog:
+    """
+    A CSV file of rows appended as they come, under a fixed header.
+
+    What a resumable output folder keeps: a sweep's results, an optimizer's history.
+    :meth:`rows` reads an existing file back, dropping a last row cut short by a kill;
+    :meth:`write` appends (the header first, into a new or empty file), :meth:`flush`
+    pushes the rows to the file and :meth:`close` closes it (idempotent). ``owner``
+    names what the file is of in messages ('sweep', 'problem').
+    """
+
+    def __init__(self, path: Path, header: Sequence[str], owner: str) -> None:
+        self.path = path
+        self.header = list(header)
+        self.owner = owner
+        self._file: IO[str] | None = None
+        self._writer: Any = None
+
+    def rows(self) -> Iterator[tuple[int, list[str]]]:
+        """
+        Yield ``(line number, row)`` for every row of the file, if there is one.
+
+        Raises
+        ------
+        ConfigError
+            If its header is not :attr:`header`, or a row has another number of fields.
+
+        """
+        if not self.path.exists():
+            return
+        with open(self.path, 'r+', encoding='utf-8', newline='') as f:
+            text = f.read()
+            if text and not text.endswith('\n'):
+                # The last row was cut short (the program was killed while writing it).
+                keep = text.rfind('\n') + 1
+                f.truncate(len(text[:keep].encode('utf-8')))
+                text = text[:keep]
+        reader = csv.reader(io.StringIO(text))
+        header = next(reader, None)
+        if header is None:
+            return
+        if header != self.header:
+            raise ConfigError(f'{self.path}: its columns ({", ".join(header)}) are not '
+                              f'this {self.owner}\'s ({", ".join(self.header)}): use another '
+                              '--out')
+        for line, row in enumerate(reader, start=2):
+            if len(row) != len(self.header):
+                raise ConfigError(f'{self.path}:{line}: expected {len(self.header)} fields, '
+                                  f'found {len(row)}: the file is damaged')
+            yield line, row
+
+    def write(self, row: Sequence[str]) -> None:
+        """Append ``row`` (flushed by :meth:`flush`)."""
+        if self._file is None:
+            new = not self.path.exists() or self.path.stat().st_size == 0
+            self._file = open(self.path, 'a', encoding='utf-8', newline='')
+            self._writer = csv.writer(self._file, lineterminator='\n')
+            if new:
+                self._writer.writerow(self.header)
+        self._writer.writerow(row)
+
+    def flush(self) -> None:
+        """Push the rows written so far to the file."""
+        if self._file is not None:
+            self._file.flush()
+
+    def close(self) -> None:
+        """Close the file (idempotent)."""
+        if self._file is not None:
+            self._file.close()
+            self._file = None
 
 
 class ResultsTable:
@@ -59,30 +133,8 @@ class ResultsTable:
         self.runs = tuple(runs)
         self._by_key = {run.key: run for run in self.runs}
         self.done: dict[int, list[str]] = {}
-        self._file: IO[str] | None = None
-        self._writer: Any = None
-        if path.exists():
-            self._read()
-
-    def _read(self) -> None:
-        with open(self.path, 'r+', encoding='utf-8', newline='') as f:
-            text = f.read()
-            if text and not text.endswith('\n'):
-                # The last row was cut short (the sweep was killed while writing it).
-                keep = text.rfind('\n') + 1
-                f.truncate(len(text[:keep].encode('utf-8')))
-                text = text[:keep]
-        reader = csv.reader(io.StringIO(text))
-        header = next(reader, None)
-        if header is None:
-            return
-        if header != self.header:
-            raise ConfigError(f'{self.path}: its columns ({", ".join(header)}) are not '
-                              f'this sweep\'s ({", ".join(self.header)}): use another --out')
-        for line, row in enumerate(reader, start=2):
-            if len(row) != len(self.header):
-                raise ConfigError(f'{self.path}:{line}: expected {len(self.header)} fields, '
-                                  f'found {len(row)}: the file is damaged')
+        self._log = CsvLog(path, self.header, 'sweep')
+        for line, row in self._log.rows():
             run = self._by_key.get(tuple(row[:len(self.columns)]))
             if run is None:
                 label = ', '.join(f'{c} = {v}' for c, v in zip(self.columns, row))
@@ -99,19 +151,12 @@ class ResultsTable:
         """Write the row of a finished run (flushed by :meth:`flush`)."""
         run = self.runs[outcome.index]
         row = result_row(run, outcome)
-        if self._file is None:
-            new = not self.path.exists() or self.path.stat().st_size == 0
-            self._file = open(self.path, 'a', encoding='utf-8', newline='')
-            self._writer = csv.writer(self._file, lineterminator='\n')
-            if new:
-                self._writer.writerow(self.header)
-        self._writer.writerow(row)
+        self._log.write(row)
         self.done[run.index] = row
 
     def flush(self) -> None:
         """Push the rows written so far to the file."""
-        if self._file is not None:
-            self._file.flush()
+        self._log.flush()
 
     def close(self) -> None:
         """
@@ -120,9 +165,7 @@ class ResultsTable:
         The order of a finished table is then the same however the runs were spread
         over workers, so two runs of one sweep give identical files.
         """
-        if self._file is not None:
-            self._file.close()
-            self._file = None
+        self._log.close()
         if len(self.done) != len(self.runs) or not self.runs:
             return
         tmp = self.path.with_name(self.path.name + '.tmp')
@@ -199,8 +242,34 @@ def prepare_output(out: Path, sweep: Sweep, *, mode: str = 'offline') -> None:
         or results not written by a sweep.
 
     """
-    manifest = out / MANIFEST_FILE
-    described = sweep.describe(mode)
+    open_folder(out, MANIFEST_FILE, RESULTS_FILE, 'sweep',
+                {'sweep_file': str(sweep.path.resolve()),
+                 'fingerprint': sweep.fingerprint(mode), 'runs': len(sweep),
+                 'describe': sweep.describe(mode)},
+                difference, 'holds results of a different sweep ({why}); they would not '
+                'be valid for this one')
+
+
+def open_folder(out: Path, manifest_name: str, table_name: str, program: str,
+                document: Mapping[str, Any],
+                difference: Callable[[Mapping[str, Any], Mapping[str, Any]], str],
+                refusal: str) -> None:
+    """
+    Create a resumable output folder, or check by its manifest that it is for this work.
+
+    The manifest ``manifest_name``, ``document`` as JSON (with its ``fingerprint`` and
+    ``describe``), sits beside the table ``table_name`` that ``program`` appends to. An
+    existing manifest must hold the same fingerprint, or the folder is refused with
+    ``refusal``, whose ``{why}`` is ``difference(stored describe, document's)``. A table
+    without a manifest was not written by ``program``, and is refused too.
+
+    Raises
+    ------
+    ConfigError
+        If the folder holds other work, a damaged manifest, or a foreign table.
+
+    """
+    manifest = out / manifest_name
     if manifest.exists():
         try:
             stored = json.loads(manifest.read_text(encoding='utf-8'))
@@ -209,31 +278,38 @@ def prepare_output(out: Path, sweep: Sweep, *, mode: str = 'offline') -> None:
         except (OSError, ValueError, KeyError, TypeError):
             raise ConfigError(f'{manifest}: damaged; remove {out} or use another '
                               '--out') from None
-        if fingerprint != sweep.fingerprint(mode):
-            raise ConfigError(f'{out} holds results of a different sweep '
-                              f'({_difference(old, described)}); they would not be valid '
-                              'for this one: use another --out, or remove it')
-    elif (out / RESULTS_FILE).exists():
-        raise ConfigError(f'{out / RESULTS_FILE} exists but was not written by sweep (no '
-                          f'{MANIFEST_FILE}): use another --out')
+        if fingerprint != document['fingerprint']:
+            why = difference(old, document['describe'])
+            raise ConfigError(f'{out} {refusal.format(why=why)}: use another --out, or '
+                              'remove it')
+    elif (out / table_name).exists():
+        raise ConfigError(f'{out / table_name} exists but was not written by {program} (no '
+                          f'{manifest_name}): use another --out')
     out.mkdir(parents=True, exist_ok=True)
     if not manifest.exists():
-        document = {'sweep_file': str(sweep.path.resolve()),
-                    'fingerprint': sweep.fingerprint(mode), 'runs': len(sweep),
-                    'describe': described}
         tmp = manifest.with_name(manifest.name + '.tmp')
         tmp.write_text(json.dumps(document, indent=2) + '\n', encoding='utf-8')
         os.replace(tmp, manifest)
 
 
-def _difference(old: Mapping[str, Any], new: Mapping[str, Any]) -> str:
-    """Say in words how two :meth:`Sweep.describe` results differ."""
-    for key in ('mode', 'version', 'duration', 'steady_periods', 'columns', 'layout'):
-        if old.get(key) != new.get(key):
-            return f'{key} was {old.get(key)!r}, now {new.get(key)!r}'
+def difference(old: Mapping[str, Any], new: Mapping[str, Any]) -> str:
+    """
+    Say in words how two descriptions of an output folder's work differ.
+
+    The first entry that differs, in the order of ``new`` (``describe()`` of a sweep or
+    a problem: layout and version first), then the first parameter of ``common``.
+    """
+    for key in [*new, *(k for k in sorted(old) if k not in new)]:
+        if key != 'common' and old.get(key) != new.get(key):
+            return f'{key} was {_brief(old.get(key))}, now {_brief(new.get(key))}'
     old_common = old.get('common') or {}
     new_common = new.get('common') or {}
     for name in sorted(set(old_common) | set(new_common)):
         if old_common.get(name) != new_common.get(name):
             return f'{name} was {old_common.get(name)!r}, now {new_common.get(name)!r}'
     return 'the fingerprint differs'
+
+
+def _brief(value: Any) -> str:
+    text = json.dumps(value)
+    return text if len(text) <= 60 else text[:57] + '...'

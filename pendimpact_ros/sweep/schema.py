@@ -34,7 +34,8 @@ error messages (``'FILE: over: '``), and raises ConfigError:
   :class:`Axis` objects; :func:`grid` is their cartesian product;
 - :func:`parse_sets`: a ``sets:`` list of parameter mappings;
 - :func:`parse_bounds`: ``[low, high]`` of a numeric parameter;
-- :func:`parse_duration`, :func:`parse_steady_periods`: the run settings.
+- :func:`parse_duration`, :func:`parse_steady_periods`: the run settings;
+- :func:`digest`: the fingerprint of what an output folder was made for.
 """
 
 from __future__ import annotations
@@ -138,8 +139,13 @@ class Sweep:
 
     def fingerprint(self, mode: str = 'offline') -> str:
         """Return a digest of :meth:`describe`, stored beside the results."""
-        text = json.dumps(self.describe(mode), sort_keys=True, separators=(',', ':'))
-        return hashlib.sha256(text.encode('utf-8')).hexdigest()
+        return digest(self.describe(mode))
+
+
+def digest(description: Mapping[str, Any]) -> str:
+    """Return the SHA-256 of ``description`` as canonical JSON: a folder's fingerprint."""
+    text = json.dumps(description, sort_keys=True, separators=(',', ':'))
+    return hashlib.sha256(text.encode('utf-8')).hexdigest()
 
 
 def load_sweep(path: str | Path) -> Sweep:
@@ -488,7 +494,8 @@ def parse_bounds(name: Any, entry: Any, where: str, *,
     low = parse_number(entry[0], f'{where}low: ', 'a finite number')
     high = parse_number(entry[1], f'{where}high: ', 'a finite number')
     if not low < high:
-        raise ConfigError(f'{where}expected low < high, got [{_fmt(low)}, {_fmt(high)}]')
+        raise ConfigError(f'{where}the bounds [{_fmt(low)}, {_fmt(high)}] are invalid: '
+                          'allowed is low < high')
     for end, value in (('low', low), ('high', high)):
         try:
             declared.check(int(value) if declared.kind == 'int' and value == round(value)

@@ -3,59 +3,16 @@
 from __future__ import annotations
 
 import dataclasses
-import os
 from pathlib import Path
 import re
-import subprocess
-import sys
 
-from helpers.files import REPO
+from helpers.layering import BLOCKING_IMPORTER, import_with, modules, WATCHING_IMPORTER
 import numpy as np
 from pendimpact_ros.core import records
 import pytest
 
-# A Python that cannot import the named top-level packages, then imports every module
-# given on its command line, and fails if any of them was loaded all the same (an
-# optional import such as numba's fails quietly, so being blocked is not enough).
-BLOCKING_IMPORTER = """
-import importlib, importlib.abc, sys
-blocked = set(sys.argv[1].split(','))
-class Block(importlib.abc.MetaPathFinder):
-    def find_spec(self, name, path=None, target=None):
-        if name.split('.')[0] in blocked:
-            raise ImportError(f'{name} is blocked for this check')
-        return None
-sys.meta_path.insert(0, Block())
-for module in sys.argv[2:]:
-    importlib.import_module(module)
-"""
-WATCHING_IMPORTER = """
-import importlib, sys
-for module in sys.argv[2:]:
-    importlib.import_module(module)
-loaded = sorted(set(sys.argv[1].split(',')) & {n.split('.')[0] for n in sys.modules})
-if loaded:
-    sys.exit(f'loaded: {loaded}')
-"""
 # An import of the integrator's modules, in either spelling.
 INTEGRATOR_IMPORT = r'core\.integrator\b|core import .*\bintegrator\b'
-
-
-def modules(folder: str) -> list[str]:
-    """Return the dotted names of every module under pendimpact_ros/``folder``."""
-    root = REPO / 'pendimpact_ros'
-    found = []
-    for path in sorted((root / folder).rglob('*.py')):
-        parts = path.relative_to(root.parent).with_suffix('').parts
-        found.append('.'.join(parts[:-1] if parts[-1] == '__init__' else parts))
-    return found
-
-
-def import_with(script: str, packages: tuple[str, ...],
-                names: list[str]) -> subprocess.CompletedProcess[str]:
-    env = dict(os.environ, PYTHONSAFEPATH='1')
-    return subprocess.run([sys.executable, '-P', '-c', script, ','.join(packages), *names],
-                          capture_output=True, text=True, env=env, check=False)
 
 
 def test_core_imports_no_ros_rerun_mcap_or_rosbags() -> None:
