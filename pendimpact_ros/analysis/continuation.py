@@ -23,7 +23,8 @@ import numpy.typing as npt
 from pendimpact_ros.analysis import stroboscopic as strobo
 from pendimpact_ros.analysis.monodromy import admissible
 from pendimpact_ros.core.errors import ConfigError
-from pendimpact_ros.core.params import Params, spec
+from pendimpact_ros.core.param_specs import spec
+from pendimpact_ros.core.params import Params
 
 FloatArray = npt.NDArray[np.float64]
 

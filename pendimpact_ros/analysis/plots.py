@@ -17,7 +17,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 import numpy as np
 import numpy.typing as npt
-from pendimpact_ros.core.params import spec
+from pendimpact_ros.core.param_specs import spec
 
 if TYPE_CHECKING:
     from pendimpact_ros.analysis.attractors import Attractor

@@ -21,7 +21,8 @@ from pendimpact_ros import __version__
 from pendimpact_ros.cli import common as cli
 from pendimpact_ros.cli import extras
 from pendimpact_ros.core.errors import ConfigError
-from pendimpact_ros.core.params import NODE_NAME, SPEC_BY_NAME, unknown_name_message
+from pendimpact_ros.core.param_specs import SPEC_BY_NAME, unknown_name_message
+from pendimpact_ros.core.params import NODE_NAME
 
 USAGE = """\
 usage: {prog} [-h] [--version] [--ros-args [--params-file FILE] [-p NAME:=VALUE]...

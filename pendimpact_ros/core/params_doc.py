@@ -1,5 +1,5 @@
 """
-Print docs/parameters.md: the parameter table of :data:`~pendimpact_ros.core.params.SPECS`.
+Print docs/parameters.md: the parameter table of :data:`~pendimpact_ros.core.param_specs.SPECS`.
 
 The parameters are declared once, in ``params.SPECS``; their page in docs/ is printed
 from there, so that it cannot drift from what the programs accept::
@@ -15,7 +15,8 @@ from __future__ import annotations
 import sys
 from typing import Any, Iterable
 
-from pendimpact_ros.core.params import ParamSpec, SPECS, yaml_load
+from pendimpact_ros.core.param_specs import ParamSpec, SPECS
+from pendimpact_ros.core.params import yaml_load
 
 #: The type a ROS 2 tool (``ros2 param describe``) shows for each kind of parameter.
 ROS_TYPES = {
@@ -30,7 +31,7 @@ INTRO = """\
 # Parameters
 
 <!-- Printed by `python -m pendimpact_ros.core.params_doc` from the declarations in
-pendimpact_ros/core/params.py (SPECS): edit those, not this file, then print it again
+pendimpact_ros/core/param_specs.py (SPECS): edit those, not this file, then print it again
 (see the module's docstring). test/docs/test_parameters_doc.py fails when they differ. -->
 
 Every program reads the same names from the same ROS 2 parameter files (`config/*.yaml`,

@@ -32,7 +32,8 @@ from pendimpact_ros.core.integrator import events
 from pendimpact_ros.core.integrator import layout as L
 from pendimpact_ros.core.integrator import outputs
 from pendimpact_ros.core.metrics import compute_metrics, Metrics, RunExtrema
-from pendimpact_ros.core.params import Params, STRUCTURAL
+from pendimpact_ros.core.param_specs import STRUCTURAL
+from pendimpact_ros.core.params import Params
 from pendimpact_ros.core.records import ImpactEvents, Output, Samples
 
 FloatArray = npt.NDArray[np.float64]

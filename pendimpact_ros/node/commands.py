@@ -18,7 +18,8 @@ import json
 import math
 from typing import Any, Sequence
 
-from pendimpact_ros.core.params import Params, SPEC_BY_NAME
+from pendimpact_ros.core.param_specs import SPEC_BY_NAME
+from pendimpact_ros.core.params import Params
 
 TWO_PI = 2.0 * math.pi
 #: Largest external force accepted [N]: the bound of excitation.amplitude.

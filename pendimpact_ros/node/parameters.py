@@ -1,7 +1,7 @@
 """
 The node's ROS parameters: declared once with descriptors, validated, committed.
 
-Every parameter of :data:`~pendimpact_ros.core.params.SPECS` is declared by
+Every parameter of :data:`~pendimpact_ros.core.param_specs.SPECS` is declared by
 :func:`declare_parameters` with a descriptor (description with unit and range,
 ``floating_point_range``, ``read_only`` for structural ones). A set then goes through
 the three stages of :class:`ParameterGate`, rclpy's pre-set, on-set and post-set
@@ -25,9 +25,9 @@ from typing import Any, Callable, Sequence, TypeVar
 from pendimpact_ros.core.errors import ConfigError
 # One reading of ROS's command line and node parameters, shared with the programs without ROS.
 from pendimpact_ros.core.param_files import parameter_files, ROS_NODE_PARAMETERS  # noqa: F401
-from pendimpact_ros.core.params import (
-    check_declared, NODE_NAME, Params, ParamSpec, read_param_file, SPEC_BY_NAME, SPECS,
-    unknown_name_message)
+from pendimpact_ros.core.param_specs import check_declared, ParamSpec, SPEC_BY_NAME, SPECS
+from pendimpact_ros.core.param_specs import unknown_name_message
+from pendimpact_ros.core.params import NODE_NAME, Params, read_param_file
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.exceptions import ParameterNotDeclaredException
 from rclpy.node import Node

@@ -17,7 +17,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 import numpy as np
 from pendimpact_ros.core.metrics import METRIC_UNITS
-from pendimpact_ros.core.params import spec
+from pendimpact_ros.core.param_specs import spec
 from pendimpact_ros.optimize.evaluate import reduce_values
 from pendimpact_ros.optimize.history import History
 from pendimpact_ros.optimize.outputs import read_response, RESPONSE_DESIGNS, RESPONSE_FILE

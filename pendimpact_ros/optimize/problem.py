@@ -40,8 +40,8 @@ from typing import Any, Mapping
 from pendimpact_ros import __version__
 from pendimpact_ros.core.errors import ConfigError
 from pendimpact_ros.core.metrics import METRIC_NAMES
-from pendimpact_ros.core.params import flatten, NODE_ONLY_PREFIXES, Params, read_yaml_file
-from pendimpact_ros.core.params import spec
+from pendimpact_ros.core.param_specs import NODE_ONLY_PREFIXES, spec
+from pendimpact_ros.core.params import flatten, Params, read_yaml_file
 # The sweep's helpers for what both files share: one wording of the same checks.
 from pendimpact_ros.sweep.schema import check_keys, digest, parse_bounds, parse_name
 from pendimpact_ros.sweep.schema import parse_number, parse_sweep, quote, suggest, Sweep

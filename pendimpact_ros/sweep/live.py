@@ -34,8 +34,8 @@ from pendimpact_ros.core.errors import ConfigError, PendimpactError
 from pendimpact_ros.core.metrics import (
     compute_metrics, CONTACT_METRIC_NAMES, METRIC_NAMES, SeriesExtrema,
 )
-from pendimpact_ros.core.params import NODE_ONLY_PREFIXES, Params, SPEC_BY_NAME, SPECS
-from pendimpact_ros.core.params import STRUCTURAL
+from pendimpact_ros.core.param_specs import NODE_ONLY_PREFIXES, SPEC_BY_NAME, SPECS, STRUCTURAL
+from pendimpact_ros.core.params import Params
 from pendimpact_ros.sweep.schema import Sweep
 from pendimpact_ros.sweep.tasks import OK, Outcome, run_task, Task
 from rcl_interfaces.msg import Parameter as ParameterMsg

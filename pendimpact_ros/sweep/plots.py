@@ -18,7 +18,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from pendimpact_ros.core.errors import PendimpactError
 from pendimpact_ros.core.metrics import METRIC_DESCRIPTIONS, METRIC_NAMES, METRIC_UNITS
-from pendimpact_ros.core.params import spec
+from pendimpact_ros.core.param_specs import spec
 from pendimpact_ros.sweep.backends import map_tasks, open_executor
 from pendimpact_ros.sweep.bare import bare_key
 from pendimpact_ros.sweep.results import BARE_FILE, read_results, RESULTS_FILE, STATUS

@@ -54,9 +54,9 @@ from typing import Any, Collection, Iterable, Mapping
 import numpy as np
 from pendimpact_ros import __version__
 from pendimpact_ros.core.errors import ConfigError
-from pendimpact_ros.core.params import flatten, NODE_ONLY_PREFIXES, Params, read_param_file
-from pendimpact_ros.core.params import read_yaml_file, SPEC_BY_NAME, unknown_name_message
-from pendimpact_ros.core.params import spec
+from pendimpact_ros.core.param_specs import NODE_ONLY_PREFIXES, spec, SPEC_BY_NAME
+from pendimpact_ros.core.param_specs import unknown_name_message
+from pendimpact_ros.core.params import flatten, Params, read_param_file, read_yaml_file
 from pendimpact_ros.sweep.outputs import output_writer, OUTPUT_WRITERS
 from pendimpact_ros.sweep.tasks import format_value, Run
 

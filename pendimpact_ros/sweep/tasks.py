@@ -18,7 +18,8 @@ from typing import Any, Iterable, Mapping, Sequence
 
 from pendimpact_ros.core.errors import IntegrationError, PendimpactError
 from pendimpact_ros.core.metrics import METRIC_NAMES
-from pendimpact_ros.core.params import Params, spec
+from pendimpact_ros.core.param_specs import spec
+from pendimpact_ros.core.params import Params
 from pendimpact_ros.sweep.outputs import write_output
 
 #: The status of a run that went well; any other status is the error of a failed one.

@@ -40,7 +40,8 @@ import numpy as np
 import numpy.typing as npt
 from pendimpact_ros.core import records as R
 from pendimpact_ros.core.errors import ConfigError, OutputExistsError
-from pendimpact_ros.core.params import Params, RERUN_MODES
+from pendimpact_ros.core.param_specs import RERUN_MODES
+from pendimpact_ros.core.params import Params
 from pendimpact_ros.core.records import ImpactEvents, Output, Samples
 from pendimpact_ros.viz.scene import (
     absorber_names, BLACK, BLUE, GREY, ORANGE, PURPLE, RED, Scene, travel)

@@ -9,8 +9,8 @@ from helpers.files import write
 from pendimpact_ros.core import yaml_files
 from pendimpact_ros.core.errors import ConfigError
 from pendimpact_ros.core.param_files import check_param_files, parameter_files
-from pendimpact_ros.core.params import (
-    check_declared, load, MAX_RUNS, Params, read_param_file, read_yaml_file)
+from pendimpact_ros.core.param_specs import check_declared
+from pendimpact_ros.core.params import load, MAX_RUNS, Params, read_param_file, read_yaml_file
 from pendimpact_ros.sweep.schema import load_sweep
 import pytest
 

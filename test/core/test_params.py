@@ -6,9 +6,8 @@ import math
 from pathlib import Path
 
 from pendimpact_ros.core.errors import ConfigError
-from pendimpact_ros.core.params import (
-    load, NODE_NAME, Params, parse_override, read_param_file, SPEC_BY_NAME, SPECS,
-)
+from pendimpact_ros.core.param_specs import SPEC_BY_NAME, SPECS
+from pendimpact_ros.core.params import load, NODE_NAME, Params, parse_override, read_param_file
 import pytest
 
 REPO = Path(__file__).resolve().parents[2]

@@ -7,7 +7,8 @@ import subprocess
 import sys
 
 from helpers.files import REPO
-from pendimpact_ros.core.params import SPECS, yaml_load
+from pendimpact_ros.core.param_specs import SPECS
+from pendimpact_ros.core.params import yaml_load
 from pendimpact_ros.core.params_doc import COLUMNS
 
 PAGE = REPO / 'docs' / 'parameters.md'

@@ -24,7 +24,8 @@ from helpers.spinning import spin_for, spin_until
 import numpy as np
 from pendimpact_ros.core import records as R
 from pendimpact_ros.core.errors import ConfigError
-from pendimpact_ros.core.params import Params, SPECS
+from pendimpact_ros.core.param_specs import SPECS
+from pendimpact_ros.core.params import Params
 from pendimpact_ros.core.records import Output
 from pendimpact_ros.core.simulator import Status
 from pendimpact_ros.node import qos

@@ -17,7 +17,8 @@ from typing import Any, Iterator
 from helpers.installed import installed, program
 from helpers.spinning import spin_until
 from pendimpact_ros.core.param_files import read_sections
-from pendimpact_ros.core.params import load, SPECS
+from pendimpact_ros.core.param_specs import SPECS
+from pendimpact_ros.core.params import load
 from pendimpact_ros.node.sim_node import SimNode
 import pytest
 from rcl_interfaces.msg import Parameter as ParameterMsg

@@ -77,7 +77,7 @@ def test_bounds_of_a_design_variable() -> None:
     assert parse_bounds('absorber.mass_ratio', [0.02, 0.1], where) == (0.02, 0.1)
     assert parse_bounds('absorber.pendulum_frequency', (0.4, 2), where) == (0.4, 2.0)
     refused = [
-        ('absorber.mass_ratio', [0.1, 0.02], 'the bounds [0.1, 0.02] are invalid: allowed is low < high'),
+        ('absorber.mass_ratio', [0.1, 0.02], 'the bounds [0.1, 0.02] are invalid'),
         ('absorber.mass_ratio', [0.1], 'expected bounds [low, high]'),
         ('absorber.mass_ratio', {'start': 0.1, 'stop': 0.2}, 'expected bounds [low, high]'),
         ('absorber.mass_ratio', [0.02, 'big'], "high: 'big' is invalid"),
