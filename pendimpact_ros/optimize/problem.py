@@ -60,6 +60,8 @@ GOAL_KEYS = ('metric', 'reduce')
 CONSTRAINT_KEYS = ('max', 'min', 'reduce')
 
 DEFAULT_SEED = 0
+#: The largest side k of an ``attractors`` grid: 32 x 32 = 1024 runs per load case.
+MAX_ATTRACTOR_GRID = 32
 DEFAULT_BUDGET = 1000
 DEFAULT_POPSIZE = 15
 
@@ -171,6 +173,11 @@ class Problem:
         Of the differential evolution (:mod:`pendimpact_ros.optimize.search`).
     title
         For the plots ('' for none).
+    attractors
+        N = k x k: every run starts from each state of the attractor scan's default
+        k x k grid (:func:`pendimpact_ros.analysis.attractors.default_grid`) instead of
+        ``initial.state``, so that a design is judged by the worst of the motions it
+        can end on; 0: from ``initial.state`` alone.
 
     """
 
@@ -190,6 +197,7 @@ class Problem:
     popsize: int = DEFAULT_POPSIZE
     tol: float = 0.0
     title: str = ''
+    attractors: int = 0
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -207,9 +215,14 @@ class Problem:
         return tuple(itertools.product(*((-d, 0.0, d) for d in self.detuning.values())))
 
     @property
+    def starts(self) -> int:
+        """Return the initial states each run of a load case starts from (1: its own)."""
+        return max(1, self.attractors)
+
+    @property
     def runs_per_design(self) -> int:
         """Return how many simulations judge one design."""
-        return len(self.load_cases) * len(self.detuned)
+        return len(self.load_cases) * len(self.detuned) * self.starts
 
     def base_design(self) -> Design:
         """Return the design of the base file (its values of the design variables)."""
@@ -224,8 +237,9 @@ class Problem:
         """
         Return the flat parameter values of every run that judges ``design``.
 
-        Load case by load case, each with its detuned variants; not validated here (the
-        worker builds the Params and reports an invalid set as a failed run).
+        Load case by load case, each with its detuned variants, each of those from every
+        start (:attr:`attractors`); not validated here (the worker builds the Params and
+        reports an invalid set as a failed run).
         """
         chosen = dict(zip(self.names, design))
         runs = []
@@ -237,8 +251,23 @@ class Problem:
                 for name, offset in zip(self.detuning, offsets):
                     if offset:
                         detuned[name] = float(values[name]) * (1.0 + offset)
-                runs.append(detuned)
+                runs.extend(self._from_starts(detuned))
         return runs
+
+    def _from_starts(self, values: dict[str, Any]) -> list[dict[str, Any]]:
+        """Return ``values`` once from each start of the attractor grid, or as it is."""
+        if not self.attractors:
+            return [values]
+        # The grid's ranges follow the run's own parameters (the pendulum frequency,
+        # the gap, the excitation frequency): imported here, as the engine comes with it.
+        from pendimpact_ros.analysis.attractors import default_grid
+
+        try:
+            grid = default_grid(Params(values), math.isqrt(self.attractors))
+        except ConfigError:
+            return [values] * self.attractors    # invalid: each run fails, with the reason
+        return [dict(values, **{'initial.state': [float(v) for v in state]})
+                for state in grid.states().reshape(-1, 4)]
 
     def tasks(self, design: Design, table: str = 'design') -> list[Task]:
         """Return the runs that judge ``design`` as the sweep's tasks for a worker."""
@@ -253,7 +282,10 @@ class Problem:
                 label = dict(zip(self.case_columns, case.values))
                 label.update({f'detuning({name})': offset
                               for name, offset in zip(self.detuning, offsets)})
-                labels.append(label)
+                if self.attractors:
+                    labels.extend(dict(label, start=k) for k in range(self.attractors))
+                else:
+                    labels.append(label)
         return labels
 
     def with_first_bound(self, bound: float) -> Problem:
@@ -283,6 +315,8 @@ class Problem:
             'variables': list(self.names), 'over': list(self.case_columns),
             'load_cases': [list(case.key) for case in self.load_cases],
             'detuning': dict(self.detuning), 'common': common,
+            # Only when given: folders made before the key existed keep their fingerprint.
+            **({'attractors': self.attractors} if self.attractors else {}),
         }
 
     def fingerprint(self) -> str:
@@ -309,10 +343,6 @@ def parse_problem(document: Any, *, path: Path) -> Problem:
     """Validate the contents of an optimization file; ``path`` is where it came from."""
     where = f'{path}: '
     check_keys(document, PROBLEM_KEYS, where)
-    if document.get('attractors') is not None:
-        raise ConfigError(f'{where}attractors: not available yet (it needs the attractor '
-                          'scan of the analysis tool); remove the key: a design is judged '
-                          'by the motion reached from initial.state')
     cases = _load_cases(document, path)
     fixed = set(flatten(document.get('set') or {}))
     variables = _variables(document.get('vary'), where, fixed, set(cases.columns))
@@ -327,6 +357,10 @@ def parse_problem(document: Any, *, path: Path) -> Problem:
         raise ConfigError(f'{where}budget: {budget} is less than one generation of the '
                           f'differential evolution (popsize {popsize} x {len(variables)} '
                           f'variables = {population} designs): allowed is >= {population}')
+    attractors = _attractors(document.get('attractors'), f'{where}attractors: ')
+    if attractors and 'initial.state' in cases.columns:
+        raise ConfigError(f'{where}attractors: the runs start from the attractor grid, so '
+                          '`over` cannot give initial.state too: remove one')
     tol = parse_number(document.get('tol', 0.0), f'{where}tol: ',
                        'a finite number >= 0 (0: use the whole budget)')
     if tol < 0:
@@ -336,7 +370,7 @@ def parse_problem(document: Any, *, path: Path) -> Problem:
                       objective=objective, constraints=constraints,
                       duration=cases.duration, steady_periods=cases.steady_periods,
                       seed=seed, budget=budget, popsize=popsize, tol=tol,
-                      title=cases.title)
+                      title=cases.title, attractors=attractors)
     _check_extremes(problem, where)
     return problem
 
@@ -488,6 +522,18 @@ def _detuning(entries: Any, where: str) -> dict[str, float]:
     return detuning
 
 
+def _attractors(value: Any, where: str) -> int:
+    """Check ``attractors: N``: a square k x k >= 4 (the grid of initial states); None: 0."""
+    if value is None:
+        return 0
+    side = math.isqrt(value) if isinstance(value, int) and value > 0 else 0
+    if isinstance(value, bool) or not 2 <= side <= MAX_ATTRACTOR_GRID or side * side != value:
+        raise ConfigError(f'{where}{quote(value)} is invalid: allowed is a square k x k of '
+                          f'initial states, 2 <= k <= {MAX_ATTRACTOR_GRID} (the attractor '
+                          "scan's k x k grid), e.g. 9, 16 or 25")
+    return int(value)
+
+
 def _integer(value: Any, where: str, low: int) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < low:
         raise ConfigError(f'{where}{quote(value)} is invalid: allowed is an integer >= {low}')
@@ -530,6 +576,7 @@ def plan(problem: Problem) -> str:
     lines = [f'{problem.path}: {problem.objective.sense} {problem.objective.column} over '
              f'{cases} load case{"s" if cases != 1 else ""}'
              + (f' x {len(problem.detuned)} detunings' if problem.detuning else '')
+             + (f' x {problem.attractors} initial states' if problem.attractors else '')
              + f' = {problem.runs_per_design} runs of {problem.duration:g} s per design']
     if problem.base is not None:
         lines.append(f'  base: {problem.base}')
@@ -542,6 +589,10 @@ def plan(problem: Problem) -> str:
                      f'{values[-1]}')
     for name, d in problem.detuning.items():
         lines.append(f'  detuning {name}: x {1 - d:g}, 1, {1 + d:g}')
+    if problem.attractors:
+        side = math.isqrt(problem.attractors)
+        lines.append(f'  attractors: every run from {problem.attractors} initial states (the '
+                     f'attractor scan\'s {side} x {side} grid), judged by the worst')
     for constraint in problem.constraints:
         lines.append(f'  subject to {constraint.describe()}')
     generations = problem.budget // problem.population

@@ -2,14 +2,19 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 import subprocess
 import sys
+from typing import Mapping
 
 from helpers.files import CONFIG, REPO, SINGLE
+from pendimpact_ros.analysis.attractors import default_grid, find_attractors
 from pendimpact_ros.core.errors import ConfigError
-from pendimpact_ros.core.params import Params
-from pendimpact_ros.optimize.problem import load_problem, parse_problem
+from pendimpact_ros.core.metrics import bare_amplitude
+from pendimpact_ros.core.params import load, Params
+from pendimpact_ros.optimize.evaluate import evaluate_many, reduce_outcomes
+from pendimpact_ros.optimize.problem import load_problem, parse_problem, Problem
 import pytest
 import yaml
 
@@ -77,6 +82,62 @@ def test_detuning_multiplies_the_runs(tmp_path: Path) -> None:
         0.9 * 0.9, 0.9, 0.9 * 1.1]
 
 
+def test_attractors_start_every_run_from_the_scan_grid(tmp_path: Path) -> None:
+    problem = parse_problem(document(attractors=9), path=tmp_path / 'design.yaml')
+    assert problem.runs_per_design == 2 * 9
+    runs = problem.run_values((0.9,))
+    labels = problem.run_labels()
+    assert [label['start'] for label in labels] == list(range(9)) * 2
+    for k in range(0, len(runs), 9):
+        # The grid of `analyze attractors`, over the run's own parameters (its
+        # pendulum frequency sets the range of the angular speed).
+        grid = default_grid(Params(runs[k]), 3).states().reshape(-1, 4)
+        assert [r['initial.state'] for r in runs[k:k + 9]] == grid.tolist()
+        assert {r['excitation.frequency'] for r in runs[k:k + 9]} == {labels[k][
+            'excitation.frequency']}
+    assert max(abs(r['initial.state'][3]) for r in runs) == pytest.approx(2 * 0.9)
+    # It is part of what the history is valid for, and only when given.
+    plain = parse_problem(document(), path=tmp_path / 'design.yaml')
+    assert 'attractors' not in plain.describe()
+    assert problem.fingerprint() != plain.fingerprint()
+
+
+def test_attractors_judge_a_design_by_its_worst_motion(tmp_path: Path) -> None:
+    # The classical absorber at c = 1, Omega = 1.1: from rest the impactor floats in
+    # its cavity (the structure moves as the bare one); from other states it settles on
+    # an impacting motion with a larger amplitude (test_continuation has both).
+    frequency = 1.1
+    period = 2 * math.pi / frequency
+    changes = {'base': str(CONFIG / 'paper_classical.yaml'), 'duration': 200 * period,
+               'steady_periods': 20, 'vary': {'absorber.mass_ratio': [0.02, 0.2]},
+               'over': {'excitation.frequency': [frequency]}, 'constraints': None}
+    from_rest = parse_problem(document(**changes), path=tmp_path / 'design.yaml')
+    scanned = parse_problem(document(**changes, attractors=16), path=tmp_path / 'd.yaml')
+    design = from_rest.base_design()
+    rest = judged(from_rest, design)
+    worst = judged(scanned, design)
+    params = load(CONFIG / 'paper_classical.yaml', [f'excitation.frequency={frequency}'])
+    assert rest['max(impacts_per_period)'] == 0.0
+    assert rest['max(a_ss)'] == pytest.approx(bare_amplitude(params), rel=1e-6)
+    # The worst over the grid is the largest attractor `analyze attractors` finds on it
+    # (rest is not a grid state: there every run ends on an impacting motion).
+    basins = find_attractors(params, default_grid(params, 4), settle_periods=200)
+    assert basins.attractors and all(a.impacts_per_period > 0 for a in basins.attractors)
+    largest = max(a.a_ss for a in basins.attractors)
+    assert largest > 1.05 * rest['max(a_ss)']
+    assert worst['max(a_ss)'] == pytest.approx(largest, rel=1e-3)
+    assert worst['min(a_ss)'] == pytest.approx(min(a.a_ss for a in basins.attractors),
+                                               rel=1e-3)
+
+
+def judged(problem: Problem, design: tuple[float, ...]) -> Mapping[str, float]:
+    """Return the reduced metrics of ``design``, its runs computed here."""
+    (outcomes,) = evaluate_many([problem.tasks(design)], None)
+    result = reduce_outcomes(outcomes)
+    assert result.ok, result.status
+    return result.values
+
+
 def test_defaults_are_the_worst_case(tmp_path: Path) -> None:
     problem = parse_problem(document(minimize=None, maximize='impact_loss_per_period',
                                      constraints={'a_ss': {'min': 0.1}}),
@@ -135,7 +196,12 @@ def test_the_fingerprint_ignores_what_only_chooses_designs(tmp_path: Path) -> No
     ({'budget': 4}, 'budget: 4 is less than one generation'),
     ({'seed': 'x'}, "seed: 'x' is invalid: allowed is an integer >= 0"),
     ({'tol': -1}, 'tol: -1 is invalid'),
-    ({'attractors': 8}, 'attractors: not available yet'),
+    ({'attractors': 8}, 'attractors: 8 is invalid: allowed is a square k x k'),
+    ({'attractors': 1}, 'attractors: 1 is invalid: allowed is a square k x k'),
+    ({'attractors': 4096}, 'attractors: 4096 is invalid'),
+    ({'attractors': True}, 'attractors: True is invalid'),
+    ({'attractors': 4, 'over': {'initial.state': [[0, 0, 1, 0], [0, 0, 2, 0]]}},
+     '`over` cannot give initial.state too'),
 ])
 def test_bad_entries_are_refused_in_one_line(tmp_path: Path, changes: dict[str, object],
                                              words: str) -> None:
