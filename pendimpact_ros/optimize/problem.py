@@ -592,7 +592,7 @@ def plan(problem: Problem) -> str:
     if problem.attractors:
         side = math.isqrt(problem.attractors)
         lines.append(f'  attractors: every run from {problem.attractors} initial states (the '
-                     f'attractor scan\'s {side} x {side} grid), judged by the worst')
+                     f"attractor scan's {side} x {side} grid), judged by the worst")
     for constraint in problem.constraints:
         lines.append(f'  subject to {constraint.describe()}')
     generations = problem.budget // problem.population
