@@ -25,14 +25,11 @@ from pendimpact_ros.analysis.monodromy import admissible
 from pendimpact_ros.core.errors import ConfigError
 from pendimpact_ros.core.param_specs import spec
 from pendimpact_ros.core.params import Params
+from pendimpact_ros.sweep.continuation import check_continuable, CONTINUATION_DIRECTIONS
 
 FloatArray = npt.NDArray[np.float64]
 
-DIRECTIONS = ('up', 'down', 'both')
-
-#: Sections of the parameters that may vary along a continuation: the physical ones that
-#: a running simulator can change (not absorber.type, model.*, initial.state, sim.*).
-VARIABLE_SECTIONS = ('structure.', 'excitation.', 'absorber.')
+DIRECTIONS = CONTINUATION_DIRECTIONS
 
 #: A point is reached by a jump when a_ss changes from the previous point by more than
 #: JUMP_FRACTION of the larger value, and either the number of impacts per period
@@ -106,12 +103,7 @@ class Point:
 
 def check_variable(name: str) -> None:
     """Raise ConfigError unless parameter ``name`` may vary along a continuation."""
-    declared = spec(name)
-    if declared.kind != 'float' or not name.startswith(VARIABLE_SECTIONS) or (
-            declared.read_only):
-        raise ConfigError(
-            f'{name} cannot vary along a continuation: allowed are the physical '
-            'parameters structure.*, excitation.* and absorber.* (not absorber.type)')
+    check_continuable(name)
 
 
 def parse_range(text: str) -> tuple[str, FloatArray]:
@@ -230,3 +222,27 @@ def write_csv(path: Path, name: str, points: Sequence[Point]) -> None:
             writer.writerow([repr(p.value), p.direction, repr(p.a_ss), repr(p.a_max),
                              repr(p.impacts_per_period), repr(p.impact_speed_max), p.period,
                              int(p.jump), p.status, *strobe, *[''] * (count - len(strobe))])
+
+
+def write_files(out: Path, params: Params, name: str, points: Sequence[Point], *,
+                plots: bool = True) -> None:
+    """
+    Write continuation.csv into ``out`` and, with ``plots``, the three figures.
+
+    response.png (a_ss per branch, jumps as arrows, the bare structure's closed form),
+    bifurcation.png (stroboscopic x against the parameter) and sections.png (impact map
+    and stroboscopic section of every point); ``params`` are the continuation's own.
+    """
+    write_csv(out / 'continuation.csv', name, points)
+    if not plots:
+        return
+    # matplotlib loads only for the plots.
+    from pendimpact_ros.analysis import plots as figures
+    from pendimpact_ros.core.metrics import bare_amplitude
+
+    values = np.array(sorted({p.value for p in points}))
+    bare = np.array([bare_amplitude(params.with_overrides({name: float(v)}))
+                     for v in values])
+    figures.plot_response(out / 'response.png', name, points, bare=(values, bare))
+    figures.plot_bifurcation(out / 'bifurcation.png', name, points)
+    figures.plot_continuation_sections(out / 'sections.png', name, points)

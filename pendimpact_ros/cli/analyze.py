@@ -22,7 +22,6 @@ import re
 import sys
 from typing import Any, Sequence
 
-import numpy as np
 from pendimpact_ros.cli import common as cli
 from pendimpact_ros.cli import extras
 from pendimpact_ros.core.errors import ConfigError
@@ -262,16 +261,7 @@ def _continuation(args: argparse.Namespace) -> int:
     points = cont.continuation(params, name, values, direction=args.direction,
                                settle_periods=args.settle_periods,
                                steady_periods=args.steady_periods)
-    cont.write_csv(out / 'continuation.csv', name, points)
-    if not args.no_plots:
-        from pendimpact_ros.analysis import plots
-
-        from pendimpact_ros.core.metrics import bare_amplitude
-
-        bare = [bare_amplitude(params.with_overrides({name: float(v)})) for v in values]
-        plots.plot_response(out / 'response.png', name, points, bare=(values, np.array(bare)))
-        plots.plot_bifurcation(out / 'bifurcation.png', name, points)
-        plots.plot_continuation_sections(out / 'sections.png', name, points)
+    cont.write_files(out, params, name, points, plots=not args.no_plots)
     if args.json:
         print(_dumps({'parameter': name, 'rows': [p.to_dict(name) for p in points]}))
     else:

@@ -30,7 +30,9 @@ one row per run with the varied parameters, the metrics of `simulate` and a stat
 (ok, or the error of a run that failed; the sweep goes on). Rows are appended as runs
 finish; run the same command again to resume an interrupted sweep. Beside the table go
 one PNG per metric against the first varied parameter, one curve per value of the
-others, with the bare structure (no absorber) for comparison.
+others, with the bare structure (no absorber) for comparison. A file with
+`continuation: up|down|both` steps its one parameter as `analyze continuation` does,
+each point from where the last ended, and writes DIR/continuation.csv and its plots.
 
   offline, in parallel:   sweep FILE --out DIR [--jobs N]
   on a Dask cluster:      sweep FILE --out DIR --executor dask --scheduler tcp://HOST:8786
@@ -115,6 +117,8 @@ def _sweep(prog: str, args: argparse.Namespace) -> int:
     if args.check:
         print(describe(sweep))
         return cli.EXIT_OK
+    if sweep.continuation:
+        return _continuation(prog, sweep, args)
     signal.signal(signal.SIGTERM, _interrupt)
     backend: Backend
     mode = 'offline'
@@ -176,6 +180,25 @@ def _sweep(prog: str, args: argparse.Namespace) -> int:
     return cli.EXIT_OK
 
 
+def _continuation(prog: str, sweep: Sweep, args: argparse.Namespace) -> int:
+    # The points of a branch start from each other: one after the other, here.
+    if args.live or args.executor == 'dask' or args.jobs is not None:
+        raise ConfigError(f'{sweep.path}: continuation: its points run one after the other '
+                          'in this process: --live, --executor dask and --jobs do not apply')
+    extras.require('continuation:', 'analysis', ('scipy',))
+    from pendimpact_ros.sweep.continuation import run_continuation
+
+    points = run_continuation(sweep, args.out, plots=not args.no_plots)
+    jumps = sum(p.jump for p in points)
+    failed = sum(p.status != 'ok' for p in points)
+    plots = '' if args.no_plots else f', 3 plots in {args.out}'
+    print(f'{prog}: continuation {sweep.continuation} over {len(sweep)} values of '
+          f'{sweep.columns[0]}: {len(points)} points, {jumps} jump{"s" * (jumps != 1)}'
+          + (f', {failed} failed' if failed else '')
+          + f'; table {args.out / "continuation.csv"}{plots}', file=sys.stderr)
+    return cli.EXIT_OK
+
+
 class _Importer:
     """
     Import a module in a background thread.
@@ -208,8 +231,14 @@ class _Importer:
 
 def describe(sweep: Sweep) -> str:
     """Say in a few lines what a sweep would run (for ``--check``)."""
-    lines = [f'{sweep.path}: {len(sweep)} runs of {sweep.duration:g} s '
-             f'(steady window: the last {sweep.steady_periods} periods)']
+    if sweep.continuation:
+        points = len(sweep) * (2 if sweep.continuation == 'both' else 1)
+        lines = [f'{sweep.path}: {points} runs of {sweep.settle_periods} periods, a '
+                 f'continuation {sweep.continuation}: each point from where the last one '
+                 f'ended (steady window: the last {sweep.steady_periods} periods)']
+    else:
+        lines = [f'{sweep.path}: {len(sweep)} runs of {sweep.duration:g} s '
+                 f'(steady window: the last {sweep.steady_periods} periods)']
     if sweep.base is not None:
         lines.append(f'  base: {sweep.base}')
     for index, name in enumerate(sweep.columns):
@@ -217,7 +246,7 @@ def describe(sweep: Sweep) -> str:
         shown = ', '.join(values[:3]) + (f', ... {values[-1]}' if len(values) > 4 else
                                          ''.join(f', {v}' for v in values[3:]))
         lines.append(f'  {name}: {len(values)} values: {shown}')
-    bare = bare_runs(sweep)
+    bare = bare_runs(sweep) if not sweep.continuation else ()
     if bare:
         lines.append(f'  and {len(bare)} bare-structure run{"s" if len(bare) > 1 else ""} '
                      'for the plots')

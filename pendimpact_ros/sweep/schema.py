@@ -57,13 +57,14 @@ from pendimpact_ros.core.errors import ConfigError
 from pendimpact_ros.core.param_specs import NODE_ONLY_PREFIXES, spec, SPEC_BY_NAME
 from pendimpact_ros.core.param_specs import unknown_name_message
 from pendimpact_ros.core.params import flatten, Params, read_param_file, read_yaml_file
+from pendimpact_ros.sweep.continuation import check_continuable, CONTINUATION_DIRECTIONS
+from pendimpact_ros.sweep.continuation import DEFAULT_SETTLE_PERIODS
 from pendimpact_ros.sweep.outputs import output_writer, OUTPUT_WRITERS
 from pendimpact_ros.sweep.tasks import format_value, Run
 
 #: Keys a sweep file may have.
 SWEEP_KEYS = ('base', 'title', 'set', 'duration', 'steady_periods', 'vary', 'sets',
-              'record', 'rerun')
-
+              'record', 'rerun', 'continuation', 'settle_periods')
 #: Keys of a range in ``vary``.
 RANGE_KEYS = ('start', 'stop', 'num', 'spacing')
 SPACINGS = ('linear', 'log')
@@ -105,6 +106,12 @@ class Sweep:
     outputs
         Per-run output patterns, ``{'record': 'runs/{index:04d}.mcap', ...}``, relative
         to the output folder.
+    continuation
+        '' for independent runs from ``initial.state``; 'up', 'down' or 'both': the one
+        varied parameter is stepped through its values, each point settling for
+        ``settle_periods`` excitation periods from where the previous one ended.
+    settle_periods
+        Of a continuation: excitation periods per point (``duration`` is not used).
 
     """
 
@@ -118,6 +125,8 @@ class Sweep:
     log_columns: frozenset[str] = frozenset()
     title: str = ''
     outputs: Mapping[str, str] = dataclasses.field(default_factory=dict)
+    continuation: str = ''
+    settle_periods: int = DEFAULT_SETTLE_PERIODS
 
     def __len__(self) -> int:
         return len(self.runs)
@@ -215,9 +224,40 @@ def parse_sweep(document: Any, *, path: Path) -> Sweep:
             seen[run.key] = index
             runs.append(run)
     log_columns = frozenset(name for name, axis in axes.items() if axis.log)
+    continuation, settle = _parse_continuation(document, where, columns, outputs, steady)
     return Sweep(path=path, base=base_path, common=common, columns=columns,
                  runs=tuple(runs), duration=duration, steady_periods=steady,
-                 log_columns=log_columns, title=title, outputs=outputs)
+                 log_columns=log_columns, title=title, outputs=outputs,
+                 continuation=continuation, settle_periods=settle)
+
+
+def _parse_continuation(document: Mapping[str, Any], where: str, columns: tuple[str, ...],
+                        outputs: Mapping[str, str], steady: int) -> tuple[str, int]:
+    """Check ``continuation`` and ``settle_periods``; return them ('' if not given)."""
+    direction = document.get('continuation')
+    if direction is None:
+        if 'settle_periods' in document:
+            raise ConfigError(f'{where}settle_periods: goes with `continuation` (a sweep '
+                              'runs each point for `duration`)')
+        return '', DEFAULT_SETTLE_PERIODS
+    key = f'{where}continuation: '
+    if direction not in CONTINUATION_DIRECTIONS:
+        raise ConfigError(f'{key}{quote(direction)} is invalid: allowed is '
+                          f'{", ".join(CONTINUATION_DIRECTIONS)}')
+    if 'sets' in document or len(columns) != 1:
+        raise ConfigError(f'{key}a continuation steps one parameter: give `vary` one '
+                          'parameter and no `sets`')
+    check_continuable(columns[0], key)
+    for name in ('duration', *outputs):
+        if name in document:
+            raise ConfigError(f'{key}{name}: not for a continuation, whose points run on '
+                              'from each other for settle_periods excitation periods each')
+    settle = parse_steady_periods(document.get('settle_periods', DEFAULT_SETTLE_PERIODS),
+                                  f'{where}settle_periods: ')
+    if steady > settle:
+        raise ConfigError(f'{where}steady_periods: {steady} is invalid: allowed is at most '
+                          f'settle_periods = {settle}')
+    return str(direction), settle
 
 
 # -- the pieces of a sweep file, for files in its style -------------------------------
