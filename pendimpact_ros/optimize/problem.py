@@ -276,7 +276,7 @@ class Problem:
 
     def run_labels(self) -> list[dict[str, Any]]:
         """Return what tells the runs of a design apart: load case values, detuning."""
-        labels = []
+        labels: list[dict[str, Any]] = []
         for case in self.load_cases:
             for offsets in self.detuned:
                 label = dict(zip(self.case_columns, case.values))
