@@ -172,7 +172,7 @@ def test_an_infeasible_problem_says_so(tmp_path: Path) -> None:
     ('vary: {absorber.mass_ratio: [0.1, 0.01]}\nminimize: a_ss\n', [],
      'allowed is low < high'),
     ('vary: {absorber.mass_ratio: [0.01, 0.1]}\nminimize: a_ss\nattractors: 8\n', [],
-     'attractors: not available yet'),
+     'attractors: 8 is invalid: allowed is a square k x k'),
     ('vary: {absorber.mass_ratio: [0.01, 0.1]}\nminimize: a_ss\n', ['--front', '4:8'],
      'expected LO:HI:STEPS'),
     ('vary: {absorber.mass_ratio: [0.01, 0.1]}\nminimize: a_ss\n', ['--front', '4:8:3'],
