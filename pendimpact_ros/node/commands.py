@@ -18,7 +18,8 @@ import json
 import math
 from typing import Any, Callable, Sequence
 
-from pendimpact_ros.core.params import Params, SPEC_BY_NAME
+from pendimpact_ros.core.param_specs import SPEC_BY_NAME
+from pendimpact_ros.core.params import Params
 from pendimpact_ros.core.topics import excitation_label_error
 from pendimpact_ros.node.joint_commands import JointCommand
 

@@ -27,7 +27,8 @@ import tempfile
 from typing import Any, Mapping
 
 from pendimpact_ros.core.errors import ConfigError
-from pendimpact_ros.core.params import LOG_TIMES, NODE_NAME, Params, RERUN_MODES, spec
+from pendimpact_ros.core.param_specs import LOG_TIMES, RERUN_MODES, spec
+from pendimpact_ros.core.params import NODE_NAME, Params
 import yaml
 
 PACKAGE = 'pendimpact_ros'
