@@ -18,8 +18,8 @@ from typing import Any, Sequence
 from pendimpact_ros.cli import common as cli
 from pendimpact_ros.core.errors import ConfigError
 from pendimpact_ros.core.geometry import robot_description
-from pendimpact_ros.core.params import (
-    NODE_NAME, Params, parse_overrides, read_param_file, spec)
+from pendimpact_ros.core.param_specs import spec
+from pendimpact_ros.core.params import NODE_NAME, Params, parse_overrides, read_param_file
 
 DESCRIPTION = f"""\
 Print the URDF of the mechanism a parameter file describes: what node {NODE_NAME}

@@ -34,7 +34,7 @@ import math
 from typing import Sequence
 
 from pendimpact_ros.core.geometry import MAIN_MASS_JOINT
-from pendimpact_ros.core.params import SPEC_BY_NAME
+from pendimpact_ros.core.param_specs import SPEC_BY_NAME
 
 #: The kinds of refused joint commands, each counted in /diagnostics as
 #: ``refused_joint_commands_by_KIND``.
