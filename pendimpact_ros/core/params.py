@@ -47,6 +47,8 @@ INTEGRATORS = ('event', 'euler')
 CONTACT_MODELS = ('rigid', 'hunt_crossley', 'kelvin_voigt')
 DAMPING_MODELS = ('flores', 'lankarani_nikravesh', 'gonthier')
 RERUN_MODES = ('off', 'spawn', 'connect', 'serve', 'save')
+#: What the node's services publish on <service>/_service_event (rclpy's introspection).
+INTROSPECTION_MODES = ('off', 'metadata', 'contents')
 
 
 @dataclasses.dataclass(frozen=True)
@@ -257,6 +259,11 @@ SPECS: tuple[ParamSpec, ...] = (
               low=0.0, low_open=True, high=10000.0, read_only=True),
     ParamSpec('sim.publish_clock', 'bool', True, '-', 'publish simulated time on /clock'),
     ParamSpec('sim.start_paused', 'bool', False, '-', 'start paused (resume with ~/pause)',
+              read_only=True),
+    ParamSpec('services.introspection', 'str', 'contents', '-',
+              'service events of ~/reset, ~/pause, ~/step on <service>/_service_event: off, '
+              'metadata (who and when) or contents (with request and response); a log '
+              'records them in full whatever this says', choices=INTROSPECTION_MODES,
               read_only=True),
     ParamSpec('record.path', 'str', '', '-', 'MCAP file to record to (empty = off)',
               read_only=True),

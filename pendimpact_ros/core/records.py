@@ -329,10 +329,17 @@ def _int_or(value: float, default: int) -> int:
 
 @dataclasses.dataclass(frozen=True)
 class Output:
-    """Samples and impacts, as one call to ``Simulator.advance_to`` produced them."""
+    """
+    Samples and impacts, as one call to ``Simulator.advance_to`` produced them.
+
+    ``end`` is the simulated time [s] that call advanced to (where it failed, for the
+    output of a failure), NaN where not known (a log read back). The integrator stops
+    there, so the ends of a run's outputs are what a replay must advance to as well.
+    """
 
     samples: Samples
     impacts: ImpactEvents
+    end: float = float('nan')
 
     @classmethod
     def empty(cls) -> Output:
@@ -345,4 +352,5 @@ class Output:
         if not outputs:
             return cls.empty()
         return cls(Samples(np.concatenate([o.samples.data for o in outputs])),
-                   ImpactEvents(np.concatenate([o.impacts.data for o in outputs])))
+                   ImpactEvents(np.concatenate([o.impacts.data for o in outputs])),
+                   outputs[-1].end)

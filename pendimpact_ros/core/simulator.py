@@ -400,10 +400,11 @@ class Simulator:
                 self._t = float(self._W[L.W_T])
                 self._failure = f'{_FAILURES[status]} at t = {self._t:.9g} s'
                 raise IntegrationError(f'integration failed: {self._failure}',
-                                       _output(sample_chunks, event_chunks), self._t)
+                                       _output(sample_chunks, event_chunks, self._t),
+                                       self._t)
         # The event kernel stops at t exactly; the Euler grid may be up to a step ahead.
         self._t = t
-        return _output(sample_chunks, event_chunks)
+        return _output(sample_chunks, event_chunks, t)
 
     def _contact_extrema(self) -> dict[str, float]:
         # What the compliant contacts that ended since the accumulators were reset left;
@@ -469,10 +470,10 @@ class Simulator:
             wall_time=wall)
 
 
-def _output(samples: list[FloatArray], impacts: list[FloatArray]) -> Output:
+def _output(samples: list[FloatArray], impacts: list[FloatArray], end: float) -> Output:
     s = np.concatenate(samples) if samples else _EMPTY_S
     e = np.concatenate(impacts) if impacts else _EMPTY_E
-    return Output(Samples(s), ImpactEvents(e))
+    return Output(Samples(s), ImpactEvents(e), end)
 
 
 def run(params: Params, duration: float, *, steady_periods: int = 20,

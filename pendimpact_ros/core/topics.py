@@ -16,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 
 from pendimpact_ros.core import records as R
+from pendimpact_ros.core.params import NODE_NAME
 
 
 @dataclasses.dataclass(frozen=True)
@@ -76,7 +77,22 @@ TOPICS: dict[str, Topic] = {
     # tf2's broadcasters: depth 100; static transforms are latched.
     '/tf': Topic('tf2_msgs/msg/TFMessage', 100, node=False),
     '/tf_static': Topic('tf2_msgs/msg/TFMessage', 1, latched=True, node=False),
+    # Service introspection (services.introspection): rclpy publishes an event when a
+    # request is received and when its response is sent, of rosidl's `<srv>_Event`
+    # types. Deep enough for a burst of calls (node.qos.SERVICE_DEPTH).
+    **{f'{name}/_service_event': Topic(f'std_srvs/srv/{srv}_Event', 1000)
+       for name, srv in (('~/reset', 'Trigger'), ('~/pause', 'SetBool'),
+                         ('~/step', 'Trigger'))},
+    # Only in a log: the simulated times [s] the node advanced the engine to, in order
+    # (float64, exact), one message per batch written, stamped with the time the batch
+    # starts at. The integrator stops at each, so a replay needs them to take the same
+    # steps (docs/replay.md).
+    'replay/advance_times': Topic('std_msgs/msg/Float64MultiArray', 10, node=False),
 }
+
+#: The node's services, by name, and the service event topics that introspection adds.
+SERVICE_EVENT_TOPICS = {name: f'{name}/_service_event' for name in
+                        ('~/reset', '~/pause', '~/step')}
 
 
 #: What joint_states carries of each joint, as sample columns (position, velocity,
@@ -88,8 +104,14 @@ ACCEL_COLUMN = R.S_XDD
 
 
 def resolve(name: str, namespace: str = '') -> str:
-    """Return the absolute topic name of ``name`` in ``namespace`` (``'/rig1'`` or ``''``)."""
+    """
+    Return the absolute topic name of ``name`` in ``namespace`` (``'/rig1'`` or ``''``).
+
+    ``~/`` is the node's private namespace: ``~/reset`` is ``/rig1/pendimpact_sim/reset``.
+    """
     if name.startswith('/'):
         return name
+    if name.startswith('~/'):
+        return resolve(f'{NODE_NAME}/{name[2:]}', namespace)
     ns = namespace.strip('/')
     return f'/{ns}/{name}' if ns else f'/{name}'

@@ -102,6 +102,13 @@ class MessageFactory:
             layout=msg['std_msgs/msg/MultiArrayLayout'](dim=[], data_offset=0),
             data=np.array(event.message_values(), dtype=np.float64)))
 
+    def times(self, times: Sequence[float]) -> bytes:
+        """Return a ``replay/advance_times`` payload: ``times`` [s] as float64, exactly."""
+        msg = typestore.types()
+        return typestore.encode(msg['std_msgs/msg/Float64MultiArray'](
+            layout=msg['std_msgs/msg/MultiArrayLayout'](dim=[], data_offset=0),
+            data=np.array(times, dtype=np.float64)))
+
     def impact_fields(self) -> bytes:
         """Return the ``impacts/fields`` payload."""
         return _string(impact_fields_json())
@@ -146,14 +153,19 @@ class _Writer:
                   '/tf': self.factory.tf.layout is not None,
                   '/clock': bool(params['sim.publish_clock'])}
         self._cids = [log.channel(name) if on else -1 for name, on in wanted.items()]
+        self._reached = start_time      # the last time the engine was advanced to
 
     def output(self, samples: FloatArray, impacts: FloatArray,
-               extra: Sequence[tuple[int, str, bytes]] = ()) -> None:
+               extra: Sequence[tuple[int, str, bytes]] = (),
+               ends: Sequence[float] = ()) -> None:
         """
         Write samples (rows ``records.S_*``), impacts (rows ``records.E_*``) and ``extra``.
 
-        ``extra`` holds ready payloads ``(t_ns, topic, payload)``. Everything is written
-        in time order (stable), so chunks never overlap in time.
+        ``extra`` holds ready payloads ``(t_ns, topic, payload)``; ``ends`` the times [s]
+        the outputs of these samples advanced to, in order: one ``replay/advance_times``
+        message stamped where they start, so that it comes before their samples in the
+        file (a file cut short loses samples before it loses their times). Everything is
+        written in time order (stable), so chunks never overlap in time.
         """
         times: list[npt.NDArray[np.int64]] = []
         ranks: list[npt.NDArray[np.int64]] = []
@@ -179,6 +191,11 @@ class _Writer:
                 [self.factory.impact(e) for e in events])
         for t_ns_extra, name, payload in extra:
             add([t_ns_extra], 5, self.log.channel(name), [payload])
+        known = [end for end in ends if end == end]
+        if known:
+            add([to_nanoseconds(self._reached)], 5, self.log.channel('replay/advance_times'),
+                [self.factory.times(known)])
+            self._reached = known[-1]
         if not payloads:
             return
         t_all, rank_all = np.concatenate(times), np.concatenate(ranks)
@@ -189,11 +206,18 @@ class _Writer:
                              [payloads[i] for i in order.tolist()])
         self.log.flush_if_due()
 
-    def parameters(self, params: Params, t_ns: int) -> None:
-        """Note a new parameter set in force from ``t_ns`` on."""
-        self.log.add_metadata(f'{METADATA_NAME}.parameters', {
-            't': repr(t_ns / NS_PER_S),
-            'parameters': json.dumps(params.to_flat(), sort_keys=True)})
+    def parameters(self, params: Params, t_ns: int, applied: float) -> None:
+        """
+        Note a new parameter set in force from the sample at ``t_ns`` on.
+
+        ``applied`` [s] is the exact simulated time the engine took it (NaN: unknown),
+        often between that sample and the one before (an excitation switch at a phase).
+        """
+        record = {'t': repr(t_ns / NS_PER_S),
+                  'parameters': json.dumps(params.to_flat(), sort_keys=True)}
+        if applied == applied:
+            record['applied'] = repr(float(applied))
+        self.log.add_metadata(f'{METADATA_NAME}.parameters', record)
 
 
 # -- the recorder the node and simulate use -------------------------------------------
@@ -240,6 +264,8 @@ class Recorder:
                  close_timeout: float = CLOSE_TIMEOUT) -> None:
         self.path = Path(path)
         self._params = params
+        self._pending: tuple[Params, float] | None = None   # a set not noted yet
+        self._reached = start_time      # the time the last output advanced to
         self._closed = False
         options = {'overwrite': overwrite, 'namespace': namespace, 'sample_rate': sample_rate,
                    'robot_description': robot_description, 'start_time': start_time}
@@ -279,7 +305,9 @@ class Recorder:
         """Record what one :meth:`Simulator.advance_to` produced (samples and impacts)."""
         if self._closed:
             return
-        self._handover.put(('output', output.samples.data, output.impacts.data))
+        # The end as an array, so that the handover merges outputs (coalesce_outputs).
+        self._handover.put(('output', output.samples.data, output.impacts.data,
+                            np.array([output.end])))
 
     def record_message(self, topic: str, msg: Any, t: float) -> None:
         """
@@ -303,22 +331,32 @@ class Recorder:
         # Encoded where the file is written: here it is only copied (see typestore.plain).
         self._handover.put(('message', to_nanoseconds(t), topic, typestore.plain(msg)))
 
-    def record_parameters(self, params: Params, t: float) -> None:
-        """Record that a new parameter set is in force from simulated time ``t`` [s] on."""
+    def record_parameters(self, params: Params, t: float, *,
+                          applied: float = float('nan')) -> None:
+        """
+        Record that a new parameter set is in force from the sample at ``t`` [s] on.
+
+        ``applied``: the exact simulated time [s] the engine took it, if known.
+        """
         if self._closed:
             return
-        self._handover.put(('parameters', params.to_flat(), to_nanoseconds(t)))
+        self._handover.put(('parameters', params.to_flat(), to_nanoseconds(t), applied))
 
     # -- the node's sink interface (pendimpact_ros.sinks.fanout.Sink) -------------------------
 
     def on_output(self, output: Output, params: Params, episode: int) -> None:
         """Record one core output; a new parameter set in force is noted first."""
-        # Noted at the first sample it is in force for: an output without samples leaves
-        # it for the next one.
-        if params is not self._params and len(output.samples):
+        # The engine took it where the output before ended; it is noted at the first
+        # sample it is in force for (an output without samples leaves it for the next).
+        if params is not self._params:
             if params != self._params:
-                self.record_parameters(params, float(output.samples.t[0]))
+                self._pending = (params, self._reached)
             self._params = params
+        if self._pending is not None and len(output.samples):
+            changed, applied = self._pending
+            self._pending = None
+            self.record_parameters(changed, float(output.samples.t[0]), applied=applied)
+        self._reached = output.end
         self.record_output(output)
 
     def on_command(self, topic: str, message: Any, sim_time: float) -> None:
@@ -356,27 +394,30 @@ def _apply(writer: _Writer, items: Sequence[tuple[Any, ...]]) -> None:
     samples: list[FloatArray] = []
     impacts: list[FloatArray] = []
     extra: list[tuple[int, str, bytes]] = []
+    ends: list[float] = []
 
     def write() -> None:
-        if samples or impacts or extra:
+        if samples or impacts or extra or ends:
             writer.output(np.concatenate(samples) if samples else np.empty((0, R.NS)),
                           np.concatenate(impacts) if impacts else np.empty((0, R.NE)),
-                          extra)
+                          extra, ends)
         samples.clear()
         impacts.clear()
         extra.clear()
+        ends.clear()
 
     for item in items:
         kind = item[0]
         if kind == 'output':
             samples.append(item[1])
             impacts.append(item[2])
+            ends.extend(item[3].tolist())
         elif kind == 'message':
             _, t_ns, topic, message = item
             extra.append((t_ns, topic, typestore.serialize(TOPICS[topic].typename, message)))
         elif kind == 'parameters':
             write()
-            writer.parameters(Params(item[1]), item[2])
+            writer.parameters(Params(item[1]), item[2], item[3])
     write()
 
 

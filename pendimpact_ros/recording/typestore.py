@@ -62,12 +62,48 @@ class MessageDefinition:
     type_hash: str
 
 
+#: The field rosidl gives an empty structure, which rclpy's classes do not show.
+_EMPTY = 'structure_needs_at_least_one_member'
+#: The services of the node (std_srvs), by type: the fields of request and response. rosbags'
+#: store of Jazzy has service_msgs but no std_srvs. An empty request has the one byte
+#: rosidl gives every empty structure.
+_SERVICES = {
+    'Trigger': (f'uint8 {_EMPTY}', 'bool success\nstring message'),
+    'SetBool': ('bool data', 'bool success\nstring message'),
+}
+
+
 @functools.lru_cache(maxsize=None)
 def store() -> Typestore:
-    """Return the typestore of ROS 2 Jazzy (loaded once; about 0.1 s)."""
+    """Return the typestore of ROS 2 Jazzy with the node's service types (loaded once)."""
     from rosbags.typesys import get_typestore, Stores
 
-    return get_typestore(Stores.ROS2_JAZZY)
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    typestore.register(_service_types())
+    return typestore
+
+
+def _service_types() -> dict[str, Any]:
+    # Each service's request, response and the event rclpy's introspection publishes
+    # (rosidl's <srv>_Event: the event's info and at most one request and one response),
+    # named pkg/srv/Type as rosidl names them (rosbags' parser would say pkg/msg/Type).
+    from rosbags.interfaces import Nodetype
+    from rosbags.typesys import get_types_from_msg
+
+    def named(name: str, text: str) -> dict[str, Any]:
+        ((_, (consts, fields)),) = get_types_from_msg(text, name).items()
+        return {name: (consts, fields)}
+
+    found: dict[str, Any] = {}
+    for srv, (request, response) in _SERVICES.items():
+        name = f'std_srvs/srv/{srv}'
+        found |= named(f'{name}_Request', request) | named(f'{name}_Response', response)
+        info = (Nodetype.NAME, 'service_msgs/msg/ServiceEventInfo')
+        found[f'{name}_Event'] = ([], [
+            ('info', info),
+            ('request', (Nodetype.SEQUENCE, ((Nodetype.NAME, f'{name}_Request'), 1))),
+            ('response', (Nodetype.SEQUENCE, ((Nodetype.NAME, f'{name}_Response'), 1)))])
+    return found
 
 
 @functools.lru_cache(maxsize=None)
@@ -81,9 +117,56 @@ def definition(typename: str) -> MessageDefinition:
         If the type is not in the store.
 
     """
-    text, _ = store().generate_msgdef(typename, ros_version=2)
+    text = (_service_event_text(typename) if typename.endswith('_Event')
+            else store().generate_msgdef(typename, ros_version=2)[0])
     return MessageDefinition(name=typename, encoding='ros2msg', text=text,
-                             type_hash=store().hash_rihs01(typename))
+                             type_hash=_rihs01(typename))
+
+
+def _rihs01(typename: str) -> str:
+    # rosbags hashes a `char` as a type of its own; rosidl reads it as uint8 (so
+    # service_msgs/ServiceEventInfo's client_gid), and the hash must be rosidl's.
+    from rosbags.interfaces import Nodetype
+
+    def as_rosidl(desc: Any) -> Any:
+        kind, arg = desc
+        if kind == Nodetype.BASE and arg[0] == 'char':
+            return (kind, ('uint8', arg[1]))
+        if kind in (Nodetype.ARRAY, Nodetype.SEQUENCE):
+            return (kind, (as_rosidl(arg[0]), arg[1]))
+        return desc
+
+    fielddefs = {name: (consts, [(field, as_rosidl(desc)) for field, desc in fields])
+                 for name, (consts, fields) in store().fielddefs.items()}
+    return str(type(store()).hash_rihs01(SimpleNamespace(fielddefs=fielddefs), typename))
+
+
+def _service_event_text(typename: str) -> str:
+    # rosbags writes msg types only; rosbag2 writes a service event's schema as the event's
+    # fields, then a section for each type it uses, the service's own named pkg/srv/Type.
+    rule = '=' * 80
+    name = typename.removesuffix('_Event')
+    sections = [_fields_text(typename)]
+    for part in (f'{name}_Request', f'{name}_Response'):
+        sections.append(f'{rule}\nMSG: {part}\n{_fields_text(part)}')
+    info = store().generate_msgdef('service_msgs/msg/ServiceEventInfo', ros_version=2)[0]
+    sections.append(f'{rule}\nMSG: service_msgs/msg/ServiceEventInfo\n{info}')
+    return '\n'.join(sections)
+
+
+def _fields_text(typename: str) -> str:
+    from rosbags.interfaces import Nodetype
+
+    lines = []
+    for field, (kind, arg) in store().fielddefs[typename][1]:
+        if kind == Nodetype.BASE:
+            lines.append(f'{arg[0]} {field}')
+        elif kind == Nodetype.NAME:
+            lines.append(f'{arg} {field}')
+        else:
+            (_, element), bound = arg
+            lines.append(f'{element}[<={bound}] {field}')
+    return '\n'.join(lines) + '\n'
 
 
 def types() -> dict[str, Any]:
@@ -130,7 +213,8 @@ def convert(typename: str, message: Any) -> Any:
     """Return ``message`` (fields read by name) as an instance of the store's class."""
     fields = store().fielddefs[typename][1]
     return store().types[typename](**{
-        name: _value(desc, getattr(message, name)) for name, desc in fields})
+        name: _value(desc, getattr(message, name, 0) if name == _EMPTY else
+                     getattr(message, name)) for name, desc in fields})
 
 
 def plain(message: Any) -> Any:

@@ -153,7 +153,8 @@ def coalesce_outputs(items: list[tuple[Any, ...]]) -> list[tuple[Any, ...]]:
     At 1 kHz a handover holds about fifty one-row outputs; pickling them one by one costs
     some 170 us of the node's time, one concatenated array 5 us. Two outputs merge when
     nothing else about them differs: every further field of the later one is None (no
-    change, such as no new parameter set) or equal to the earlier one's (the episode).
+    change, such as no new parameter set) or equal to the earlier one's (the episode);
+    a further field that is an array (the recorder's advance times) is concatenated too.
     """
     merged: list[tuple[Any, ...]] = []
     run: list[tuple[Any, ...]] = []
@@ -163,13 +164,17 @@ def coalesce_outputs(items: list[tuple[Any, ...]]) -> list[tuple[Any, ...]]:
             merged.append(run[0])
         elif run:
             head = run[0]
-            merged.append((head[0], np.concatenate([item[1] for item in run]),
-                           np.concatenate([item[2] for item in run]), *head[3:]))
+            merged.append((head[0], *(
+                np.concatenate([item[k] for item in run])
+                if k < 3 or isinstance(head[k], np.ndarray) else head[k]
+                for k in range(1, len(head)))))
         run.clear()
 
     for item in items:
         if item[0] == 'output' and run and len(item) == len(run[0]) and all(
-                item[k] is None or _same(item[k], run[0][k]) for k in range(3, len(item))):
+                item[k] is None or _same(item[k], run[0][k])
+                or isinstance(item[k], np.ndarray) and isinstance(run[0][k], np.ndarray)
+                for k in range(3, len(item))):
             run.append(item)
             continue
         flush()

@@ -270,8 +270,9 @@ def test_topics_have_the_nodes_qos() -> None:
     from pendimpact_ros.node import qos
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
 
-    # Every topic of the node, and besides them only what tf2's broadcasters would publish.
-    assert set(qos.PROFILES) == set(TOPICS) - {'/tf', '/tf_static'}
+    # Every topic of the node, and besides them only what tf2's broadcasters would publish
+    # and the times a replay advances to.
+    assert set(qos.PROFILES) == set(TOPICS) - {'/tf', '/tf_static', 'replay/advance_times'}
     for name, profile in qos.PROFILES.items():
         topic = TOPICS[name]
         assert profile.history == HistoryPolicy.KEEP_LAST, name
