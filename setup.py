@@ -23,6 +23,7 @@ PROGRAMS = {
     'review': 'pendimpact_ros.cli.review:main',
     'analyze': 'pendimpact_ros.cli.analyze:main',
     'optimize': 'pendimpact_ros.cli.optimize:main',
+    'replay': 'pendimpact_ros.cli.replay:main',
 }
 
 INSTALL_REQUIRES = [

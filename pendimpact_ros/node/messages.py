@@ -12,7 +12,7 @@ serializes a message when it publishes, so refilling it afterwards is safe.
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import Any, Sequence
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
@@ -35,6 +35,27 @@ def set_stamp(stamp: Time, t: float) -> None:
     sec, nanosec = divmod(to_nanoseconds(t), NS_PER_S)
     stamp.sec = sec
     stamp.nanosec = nanosec
+
+
+def service_events(srv_type: Any, request: Any, response: Any, t: float,
+                   sequence: int) -> tuple[Any, Any]:
+    """
+    Return the two events of one call of a service of ``srv_type``, stamped ``t`` [s].
+
+    What rclpy's introspection (with contents) publishes on ``<service>/_service_event``
+    when the service receives a request and when it sends the response, but stamped with
+    simulated time, numbered ``sequence`` by the node (rclpy numbers per client), and
+    with a zero client id (a callback does not see the client's).
+    """
+    events = []
+    for kind, requests, responses in (('REQUEST_RECEIVED', [request], []),
+                                      ('RESPONSE_SENT', [], [response])):
+        event = srv_type.Event(request=requests, response=responses)
+        event.info.event_type = getattr(type(event.info), kind)
+        set_stamp(event.info.stamp, t)
+        event.info.sequence_number = sequence
+        events.append(event)
+    return events[0], events[1]
 
 
 def time_message(t: float) -> Time:

@@ -20,10 +20,13 @@ The commands
     the typed commands of :mod:`pendimpact_ros.node.commands`; the tick
     applies the queue, in arrival order, at a step boundary before it advances, so all
     mutation of the simulation happens in one place and at the simulated time at which
-    the command arrived (simulated time does not move between ticks). Bad input is
-    refused with a throttled warning and counted in diagnostics; the simulation goes
-    on unchanged. The services answer at once, their ``message`` a JSON object with
-    the reply's data by name (docs/node.md).
+    the command arrived (simulated time does not move between ticks), or after the
+    ``~/step`` calls queued before it: the sinks receive each command with that time
+    (a log can be replayed, docs/replay.md). Bad input is refused with a throttled
+    warning and counted in diagnostics; the simulation goes on unchanged. The services
+    answer at once, their ``message`` a JSON object with the reply's data by name
+    (docs/node.md), and publish their calls as service events
+    (``services.introspection``); the sinks receive every call's events in full.
 
 The parameters
     Declared, validated and committed by :mod:`pendimpact_ros.node.parameters`: a set
@@ -85,6 +88,7 @@ from pendimpact_ros.core.param_files import check_param_files
 from pendimpact_ros.core.params import NODE_NAME, Params
 from pendimpact_ros.core.records import NS_PER_S, Output
 from pendimpact_ros.core.simulator import Simulator, Status
+from pendimpact_ros.core.topics import SERVICE_EVENT_TOPICS
 from pendimpact_ros.node import messages as rm
 from pendimpact_ros.node import qos
 from pendimpact_ros.node.commands import (
@@ -105,6 +109,7 @@ from rclpy.exceptions import ParameterNotDeclaredException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.service_introspection import ServiceIntrospectionState
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray, String
@@ -203,9 +208,18 @@ class SimNode(Node):
                                  qos.COMMANDS)
         self.create_subscription(WrenchStamped, 'external_force', self._on_force,
                                  qos.COMMANDS)
-        self.create_service(Trigger, '~/reset', self._on_reset, qos_profile=qos.SERVICES)
-        self.create_service(SetBool, '~/pause', self._on_pause, qos_profile=qos.SERVICES)
-        self.create_service(Trigger, '~/step', self._on_step, qos_profile=qos.SERVICES)
+        services = [self.create_service(Trigger, '~/reset', self._on_reset,
+                                        qos_profile=qos.SERVICES),
+                    self.create_service(SetBool, '~/pause', self._on_pause,
+                                        qos_profile=qos.SERVICES),
+                    self.create_service(Trigger, '~/step', self._on_step,
+                                        qos_profile=qos.SERVICES)]
+        self._calls = dict.fromkeys(SERVICE_EVENT_TOPICS, 0)
+        introspection = str(params['services.introspection'])
+        if introspection != 'off':
+            state = getattr(ServiceIntrospectionState, introspection.upper())
+            for service, name in zip(services, SERVICE_EVENT_TOPICS.values()):
+                service.configure_introspection(self.get_clock(), qos.PROFILES[name], state)
         self._pub_fields.publish(rm.impact_fields_message())
         self._pub_urdf.publish(String(data=self._description))
 
@@ -239,8 +253,21 @@ class SimNode(Node):
         # The node's own set (the excitation topic's): a refusal is a refused command.
         return Node.set_parameters_atomically(self, parameters)
 
+    def _effect_time(self) -> float:
+        """Return the simulated time [s] a command queued now takes effect at."""
+        # The tick applies the queue in order: after the steps queued before it.
+        steps = self._queue.count(Step)
+        return (self._pacer.k + steps) / self._rate if steps else self._sim.t
+
+    def _served(self, name: str, srv_type: Any, request: Any, response: Any,
+                t: float) -> None:
+        # What introspection publishes, for the sinks (a log holds every call in full).
+        self._calls[name] += 1
+        for event in rm.service_events(srv_type, request, response, t, self._calls[name]):
+            self._sinks.published(SERVICE_EVENT_TOPICS[name], event, t)
+
     def _on_excitation(self, msg: Float64MultiArray) -> None:
-        self._sinks.command('excitation', msg, self._sim.t)
+        self._sinks.command('excitation', msg, self._effect_time())
         self._commands['excitation'] += 1
         values = list(msg.data)
         error = excitation_error(values)
@@ -260,10 +287,10 @@ class SimNode(Node):
             self._reject('excitation', error)
 
     def _on_force(self, msg: WrenchStamped) -> None:
-        self._sinks.command('external_force', msg, self._sim.t)
+        now = self._effect_time()
+        self._sinks.command('external_force', msg, now)
         self._commands['external_force'] += 1
         force = msg.wrench.force.x
-        now = self._sim.t
         timeout = float(self._gate.accepted['external_force.timeout'])
         stamp = rm.stamp_seconds(msg.header.stamp)
         if stamp == 0.0:
@@ -277,26 +304,31 @@ class SimNode(Node):
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:
-        self._sinks.command('~/reset', request, self._sim.t)
+        t = self._effect_time()
+        self._sinks.command('~/reset', request, t)
         # Each reset queued starts an episode of its own.
         episode = self._sim.episode + self._queue.count(Reset) + 1
         self._queue.put(Reset(tuple(self._gate.accepted['initial.state'])))
         response.success = True
-        response.message = reset_reply(episode, self._sim.t)
+        response.message = reset_reply(episode, t)
+        self._served('~/reset', Trigger, request, response, t)
         return response
 
     def _on_pause(self, request: SetBool.Request, response: SetBool.Response
                   ) -> SetBool.Response:
-        self._sinks.command('~/pause', request, self._sim.t)
+        t = self._effect_time()
+        self._sinks.command('~/pause', request, t)
         pause = bool(request.data)
         self._queue.put(Pause(pause))
         response.success = True
-        response.message = pause_reply(pause, self._sim.t)
+        response.message = pause_reply(pause, t)
+        self._served('~/pause', SetBool, request, response, t)
         return response
 
     def _on_step(self, request: Trigger.Request, response: Trigger.Response
                  ) -> Trigger.Response:
-        self._sinks.command('~/step', request, self._sim.t)
+        t = self._effect_time()
+        self._sinks.command('~/step', request, t)
         steps = self._queue.count(Step)
         if not self._queue.paused_after(self._paused):
             response.success = False
@@ -316,6 +348,7 @@ class SimNode(Node):
             self._queue.put(Step())
             response.success = True
             response.message = step_reply((self._pacer.k + steps + 1) / self._rate)
+        self._served('~/step', Trigger, request, response, t)
         return response
 
     def _check_params(self, params: Params) -> None:

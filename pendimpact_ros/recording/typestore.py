@@ -142,16 +142,22 @@ def _rihs01(typename: str) -> str:
 
 
 def _service_event_text(typename: str) -> str:
-    # rosbags writes msg types only; rosbag2 writes a service event's schema as the event's
-    # fields, then a section for each type it uses, the service's own named pkg/srv/Type.
+    # rosbags writes msg types only. A service event: its fields, then a section for each
+    # type it uses, every name in the pkg/Type form that readers of ros2msg resolve
+    # (mcap-ros2-support refuses pkg/srv/Type in a field).
     rule = '=' * 80
     name = typename.removesuffix('_Event')
     sections = [_fields_text(typename)]
     for part in (f'{name}_Request', f'{name}_Response'):
-        sections.append(f'{rule}\nMSG: {part}\n{_fields_text(part)}')
+        sections.append(f'{rule}\nMSG: {_short(part)}\n{_fields_text(part)}')
     info = store().generate_msgdef('service_msgs/msg/ServiceEventInfo', ros_version=2)[0]
-    sections.append(f'{rule}\nMSG: service_msgs/msg/ServiceEventInfo\n{info}')
+    sections.append(f'{rule}\nMSG: service_msgs/ServiceEventInfo\n{info}')
     return '\n'.join(sections)
+
+
+def _short(typename: str) -> str:
+    package, _, name = typename.split('/')
+    return f'{package}/{name}'
 
 
 def _fields_text(typename: str) -> str:
@@ -162,10 +168,10 @@ def _fields_text(typename: str) -> str:
         if kind == Nodetype.BASE:
             lines.append(f'{arg[0]} {field}')
         elif kind == Nodetype.NAME:
-            lines.append(f'{arg} {field}')
+            lines.append(f'{_short(arg)} {field}')
         else:
             (_, element), bound = arg
-            lines.append(f'{element}[<={bound}] {field}')
+            lines.append(f'{_short(element)}[<={bound}] {field}')
     return '\n'.join(lines) + '\n'
 
 

@@ -41,6 +41,22 @@ def rerun(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess[str
                           timeout=timeout, check=False, env=env)
 
 
+#: Types that neither reader decodes: rosbags' store has no std_srvs (and its MCAP reader
+#: renames pkg/srv/X_Event), mcap-ros2-support's parser refuses a `_` in a type name.
+SERVICE_EVENT_TYPES = ('std_srvs/srv/',)
+
+
+def decode_service_event(typename: str, data: bytes) -> Any:
+    """Decode a service event with rclpy and the type support of the std_srvs wheel."""
+    import importlib
+
+    from rclpy.serialization import deserialize_message
+
+    package, _, name = typename.split('/')
+    service = getattr(importlib.import_module(f'{package}.srv'), name.removesuffix('_Event'))
+    return deserialize_message(data, service.Event)
+
+
 @dataclasses.dataclass
 class Content:
     """What a reader saw: per topic the type, the log times [ns] and the decoded messages."""
@@ -70,7 +86,10 @@ def read_rosbags(path: Path) -> Content:
             assert isinstance(connection.ext, ConnectionExtRosbag2)    # an MCAP file
             qos[connection.topic] = connection.ext.offered_qos_profiles
         for connection, t_ns, raw in reader.messages():
-            messages[connection.topic].append(reader.deserialize(raw, connection.msgtype))
+            messages[connection.topic].append(
+                decode_service_event(connection.msgtype, raw)
+                if connection.msgtype.startswith(SERVICE_EVENT_TYPES)
+                else reader.deserialize(raw, connection.msgtype))
             times[connection.topic].append(t_ns)
     return Content(types, dict(times), dict(messages), qos)
 
@@ -88,9 +107,15 @@ def read_mcap(path: Path) -> tuple[Content, dict[str, dict[str, str]], Any]:
         reader = make_reader(stream, decoder_factories=[DecoderFactory()])
         header = reader.get_header()
         assert header.profile == 'ros2'
-        for schema, channel, message, decoded in reader.iter_decoded_messages(
-                log_time_order=False):
+        factory = DecoderFactory()
+        for schema, channel, message in reader.iter_messages(log_time_order=False):
             assert schema is not None        # every channel of a ros2 profile has one
+            if schema.name.startswith(SERVICE_EVENT_TYPES):
+                decoded = decode_service_event(schema.name, message.data)
+            else:
+                decoder = factory.decoder_for(channel.message_encoding, schema)
+                assert decoder is not None
+                decoded = decoder(message.data)
             types[channel.topic] = schema.name
             qos[channel.topic] = channel.metadata['offered_qos_profiles']
             assert channel.message_encoding == 'cdr' and schema.encoding == 'ros2msg'
