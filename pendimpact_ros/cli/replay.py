@@ -42,7 +42,7 @@ def build_parser(prog: str) -> cli.ArgumentParser:
     parser = cli.ArgumentParser(prog=prog, description=DESCRIPTION)
     parser.add_argument('log', metavar='LOG.mcap', help='the log to replay')
     parser.add_argument('--tolerance', type=float, default=TOLERANCE, metavar='TOL',
-                        help='largest difference accepted, in each value\'s unit '
+                        help="largest difference accepted, in each value's unit "
                              f'(default {TOLERANCE:g})')
     return parser
 

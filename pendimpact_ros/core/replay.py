@@ -6,9 +6,10 @@ changed between two of them: parameter sets, external forces (held, then ended b
 watchdog), actuator efforts, resets. :func:`replay` does the same from plain records
 (:class:`~pendimpact_ros.core.replay_inputs.LogInputs`, read from a log by
 :mod:`pendimpact_ros.recording.replay_log`) and compares the samples and impacts it
-produces with those recorded (:class:`~pendimpact_ros.core.replay_inputs.Recorded`). The engine stops its integration at every time it is advanced to,
-so a replay advances to the same times (the node records them) and, given the same
-inputs at the same times, reproduces the run bit for bit.
+produces with those recorded (:class:`~pendimpact_ros.core.replay_inputs.Recorded`).
+The engine stops its integration at every time it is advanced to, so a replay advances
+to the same times (the node records them) and, given the same inputs at the same times,
+reproduces the run bit for bit.
 
 What happens when, as the node does it (:mod:`pendimpact_ros.node.sim_node`):
 
@@ -31,7 +32,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import math
-from typing import Callable, Sequence
+from typing import Callable
 
 import numpy as np
 import numpy.typing as npt
@@ -45,6 +46,7 @@ from pendimpact_ros.core.simulator import Simulator
 from pendimpact_ros.core.topics import JOINT_STATE_COLUMNS
 
 FloatArray = npt.NDArray[np.float64]
+
 
 @dataclasses.dataclass(frozen=True)
 class Parting:

@@ -20,6 +20,8 @@ IntArray = npt.NDArray[np.int64]
 
 #: The joint an actuator effort (``joint_commands``) drives.
 DRIVEN_JOINT = 'main_mass_joint'
+
+
 @dataclasses.dataclass(frozen=True)
 class ParameterSet:
     """Parameters in force from simulated time ``applied`` [s] on (exact)."""

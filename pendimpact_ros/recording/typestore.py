@@ -18,7 +18,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 from types import SimpleNamespace
-from typing import Any, TYPE_CHECKING
+from typing import Any, cast, TYPE_CHECKING
 
 import numpy as np
 
@@ -138,7 +138,9 @@ def _rihs01(typename: str) -> str:
 
     fielddefs = {name: (consts, [(field, as_rosidl(desc)) for field, desc in fields])
                  for name, (consts, fields) in store().fielddefs.items()}
-    return str(type(store()).hash_rihs01(SimpleNamespace(fielddefs=fielddefs), typename))
+    # hash_rihs01 reads nothing of the store but its fielddefs.
+    fake: Any = SimpleNamespace(fielddefs=fielddefs)
+    return str(type(store()).hash_rihs01(fake, typename))
 
 
 def _service_event_text(typename: str) -> str:
@@ -164,7 +166,8 @@ def _fields_text(typename: str) -> str:
     from rosbags.interfaces import Nodetype
 
     lines = []
-    for field, (kind, arg) in store().fielddefs[typename][1]:
+    for field, desc in store().fielddefs[typename][1]:
+        kind, arg = cast(Any, desc)
         if kind == Nodetype.BASE:
             lines.append(f'{arg[0]} {field}')
         elif kind == Nodetype.NAME:

@@ -175,8 +175,8 @@ def _rewrite(src: Path, dst: Path, *, message: Callable[[str, int, bytes], bytes
         writer.finish()  # type: ignore[no-untyped-call]
 
 
-def test_a_sample_edited_by_hand_is_caught_at_its_time(run: tuple[Path, Any],
-                                                        tmp_path: Path) -> None:
+def test_a_sample_edited_by_hand_is_caught_at_its_time(
+        run: tuple[Path, Any], tmp_path: Path) -> None:
     from rosbags.typesys import get_typestore, Stores
 
     log, _ = run
