@@ -42,16 +42,17 @@ class Sink(Protocol):
 
         ``topic`` is the name in docs/node.md (``excitation``,
         ``external_force``, ``~/reset``, ``~/pause``, ``~/step``), ``message`` the
-        message or service request, ``sim_time`` [s] the simulated time it arrived at,
-        which is also the time it takes effect if valid (``excitation`` with a phase:
-        when the phase is reached).
+        message or service request, ``sim_time`` [s] the simulated time it takes effect
+        at if valid: the time it arrived at, or after the ``~/step`` calls queued before
+        it (``excitation`` with a phase: when the phase is reached).
         """
 
     def close(self) -> None:
         """Finish; the node calls it once, when it shuts down."""
 
     # A sink may also have on_published(topic, message, sim_time): it then receives what
-    # the node publishes besides the core output (/diagnostics), e.g. to record it; and
+    # the node publishes besides the core output (/diagnostics, and the service events
+    # of every call, ~/reset/_service_event and so on), e.g. to record it; and
     # status() -> pendimpact_ros.sinks.worker.SinkStatus, reported in /diagnostics.
 
 
