@@ -14,6 +14,8 @@ import pytest
     ('main_mass/accel', 'rig1/', '/rig1/main_mass/accel'),
     ('main_mass/accel', '/a/b', '/a/b/main_mass/accel'),
     ('/clock', '/rig1', '/clock'),
+    ('~/reset/_service_event', '/rig1', '/rig1/pendimpact_sim/reset/_service_event'),
+    ('~/step', '', '/pendimpact_sim/step'),
 ])
 def test_relative_names_resolve_in_the_namespace(name: str, namespace: str,
                                                  absolute: str) -> None:
@@ -22,12 +24,16 @@ def test_relative_names_resolve_in_the_namespace(name: str, namespace: str,
 
 def test_every_topic_names_a_full_type_and_a_positive_depth() -> None:
     for name, topic in TOPICS.items():
-        assert re.fullmatch(r'[a-z0-9_]+/msg/[A-Z][A-Za-z0-9]*', topic.typename), name
+        # A message, or the event of a service (rosidl's pkg/srv/Name_Event).
+        assert re.fullmatch(r'[a-z0-9_]+/msg/[A-Z][A-Za-z0-9]*', topic.typename) or (
+            name.endswith('/_service_event')
+            and re.fullmatch(r'[a-z0-9_]+/srv/[A-Z][A-Za-z0-9]*_Event', topic.typename)), name
         assert topic.depth >= 1, name
 
 
 def test_only_the_logs_own_topics_are_not_the_nodes() -> None:
-    assert {name for name, topic in TOPICS.items() if not topic.node} == {'/tf', '/tf_static'}
+    assert {name for name, topic in TOPICS.items() if not topic.node} == {
+        '/tf', '/tf_static', 'replay/advance_times'}
     # What is sent once is latched, with nothing to keep but the last.
     for name, topic in TOPICS.items():
         if topic.latched:
