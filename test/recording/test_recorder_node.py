@@ -97,7 +97,8 @@ def test_a_stopped_node_leaves_a_complete_log(tmp_path: Path, stop: signal.Signa
         f'{ns}/external_force': 'geometry_msgs/msg/WrenchStamped',
         '/clock': 'rosgraph_msgs/msg/Clock',
         '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
-        '/tf': 'tf2_msgs/msg/TFMessage', '/tf_static': 'tf2_msgs/msg/TFMessage'}
+        '/tf': 'tf2_msgs/msg/TFMessage', '/tf_static': 'tf2_msgs/msg/TFMessage',
+        f'{ns}/replay/advance_times': 'std_msgs/msg/Float64MultiArray'}
     types = {t: v for t, v in content.types.items() if t != f'{ns}/impacts'}
     assert types == expected_types, output
     counts = content.counts()

@@ -150,7 +150,10 @@ def _namespace(message: Any) -> Any:
 
 
 def test_every_topic_type_is_tested() -> None:
-    assert set(MAKERS) == {topic.typename for topic in TOPICS.values()}
+    # The service events, which rosbags' store lacks, are checked against rclpy and the
+    # std_srvs wheel in test_replay.py.
+    assert set(MAKERS) == {topic.typename for topic in TOPICS.values()
+                           if not topic.typename.endswith('_Event')}
 
 
 @pytest.mark.parametrize('typename', sorted(MAKERS))
