@@ -24,6 +24,7 @@ PROGRAMS = {
     'analyze': 'pendimpact_ros.cli.analyze:main',
     'optimize': 'pendimpact_ros.cli.optimize:main',
     'urdf': 'pendimpact_ros.cli.urdf:main',
+    'replay': 'pendimpact_ros.cli.replay:main',
 }
 
 INSTALL_REQUIRES = [

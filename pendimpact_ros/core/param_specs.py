@@ -29,6 +29,8 @@ INTEGRATORS = ('event', 'euler')
 CONTACT_MODELS = ('rigid', 'hunt_crossley', 'kelvin_voigt')
 DAMPING_MODELS = ('flores', 'lankarani_nikravesh', 'gonthier')
 RERUN_MODES = ('off', 'spawn', 'connect', 'serve', 'save')
+#: What the node's services publish on <service>/_service_event (rclpy's introspection).
+INTROSPECTION_MODES = ('off', 'metadata', 'contents')
 #: What the node does in lockstep when no controller has said step for
 #: ``sim.lockstep_timeout``: wait on (hold), or run free on the wall clock until one does.
 LOCKSTEP_TIMEOUT_ACTIONS = ('hold', 'run')
@@ -272,6 +274,11 @@ SPECS: tuple[ParamSpec, ...] = (
               'SCHED_FIFO priority of the node process, every thread (0 = normal '
               'scheduling); where not permitted, a warning and normal scheduling', low=0, high=99,
               read_only=True),
+    ParamSpec('services.introspection', 'str', 'contents', '-',
+              'service events of ~/reset, ~/pause, ~/step on <service>/_service_event: off, '
+              'metadata (who and when) or contents (with request and response); a log '
+              'records them in full whatever this says', choices=INTROSPECTION_MODES,
+              read_only=True),
     ParamSpec('record.path', 'str', '', '-', 'MCAP file to record to (empty = off)',
               read_only=True),
     ParamSpec('record.overwrite', 'bool', False, '-',
@@ -293,7 +300,7 @@ SPEC_BY_NAME: dict[str, ParamSpec] = {spec.name: spec for spec in SPECS}
 #: Sections of the program that runs the simulation rather than of the mechanism: an
 #: offline run ignores them, a live sweep cannot set them, so a sweep file may not either.
 NODE_ONLY_PREFIXES = ('sim.', 'record.', 'rerun.', 'external_force.', 'joint_commands.',
-                      'tf.')
+                      'tf.', 'services.')
 
 #: Parameters a running simulation cannot change because they decide what is simulated:
 #: the read-only parameters of the mechanism (``absorber.type``, ``model.*``).

@@ -306,8 +306,9 @@ def test_topics_have_the_nodes_qos() -> None:
     from pendimpact_ros.node import qos
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
 
-    # Every topic of the log is the node's (/tf and /tf_static where tf2_msgs is there).
-    assert set(qos.PROFILES) == set(TOPICS)
+    # Every topic of the log is the node's (/tf and /tf_static where tf2_msgs is there),
+    # but the times a replay advances to.
+    assert set(qos.PROFILES) == set(TOPICS) - {'replay/advance_times'}
     # /tf and /tf_static as tf2's broadcasters offer them.
     assert (qos.TF.depth, qos.TF.durability) == (100, DurabilityPolicy.VOLATILE)
     assert (qos.TF_STATIC.depth, qos.TF_STATIC.durability) == (
