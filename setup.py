@@ -83,8 +83,17 @@ EXTRAS_REQUIRE = {
     'optimize': [
         'scipy>=1.15',
     ],
+    # `foxglove.mode: serve`: the Foxglove WebSocket server in the node.  The SDK (a Rust core)
+    # changes its Python API between minor releases: pinned to the one tested.
+    # It sends what the MCAP log holds, encoded with rosbags' typestore.
+    'foxglove': [
+        'foxglove-sdk==0.30.*',
+        'rosbags>=0.11',
+    ],
     'test': [
         'pytest>=8',
+        # A WebSocket client speaking Foxglove's protocol to the node's server, not the SDK's.
+        'websockets>=13',
         # A reader of our logs that we did not write; bare .mcap files need 0.11.
         'rosbags>=0.11',
         'scipy>=1.11',
@@ -130,6 +139,7 @@ def data_files():
         ('share/' + PACKAGE + '/config', files('config/*.yaml')),
         ('share/' + PACKAGE + '/config/sweeps', files('config/sweeps/*.yaml')),
         ('share/' + PACKAGE + '/config/designs', files('config/designs/*.yaml')),
+        ('share/' + PACKAGE + '/config/foxglove', files('config/foxglove/*.json')),
         ('share/' + PACKAGE + '/launch', files('launch/*.py')),
     ]
     return [(folder, paths) for folder, paths in mapping if paths]

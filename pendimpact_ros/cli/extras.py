@@ -32,6 +32,7 @@ EXTRAS: dict[str, tuple[str, ...]] = {
     'analysis': ('scipy', 'matplotlib'),
     'dask': ('distributed',),
     'optimize': ('scipy',),
+    'foxglove': ('foxglove', 'rosbags'),
 }
 
 

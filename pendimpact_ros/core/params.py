@@ -47,6 +47,7 @@ INTEGRATORS = ('event', 'euler')
 CONTACT_MODELS = ('rigid', 'hunt_crossley', 'kelvin_voigt')
 DAMPING_MODELS = ('flores', 'lankarani_nikravesh', 'gonthier')
 RERUN_MODES = ('off', 'spawn', 'connect', 'serve', 'save')
+FOXGLOVE_MODES = ('off', 'serve')
 
 
 @dataclasses.dataclass(frozen=True)
@@ -268,13 +269,20 @@ SPECS: tuple[ParamSpec, ...] = (
               'the Rerun default); bind address for serve (empty = loopback)',
               read_only=True),
     ParamSpec('rerun.path', 'str', '', '-', '.rrd file for rerun.mode save', read_only=True),
+    ParamSpec('foxglove.mode', 'str', 'off', '-', 'live Foxglove session: off, or serve (a '
+              'Foxglove WebSocket server in the node; docs/foxglove.md)',
+              choices=FOXGLOVE_MODES, read_only=True),
+    ParamSpec('foxglove.host', 'str', '127.0.0.1', '-', 'address the Foxglove server binds to '
+              '(loopback; 0.0.0.0 opens it to every network the machine is on)', read_only=True),
+    ParamSpec('foxglove.port', 'int', 8765, '-', 'port of the Foxglove server (0 = a free '
+              'one, which the node logs)', low=0, high=65535, read_only=True),
 )
 
 SPEC_BY_NAME: dict[str, ParamSpec] = {spec.name: spec for spec in SPECS}
 
 #: Sections of the program that runs the simulation rather than of the mechanism: an
 #: offline run ignores them, a live sweep cannot set them, so a sweep file may not either.
-NODE_ONLY_PREFIXES = ('sim.', 'record.', 'rerun.', 'external_force.')
+NODE_ONLY_PREFIXES = ('sim.', 'record.', 'rerun.', 'foxglove.', 'external_force.')
 
 #: Parameters a running simulation cannot change because they decide what is simulated:
 #: the read-only parameters of the mechanism (``absorber.type``, ``model.*``).

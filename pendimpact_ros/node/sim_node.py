@@ -92,6 +92,7 @@ from pendimpact_ros.node.commands import (
     pause_reply, refusal, Reset, reset_reply, SetParams, Step, step_reply, TWO_PI)
 from pendimpact_ros.node.diagnostics import (
     COMMAND_TOPICS, DIAGNOSTICS_PERIOD, SimulationDiagnostics)
+from pendimpact_ros.node.foxglove import open_session
 from pendimpact_ros.node.pacing import Pacer
 from pendimpact_ros.node.parameters import (
     declare_parameters, excitation_parameters, parameter_files, ParameterGate)
@@ -597,6 +598,9 @@ def _run(args: Sequence[str] | None) -> int:
         for sink in open_sinks(node.params, namespace=node.get_namespace(),
                                description=node.description):
             node.add_sink(sink)
+        session = open_session(node)       # foxglove.mode: the app's live session
+        if session is not None:
+            node.add_sink(session)
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

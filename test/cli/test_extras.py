@@ -33,7 +33,7 @@ for name in os.environ.get('PENDIMPACT_TEST_BLOCKED', '').split(','):
 """
 # The optional top-level packages, any of which a feature may not need.
 OPTIONAL = ('rclpy', 'mcap', 'zstandard', 'rerun', 'mcap_ros2', 'matplotlib', 'scipy',
-            'distributed', 'rosbags')
+            'distributed', 'rosbags', 'foxglove')
 SWEEP = """
 duration: 5
 steady_periods: 1
@@ -83,6 +83,7 @@ CASES = [
     (('rclpy',), ('sim',), 'ros', None),
     (('zstandard',), ('sim', '--ros-args', '-p', 'record.path:=run.mcap'), 'record',
      'run.mcap'),
+    (('foxglove',), ('sim', '--ros-args', '-p', 'foxglove.mode:=serve'), 'foxglove', None),
     (('scipy',), ('analyze', 'orbit'), 'analysis', None),
     (('scipy',), ('optimize', 'DESIGN', '--out', 'out'), 'optimize', 'out'),
 ]
