@@ -248,12 +248,16 @@ class FoxgloveSession:
         self._spinner = threading.Thread(target=self._spin, name='foxglove-ros', daemon=True)
         self._spinner.start()
 
-        self._server = foxglove.start_server(
-            name=fqn, host=str(params['foxglove.host']), port=int(params['foxglove.port']),
-            capabilities=[Capability.Parameters, Capability.Services, Capability.ClientPublish,
-                          Capability.Time],
-            supported_encodings=['cdr', 'json'], server_listener=_Listener(self),
-            services=services, context=self._context, message_backlog_size=CLIENT_BACKLOG)
+        try:
+            self._server = foxglove.start_server(
+                name=fqn, host=str(params['foxglove.host']), port=int(params['foxglove.port']),
+                capabilities=[Capability.Parameters, Capability.Services,
+                              Capability.ClientPublish, Capability.Time],
+                supported_encodings=['cdr', 'json'], server_listener=_Listener(self),
+                services=services, context=self._context, message_backlog_size=CLIENT_BACKLOG)
+        except BaseException:
+            self._stop_helper()
+            raise
         self._wake = threading.Event()
         self._sender = threading.Thread(target=self._send_loop, name='foxglove-send',
                                         daemon=True)
@@ -322,6 +326,9 @@ class FoxgloveSession:
         self._wake.set()
         self._sender.join(timeout=2.0)
         self._server.stop()
+        self._stop_helper()
+
+    def _stop_helper(self) -> None:
         self._executor.shutdown(timeout_sec=1.0)
         self._spinner.join(timeout=2.0)
         self._helper.destroy_node()

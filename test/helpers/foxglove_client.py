@@ -12,6 +12,7 @@ message data, 0x02 service call request), all little endian.
 from __future__ import annotations
 
 import collections
+import contextlib
 import json
 import struct
 import time
@@ -27,8 +28,9 @@ class FoxgloveClient:
     """One connection; every frame received is kept, by kind."""
 
     def __init__(self, url: str, timeout: float = 10.0) -> None:
-        self.ws = connect(url, subprotocols=SUBPROTOCOLS, open_timeout=timeout,
-                          max_size=None)
+        self._stack = contextlib.ExitStack()
+        self.ws = self._stack.enter_context(connect(
+            url, subprotocols=SUBPROTOCOLS, open_timeout=timeout, max_size=None))
         self.server_info: dict[str, Any] | None = None
         self.channels: dict[str, dict[str, Any]] = {}     # by topic
         self.services: dict[str, dict[str, Any]] = {}     # by name
@@ -40,7 +42,7 @@ class FoxgloveClient:
         self._next_id = 0
 
     def close(self) -> None:
-        self.ws.close()
+        self._stack.close()
 
     def _id(self) -> int:
         self._next_id += 1

@@ -7,21 +7,30 @@ WebSocket protocol itself (:mod:`helpers.foxglove_client`, on the ``websockets``
 package), never through the SDK; messages are decoded with rosbags' CDR reader from the
 schema the server advertised. What the node did is checked over ROS as well, by an
 observer in a private rclpy Context: the app's parameter set is what ``ros2 param get``
-then says, the app's reset starts an episode the node's diagnostics count.
+then says, the app's reset starts an episode the node's diagnostics count. The node also
+records an MCAP log; the last test stops it (SIGINT, the server on, a client connected)
+and checks that the log opens in Foxglove as it is: the encodings Foxglove's ROS 2
+support reads (the MCAP registry's ``ros2`` profile: ``ros2msg`` schemas, ``cdr``
+messages, the QoS of each channel), and the same schemas the live session advertised.
 """
 
 from __future__ import annotations
 
+import collections
 import json
 import os
 from pathlib import Path
 import re
+import signal
 import time
 from typing import Any, Iterator
 
 from helpers.foxglove_client import (
     cdr_bool, cdr_empty, decode_bool_string, FoxgloveClient)
+from helpers.installed import installed
 from helpers.node_process import NODE, Observer, start_sim
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
 import pytest
 from rosbags.typesys import get_typestore, Stores
 from rosbags.typesys.msg import get_types_from_msg
@@ -50,8 +59,9 @@ class Session:
 
     def __init__(self, log: Path) -> None:
         self.log = log
+        self.mcap = log.with_name('run.mcap')
         self.process = start_sim(log, NAMESPACE, '-p', 'foxglove.mode:=serve',
-                                 '-p', 'foxglove.port:=0')
+                                 '-p', 'foxglove.port:=0', '-p', f'record.path:={self.mcap}')
         deadline = time.monotonic() + 120.0      # a first start compiles the engine
         while not (found := ADDRESS.search(self.output())):
             assert self.process.poll() is None and time.monotonic() < deadline, self.output()
@@ -133,6 +143,51 @@ def test_the_server_says_what_it_offers(session: Session) -> None:
         assert service['type'] == typename
         assert service['request']['encoding'] == 'cdr'
         assert service['request']['schemaEncoding'] == 'ros2msg'
+
+
+def _panels_refer_to(layout: dict[str, Any]) -> tuple[set[str], set[str], set[str]]:
+    """Return the topics, published topics and services the layout's panels name."""
+    topics, published, services = set(), set(), set()
+    for panel, config in layout['configById'].items():
+        kind = panel.partition('!')[0]
+        if kind == 'Plot':
+            topics |= {re.match(r'(/[\w/]+?)\.', p['value'])[1] for p in config['paths']}
+        elif kind == 'RawMessages':
+            topics.add(config['topicPath'])
+        elif kind == 'DiagnosticSummary':
+            topics.add(config['topicToRender'])
+        elif kind == '3D':
+            topics |= set(config['topics'])
+            topics |= {layer['topic'] for layer in config['layers'].values() if 'topic' in layer}
+        elif kind == 'Publish':
+            published.add(config['topicName'])
+        elif kind == 'CallService':
+            services.add(config['serviceName'])
+    return topics, published, services
+
+
+def test_the_shipped_layout_names_what_the_server_offers(session: Session) -> None:
+    # config/foxglove/pendimpact_sim.json as installed, for a node in the root namespace:
+    # here the node runs in NAMESPACE, so its relative names are moved there.
+    path = installed('share', 'pendimpact_ros', 'config', 'foxglove', 'pendimpact_sim.json')
+    layout = json.loads(path.read_text())
+
+    def leaves(node: Any) -> set[str]:
+        return {node} if isinstance(node, str) else leaves(node['first']) | leaves(
+            node['second'])
+
+    assert leaves(layout['layout']) == set(layout['configById'])
+    topics, published, services = _panels_refer_to(layout)
+    assert topics and published and services
+
+    def here(name: str) -> str:
+        return name if name in ('/tf', '/tf_static', '/diagnostics') else NAMESPACE + name
+
+    client = session.client
+    client.pump_until(lambda: set(SERVICES) <= set(client.services))
+    assert {here(t) for t in topics} <= set(client.channels)
+    assert {here(s) for s in services} <= set(client.services)
+    assert {t.rpartition('/')[2] for t in published} <= {'excitation', 'external_force'}
 
 
 def test_a_subscriber_receives_and_decodes_joint_states(session: Session) -> None:
@@ -263,3 +318,51 @@ def test_excitation_published_from_the_app(session: Session) -> None:
     assert session.process.poll() is None
     # The same excitation over ROS reaches the same parameters: the observer sees it.
     assert session.observer.get_parameter('excitation.frequency').double_value == 1.2
+
+
+def test_a_port_in_use_is_one_line_and_exit_2(session: Session) -> None:
+    port = session.client.ws.remote_address[1]
+    log = session.log.with_name('second.log')
+    second = start_sim(log, f'{NAMESPACE}_second', '-p', 'foxglove.mode:=serve',
+                       '-p', f'foxglove.port:={port}')
+    try:
+        assert second.wait(timeout=120) == 2
+    finally:
+        if second.poll() is None:
+            second.kill()
+            second.wait()
+    output = log.read_text()
+    assert 'Traceback' not in output
+    assert re.search(rf'error: foxglove.mode serve: cannot listen on 127.0.0.1:{port}: .*'
+                     'in use', output.splitlines()[-1]), output
+
+
+def test_stops_cleanly_and_its_log_opens_in_foxglove(session: Session) -> None:
+    client = session.client
+    session.process.send_signal(signal.SIGINT)
+    assert session.process.wait(timeout=30) == 0, session.output()
+    assert 'Traceback' not in session.output()
+    with open(session.mcap, 'rb') as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+        assert summary is not None
+        assert reader.get_header().profile == 'ros2'
+        channels = summary.channels.values()
+        for channel in channels:
+            schema = summary.schemas[channel.schema_id]
+            assert channel.message_encoding == 'cdr', channel.topic
+            assert schema.encoding == 'ros2msg', channel.topic
+            assert re.fullmatch(r'\w+/msg/\w+', schema.name), schema.name
+            # rosbag2's channel metadata: what Foxglove shows as the topic's QoS.
+            assert 'offered_qos_profiles' in channel.metadata, channel.topic
+            # What the live session advertised for the topic is what the log holds.
+            live = client.channels.get(channel.topic)
+            if live is not None:
+                assert (live['schemaName'], live['schema']) == (
+                    schema.name, schema.data.decode()), channel.topic
+        assert {c.topic for c in channels} >= {f'{NAMESPACE}/joint_states', '/tf',
+                                                f'{NAMESPACE}/robot_description'}
+        # Every message decodes from its schema alone, with Foxglove's own ROS 2 decoder.
+        decoded = collections.Counter(
+            channel.topic for _, channel, _, _ in reader.iter_decoded_messages())
+    assert decoded[f'{NAMESPACE}/joint_states'] > 100
