@@ -360,8 +360,8 @@ def test_stops_cleanly_and_its_log_opens_in_foxglove(session: Session) -> None:
             if live is not None:
                 assert (live['schemaName'], live['schema']) == (
                     schema.name, schema.data.decode()), channel.topic
-        assert {c.topic for c in channels} >= {f'{NAMESPACE}/joint_states', '/tf',
-                                                f'{NAMESPACE}/robot_description'}
+        wanted = {f'{NAMESPACE}/joint_states', '/tf', f'{NAMESPACE}/robot_description'}
+        assert {c.topic for c in channels} >= wanted
         # Every message decodes from its schema alone, with Foxglove's own ROS 2 decoder.
         decoded = collections.Counter(
             channel.topic for _, channel, _, _ in reader.iter_decoded_messages())
