@@ -2,19 +2,20 @@
 Cost of the live Foxglove session: the node's ticks on time at 1 kHz, server on and off.
 
 Runs the installed ``sim`` (as bench_node.py does: its own domain and namespace,
-real-time factor 1, ``sim.publish_rate`` 1000 Hz) twice per round, in one run:
+real-time factor 1, ``sim.publish_rate`` 1000 Hz) three times per round, in one run:
 
 * ``foxglove.mode: off``;
 * ``foxglove.mode: serve``, with a WebSocket client of this process (its own thread,
   Foxglove's protocol) subscribed to every channel the server advertises, so that the
-  server encodes and sends the state at every sample (joint_states, main_mass/accel,
-  /tf), the impacts and /diagnostics.
+  server encodes and sends the state (joint_states, main_mass/accel, /tf) at
+  ``foxglove.max_rate`` (100 Hz: every tenth sample), the impacts and /diagnostics;
+* the same with ``foxglove.max_rate: 0``: the state at every sample, 1000 Hz.
 
 For each it reports, from the node's own counters over ``--duration`` s after a warm-up,
 the share of ticks on time (a tick is late when a timer slot passes without it, or when
 it runs out of budget with samples due), and for the session what the client received
-and what the server dropped. Then the ratio on/off of the ticks on time and of the late
-ticks. The machine's load average is printed with the figures: on a shared machine they
+and what the server dropped. Then the ratios serve/off of the ticks on time and of the
+late ticks, over all rounds. The machine's load average is printed with the figures: on a shared machine they
 say as much about the neighbours as about the node.
 
     source install/setup.bash && .venv/bin/python bench/bench_foxglove.py [--duration S]
@@ -94,10 +95,19 @@ def free_port() -> int:
         return int(probe.getsockname()[1])
 
 
-def run(duration: float, log: Any, serve: bool) -> dict[str, float]:
-    """Run the node at 1 kHz for ``duration`` s; return its tick figures."""
+#: The runs of a round: name -> the node's -p parameters.
+MODES = {
+    'off': [],
+    'serve': ['foxglove.mode:=serve'],
+    'serve, every sample': ['foxglove.mode:=serve', 'foxglove.max_rate:=0'],
+}
+
+
+def run(duration: float, log: Any, mode: str) -> dict[str, float]:
+    """Run the node at 1 kHz for ``duration`` s in ``mode``; return its tick figures."""
     port = free_port()
-    extra = ['foxglove.mode:=serve', f'foxglove.port:={port}'] if serve else []
+    serve = mode != 'off'
+    extra = [*MODES[mode], f'foxglove.port:={port}'] if serve else []
     observer = Observer(state=False)
     process = start(log, f'sim.publish_rate:={RATE}', 'sim.real_time_factor:=1.0', *extra)
     client = None
@@ -166,27 +176,29 @@ def main() -> int:
     parser.add_argument('--duration', type=float, default=20.0,
                         help='measured time of each run [s] (default: %(default)s)')
     parser.add_argument('--rounds', type=int, default=1,
-                        help='rounds of (off, serve), interleaved (default: %(default)s)')
+                        help='rounds of (off, serve, serve every sample), interleaved '
+                             '(default: %(default)s)')
     args = parser.parse_args()
-    totals = {False: [0.0, 0.0], True: [0.0, 0.0]}   # late, ticks + overruns
+    totals = {mode: [0.0, 0.0] for mode in MODES}   # late ticks, timer slots
     with tempfile.TemporaryFile() as log:
         print(f'load average before: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores')
         for round_ in range(args.rounds):
-            for serve in (False, True):
-                figures = run(args.duration, log, serve)
-                print(f'round {round_ + 1}, foxglove.mode {"serve" if serve else "off"}, '
-                      f'{RATE:g} Hz, {args.duration:g} s '
+            for mode in MODES:
+                figures = run(args.duration, log, mode)
+                print(f'round {round_ + 1}, foxglove {mode}, {RATE:g} Hz, {args.duration:g} s '
                       f'(load average now {os.getloadavg()[0]:.2f}):')
                 for name, value in figures.items():
                     print(f'  {name:40s} {value:12.4g}')
-                totals[serve][0] += figures['late ticks']
-                totals[serve][1] += figures['timer slots']
-    on_time = {s: 100.0 * (1.0 - late / max(n, 1.0)) for s, (late, n) in totals.items()}
-    print(f'ticks on time, serve / off: {on_time[True]:.3f} % / {on_time[False]:.3f} % '
-          f'= {on_time[True] / max(on_time[False], 1e-9):.4f}')
-    late_off, late_on = totals[False][0], totals[True][0]
-    print(f'late ticks, serve / off: {late_on:g} / {late_off:g}'
-          + (f' = {late_on / late_off:.2f}' if late_off else ''))
+                totals[mode][0] += figures['late ticks']
+                totals[mode][1] += figures['timer slots']
+    on_time = {m: 100.0 * (1.0 - late / max(n, 1.0)) for m, (late, n) in totals.items()}
+    for mode in MODES:
+        if mode == 'off':
+            continue
+        late_off, late_on = totals['off'][0], totals[mode][0]
+        print(f'{mode} / off: ticks on time {on_time[mode]:.3f} % / {on_time["off"]:.3f} % '
+              f'= {on_time[mode] / max(on_time["off"], 1e-9):.4f}; late ticks '
+              f'{late_on:g} / {late_off:g}' + (f' = {late_on / late_off:.2f}' if late_off else ''))
     print(f'load average after: {os.getloadavg()[0]:.2f}')
     return 0
 

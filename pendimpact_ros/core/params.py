@@ -276,6 +276,10 @@ SPECS: tuple[ParamSpec, ...] = (
               '(loopback; 0.0.0.0 opens it to every network the machine is on)', read_only=True),
     ParamSpec('foxglove.port', 'int', 8765, '-', 'port of the Foxglove server (0 = a free '
               'one, which the node logs)', low=0, high=65535, read_only=True),
+    ParamSpec('foxglove.max_rate', 'float', 100.0, 'Hz',
+              'most samples of the state per simulated second sent to the Foxglove app: every '
+              'k-th of sim.publish_rate (0 = every sample); the topics and the log keep all',
+              low=0.0, high=10000.0, read_only=True),
 )
 
 SPEC_BY_NAME: dict[str, ParamSpec] = {spec.name: spec for spec in SPECS}

@@ -8,7 +8,9 @@ its ROS interface, as ``ros2 topic pub``, ``ros2 service call`` and ``ros2 param
 would, so what the app does goes through the same checks, counters and logs:
 
 What the app sees
-    The node's topics under their resolved names, with ``ros2msg`` schemas from rosbags'
+    The node's topics under their resolved names (the state at most ``foxglove.max_rate``
+    samples per simulated second, every k-th sample of the publish grid; impacts and
+    diagnostics all), with ``ros2msg`` schemas from rosbags'
     typestore and ``cdr`` payloads, exactly what the MCAP log holds
     (:class:`~pendimpact_ros.recording.recorder.MessageFactory`): joint_states,
     main_mass/accel, impacts, impacts/fields, robot_description, /tf, /tf_static and
@@ -45,6 +47,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import json
+import math
 import threading
 import time
 from typing import Any, Callable
@@ -101,6 +104,17 @@ class SessionStatus(SinkStatus):
                 'app_parameter_sets': str(self.parameter_sets),
                 'refused_app_parameter_sets': str(self.refused_parameter_sets),
                 'app_service_calls': str(self.service_calls)}
+
+
+def state_decimation(publish_rate: float, max_rate: float) -> int:
+    """
+    Return k: the app gets every k-th sample, at most ``max_rate`` [Hz] (0: every one).
+
+    Rates are of simulated time; k = ceil(publish_rate / max_rate), at least 1.
+    """
+    if max_rate <= 0.0:
+        return 1
+    return max(1, math.ceil(publish_rate / max_rate - 1e-9))
 
 
 def ros2msg_text(message_type: Any) -> str:
@@ -206,6 +220,8 @@ class FoxgloveSession:
         self._namespace = node.get_namespace()
         self._factory = MessageFactory(params, description)
         self._params = params
+        self._rate = float(params['sim.publish_rate'])
+        self._every = state_decimation(self._rate, float(params['foxglove.max_rate']))
         self._lock = threading.Lock()
         self._pending: collections.deque[tuple[Any, ...]] = collections.deque()
         self._dropped = 0
@@ -227,7 +243,7 @@ class FoxgloveSession:
 
         # The helper node: clients of the node's services, publishers on its command topics.
         self._helper = Node(f'{node.get_name()}_foxglove', namespace=self._namespace,
-                            context=node.context)
+                            context=node.context, start_parameter_services=False)
         self._executor = SingleThreadedExecutor(context=node.context)
         self._executor.add_node(self._helper)
         fqn = node.get_fully_qualified_name()
@@ -368,6 +384,10 @@ class FoxgloveSession:
         self._server.broadcast_time(self._t_ns)
 
     def _send_state(self, samples: Any, impacts: Any) -> None:
+        if self._every > 1 and len(samples):
+            # Every k-th sample of the publish grid, the same ones whatever the batches.
+            index = np.rint(samples[:, R.S_T] * self._rate).astype(np.int64)
+            samples = samples[index % self._every == 0]
         if len(samples):
             t_ns = R.to_nanoseconds_array(samples[:, R.S_T])
             self._t_ns = int(t_ns[-1])

@@ -31,6 +31,7 @@ from helpers.installed import installed
 from helpers.node_process import NODE, Observer, start_sim
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+from pendimpact_ros.node.foxglove import state_decimation
 import pytest
 from rosbags.typesys import get_typestore, Stores
 from rosbags.typesys.msg import get_types_from_msg
@@ -123,6 +124,17 @@ def session(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Session]:
         if process is not None and process.poll() is None:
             process.kill()
             process.wait()
+
+
+@pytest.mark.parametrize('publish_rate, max_rate, every', [
+    (100.0, 100.0, 1), (1000.0, 100.0, 10), (100.0, 30.0, 4), (1000.0, 300.0, 4),
+    (100.0, 0.0, 1), (100.0, 1000.0, 1)])
+def test_the_app_gets_at_most_max_rate_samples_a_second(
+        publish_rate: float, max_rate: float, every: int) -> None:
+    assert state_decimation(publish_rate, max_rate) == every
+    if max_rate:       # the smallest k that keeps under max_rate
+        assert publish_rate / every <= max_rate
+        assert every == 1 or publish_rate / (every - 1) > max_rate
 
 
 def test_the_server_says_what_it_offers(session: Session) -> None:
