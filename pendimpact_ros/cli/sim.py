@@ -36,12 +36,15 @@ does not have is refused.
 
   {prog} --ros-args --params-file config/paper_single.yaml -p sim.publish_rate:=1000.0
 
+-p foxglove.mode:=serve opens a live session in the Foxglove app on
+ws://127.0.0.1:8765 (docs/foxglove.md).
+
 It runs until SIGINT (Ctrl-C) or SIGTERM, which stop it cleanly (a log written to
 record.path is closed); a second signal while it stops changes nothing.
 
 exit codes: 0 stopped by a signal, 1 a failure at start (a log that cannot be
 created), 2 invalid parameters, an existing record.path (record.overwrite:=true
-replaces it) or a missing extra (nothing ran)"""
+replaces it), a foxglove.port in use or a missing extra (nothing ran)"""
 
 #: Parameters rclpy declares on every node, which -p may set as well.
 ROS_NODE_PARAMETERS = ('use_sim_time', 'start_type_description_service')
