@@ -15,8 +15,8 @@ For each it reports, from the node's own counters over ``--duration`` s after a 
 the share of ticks on time (a tick is late when a timer slot passes without it, or when
 it runs out of budget with samples due), and for the session what the client received
 and what the server dropped. Then the ratios serve/off of the ticks on time and of the
-late ticks, over all rounds. The machine's load average is printed with the figures: on a shared machine they
-say as much about the neighbours as about the node.
+late ticks, over all rounds. The machine's load average is printed with the figures: on a
+shared machine they say as much about the neighbours as about the node.
 
     source install/setup.bash && .venv/bin/python bench/bench_foxglove.py [--duration S]
         [--rounds N]
