@@ -117,6 +117,7 @@ from pendimpact_ros.node.commands import (
     pause_reply, refusal, Reset, reset_reply, SetParams, Step, step_reply, TWO_PI)
 from pendimpact_ros.node.diagnostics import (
     COMMAND_TOPICS, DIAGNOSTICS_PERIOD, SimulationDiagnostics)
+from pendimpact_ros.node.foxglove import open_session
 from pendimpact_ros.node.joint_commands import (
     Actuator, check_joint_command, JointCommand, Refusal, REFUSAL_KINDS)
 from pendimpact_ros.node.lockstep import Lockstep
@@ -834,6 +835,9 @@ def _run(args: Sequence[str] | None) -> int:
         for sink in open_sinks(node.params, namespace=node.get_namespace(),
                                description=node.description):
             node.add_sink(sink)
+        session = open_session(node)       # foxglove.mode: the app's live session
+        if session is not None:
+            node.add_sink(session)
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -121,7 +121,12 @@ def _bad_values(spec_name: str) -> list[object]:
             bad.append(spec.high if spec.high_open else spec.high * 2 + 1.0)
         return bad
     if spec.kind == 'int':
-        return [1.5, 'one', None, True, int(spec.low or 0) - 1, int(spec.high or 0) + 1]
+        bad = [1.5, 2.0, 'one', None, True]
+        if spec.low is not None:
+            bad.append(int(spec.low) - 1)
+        if spec.high is not None:
+            bad.append(int(spec.high) + 1)
+        return bad
     if spec.kind == 'bool':
         return [1, 'true', None]
     if spec.kind == 'str':
