@@ -56,13 +56,52 @@ def tasks_for(sweep: Sweep, out: Path, runs: Iterable[Run], table: str) -> Itera
                    sweep.steady_periods, outputs)
 
 
-def _chunks(tasks: Iterable[Task], size: int) -> Iterator[list[Task]]:
-    iterator = iter(tasks)
-    while True:
-        chunk = list(itertools.islice(iterator, size))
-        if not chunk:
-            return
-        yield chunk
+#: Wall time [s] a chunk of runs should take in a worker: what an interrupt may lose.
+CHUNK_SECONDS = 0.5
+
+
+class Chunks:
+    """
+    The tasks in chunks sized on the runs' measured speed, for a backend to take lazily.
+
+    A chunk's results come back only when all of it is done, so a chunk in flight is
+    lost to an interrupt (a 13-run chunk of 1 s runs lost a 5 s old sweep's every run).
+    The first chunks hold one task each; then each holds as many as the slots did in
+    :data:`CHUNK_SECONDS`, by the throughput so far (slot-seconds per finished task),
+    never more than ``most`` (:func:`~pendimpact_ros.sweep.backends.chunk_size`).
+    """
+
+    def __init__(self, tasks: Iterable[Task], *, most: int, slots: int,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self._tasks = iter(tasks)
+        self._most = max(1, most)
+        self._slots = max(1, slots)
+        self._clock = clock
+        self._start: float | None = None
+        self._finished = 0
+
+    def finished(self, count: int) -> None:
+        """Note that ``count`` more tasks are done."""
+        self._finished += count
+
+    def size(self) -> int:
+        """Return the size of the next chunk."""
+        if self._start is None or self._finished == 0:
+            return 1
+        per_task = (self._clock() - self._start) * self._slots / self._finished
+        if per_task <= 0.0:
+            return self._most
+        return max(1, min(self._most, int(CHUNK_SECONDS / per_task)))
+
+    def __iter__(self) -> Iterator[list[Task]]:
+        """Yield the chunks, each sized when it is taken."""
+        if self._start is None:
+            self._start = self._clock()
+        while True:
+            chunk = list(itertools.islice(self._tasks, self.size()))
+            if not chunk:
+                return
+            yield chunk
 
 
 def execute(sweep: Sweep, out: Path, backend: Backend, *, bare: bool = True,
@@ -125,8 +164,10 @@ def execute(sweep: Sweep, out: Path, backend: Backend, *, bare: bool = True,
             progress.start = started
             if on_start is not None:
                 on_start()
-            size = chunk_size(len(work), backend.slots)
-            for outcomes in backend.run(_chunks(work, size)):
+            chunks = Chunks(work, most=chunk_size(len(work), backend.slots),
+                            slots=backend.slots)
+            for outcomes in backend.run(iter(chunks)):
+                chunks.finished(len(outcomes))
                 for outcome in outcomes:
                     tables[outcome.table].append(outcome)
                     ran += outcome.table == 'results'
