@@ -66,7 +66,8 @@ def screenshot(recording: Path, out: Path, *, wait: float, width: int, height: i
                 page = browser.new_page(viewport={'width': width, 'height': height})
                 page.goto(url, wait_until='load', timeout=60_000)
                 page.wait_for_timeout(wait * 1000.0)
-                page.screenshot(path=str(out))
+                # Generous: a software-rendered frame on a loaded machine is slow.
+                page.screenshot(path=str(out), timeout=180_000)
                 browser.close()
         finally:
             os.killpg(viewer.pid, signal.SIGTERM)

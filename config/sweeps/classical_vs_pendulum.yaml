@@ -3,7 +3,7 @@
 # mu = 0.04 and r = 0.6: A_max against Omega, 0.5-2.5 rad/s. Pendulums: omega = 0.75
 # rad/s; double stop alpha = 0.1 rad (Fig. 6).
 #   sweep config/sweeps/classical_vs_pendulum.yaml --out out/classical
-title: "Classical absorber (c = 1 m) vs pendulums (omega = 0.75 rad/s), mu = 0.04, r = 0.6"
+title: "Classical absorber (c = 1 m) vs pendulums (ω = 0.75 rad/s), μ = 0.04, r = 0.6"
 base: ../paper_single.yaml
 set:
   absorber.mass_ratio: 0.04

@@ -10,7 +10,7 @@
 #   aluminium (E = 70 GPa)         k = 8.1e9
 #   steel on steel (E = 210 GPa)   k = 1.6e10
 #   sweep config/sweeps/contact_stiffness.yaml --out out/contact
-title: "single stop, Hunt-Crossley contact, mu = 0.04, r = 0.6, Omega = 1.5 rad/s"
+title: "single stop, Hunt–Crossley contact, μ = 0.04, r = 0.6, Ω = 1.5 rad/s"
 base: ../paper_single.yaml
 set:
   model.contact: hunt_crossley

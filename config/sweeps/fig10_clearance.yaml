@@ -3,7 +3,7 @@
 # rest. The caption gives no range: 0.005-0.3 rad runs from a pendulum that hardly
 # moves (alpha -> 0, a rigid extra mass) to one that swings freely between its stops.
 #   sweep config/sweeps/fig10_clearance.yaml --out out/fig10
-title: "Fig. 10: double stop, mu = 0.04, r = 0.6, omega = 0.75 rad/s, Omega = 1.5 rad/s"
+title: "Fig. 10: double stop, μ = 0.04, r = 0.6, ω = 0.75 rad/s, Ω = 1.5 rad/s"
 base: ../paper_double.yaml
 set:
   excitation.frequency: 1.5

@@ -5,7 +5,7 @@
 # bracket omega = lambda/2 = 0.75 rad/s, where the one-sided pendulum (which swings at
 # about 2 omega) is tuned to the structure, up to omega = lambda.
 #   sweep config/sweeps/fig7_frequency.yaml --out out/fig7
-title: "Fig. 7: single stop, mu = 0.04, r = 0.6"
+title: "Fig. 7: single stop, μ = 0.04, r = 0.6"
 base: ../paper_single.yaml
 set:
   absorber.mass_ratio: 0.04

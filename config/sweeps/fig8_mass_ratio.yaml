@@ -3,7 +3,7 @@
 # (omega = 0.75 rad/s, r = 0.6, alpha = 0.05 rad), both from rest. The caption gives no
 # range of mu: 0.005-0.2 covers light to heavy pendulums around the paper's 0.04.
 #   sweep config/sweeps/fig8_mass_ratio.yaml --out out/fig8
-title: "Fig. 8: Omega = 1.5 rad/s, omega = 0.75 rad/s, r = 0.6 (double: alpha = 0.05 rad)"
+title: "Fig. 8: Ω = 1.5 rad/s, ω = 0.75 rad/s, r = 0.6 (double: α = 0.05 rad)"
 base: ../paper_single.yaml
 set:
   excitation.frequency: 1.5

@@ -2,7 +2,7 @@
 # mu = 0.04, omega = 0.75 rad/s, Omega = lambda = 1.5 rad/s, from rest. (The caption's
 # "r = 0.6" is the value of the other figures; here r is what varies.)
 #   sweep config/sweeps/fig9_restitution.yaml --out out/fig9
-title: "Fig. 9: single stop, mu = 0.04, omega = 0.75 rad/s, Omega = 1.5 rad/s"
+title: "Fig. 9: single stop, μ = 0.04, ω = 0.75 rad/s, Ω = 1.5 rad/s"
 base: ../paper_single.yaml
 set:
   excitation.frequency: 1.5

@@ -5,7 +5,7 @@
 # the paper's eq. (5) with m1 on x. `paper, euler` is the paper's own scheme, eq. (7):
 # explicit Euler with a 1 ms step, impacts applied at step granularity.
 #   sweep config/sweeps/paper_scheme.yaml --out out/paper_scheme
-title: "Fig. 7, omega = 0.75 rad/s: exact vs the paper's equations and Euler scheme"
+title: "Fig. 7, ω = 0.75 rad/s: exact vs the paper's equations and Euler scheme"
 base: ../paper_single.yaml
 set:
   absorber.pendulum_frequency: 0.75

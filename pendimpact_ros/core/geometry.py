@@ -14,9 +14,11 @@ Kinematic tree (joint names are those of ``joint_states``)::
 The motion is in the x-z plane, z up. The pendulum hangs from the centre of the main
 mass; its angle phi is measured from the downward vertical and positive towards +x,
 so the bob is at (l sin phi, -l cos phi): that is a rotation about -y. The stops are
-drawn as fixed visuals of main_mass: the single stop as the bar at the vertical (the
-pendulum swings on one side of it, 0 <= phi <= 2 pi), the double stops and the cavity
-walls where the bob (or the ball) touches them.
+bars fixed to main_mass (:func:`stops`), which the URDF and the Rerun drawing both draw:
+the single stop hangs from the main mass at the vertical, its face where the bob's
+surface touches it at phi = 0 (the pendulum swings on one side of it, 0 <= phi <= 2 pi);
+the double stops are arms from the pivot that the bob touches at +-alpha; the cavity
+walls stand on the main mass where the ball touches them at +-c.
 Sizes are drawn in proportion to the pendulum length l = g / omega^2 (17 m with the
 paper's values) or to the cavity half-width c, so that any parameter set looks right.
 """
@@ -52,6 +54,9 @@ BODY_HEIGHT = 0.15
 BOB_RADIUS = 0.05
 BALL_RADIUS = 0.25
 
+#: Thickness of a stop's bar in the plane of motion, in bob (or ball) radii.
+STOP_THICKNESS = 0.3
+
 Vector = tuple[float, float, float]
 
 
@@ -84,6 +89,81 @@ class Joint:
     xyz: Vector = (0.0, 0.0, 0.0)
     axis: Vector | None = None
     limits: tuple[float, float] | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class Bar:
+    """
+    A stop: a straight bar fixed to the main mass, a box in the URDF, a thick line in Rerun.
+
+    Attributes
+    ----------
+    name
+        The URDF visual's name (``stop_0``, ``stop_1``).
+    start, end
+        Its two ends in the main mass's x-z plane [m] (z up, the pivot at the origin).
+    thickness
+        Its width in the plane of motion [m].
+    depth
+        Its width across the plane of motion (along y) [m].
+
+    """
+
+    name: str
+    start: tuple[float, float]
+    end: tuple[float, float]
+    thickness: float
+    depth: float
+
+    @property
+    def length(self) -> float:
+        """Return the distance between the ends [m]."""
+        return math.hypot(self.end[0] - self.start[0], self.end[1] - self.start[1])
+
+    @property
+    def pitch(self) -> float:
+        """Return the rotation about +y that turns a box's z axis along the bar [rad]."""
+        return math.atan2(self.end[0] - self.start[0], self.end[1] - self.start[1])
+
+
+def stops(params: Params) -> tuple[Bar, ...]:
+    """
+    Return the stops of the mechanism ``params`` describe, in the main mass's frame.
+
+    Each bar's face is where the bob's (or the ball's) surface is at the impact, and
+    each is fixed to the main mass: hanging from its body, as an arm from the pivot or
+    standing on its top.
+    """
+    kind = params.absorber_type
+    if kind in ('single', 'double'):
+        length = params.pendulum_length
+        bob_r = BOB_RADIUS * length
+        thickness = STOP_THICKNESS * bob_r
+        reach = length + 1.5 * bob_r
+        if kind == 'single':
+            # On the side the bob comes from towards phi = 0 (it swings at phi >= 0).
+            x = -(bob_r + 0.5 * thickness)
+            return (Bar('stop_0', (x, -0.5 * BODY_HEIGHT * length), (x, -reach),
+                        thickness, 2.0 * bob_r),)
+        alpha = float(params['absorber.clearance_angle'])
+        bars = []
+        for index, side in enumerate((-1.0, 1.0)):
+            # The arm's line passes bob_r + thickness / 2 from the bob's centre at the
+            # stop angle, outside the range the pendulum swings in.
+            angle = side * (alpha + math.asin(min(1.0, (bob_r + 0.5 * thickness) / length)))
+            bars.append(Bar(f'stop_{index}', (0.0, 0.0),
+                            (reach * math.sin(angle), -reach * math.cos(angle)),
+                            thickness, 2.0 * bob_r))
+        return tuple(bars)
+    if kind == 'classical':
+        gap = float(params['absorber.gap'])
+        ball_r = BALL_RADIUS * gap
+        wall = 0.1 * gap
+        # The ball's centre reaches +-c at an impact; its surface then touches the wall.
+        x = gap + ball_r + 0.5 * wall
+        return tuple(Bar(f'stop_{index}', (side * x, 0.0), (side * x, 2.0 * ball_r), wall, gap)
+                     for index, side in enumerate((-1.0, 1.0)))
+    return ()
 
 
 def joint_names(absorber_type: str) -> list[str]:
@@ -227,32 +307,24 @@ def _pendulum(robot: ET.Element, main: ET.Element, params: Params, m1: float,
     bob_r = BOB_RADIUS * length
     _visual(main, 'body', 'structure', _box(BODY_WIDTH * length, BODY_HEIGHT * length,
                                             BODY_HEIGHT * length))
+    _stops(main, params)
+    # After every visual: Rerun's URDF reader refuses a link whose visuals are not
+    # together ("duplicate field `visual`").
     _inertial(main, m1, BODY_HEIGHT * length)
-    thickness = 0.2 * bob_r
-    if params.absorber_type == 'single':
-        # A bar at the vertical below the pivot (the joint's limits say on which side
-        # the pendulum swings). The rod rests against it, so it is drawn just behind the
-        # plane of motion, where it does not hide the rod.
-        _visual(main, 'stop_0', 'stop', _box(thickness, thickness, length + bob_r),
-                xyz=(0.0, -(bob_r + thickness), -0.5 * (length + bob_r)))
-    else:
-        alpha = float(params['absorber.clearance_angle'])
-        for index, angle in enumerate((-alpha, alpha)):
-            # A block that touches the bob at the stop angle, on the side the bob comes
-            # from: beyond +alpha for the upper stop, before -alpha for the lower.
-            offset = math.copysign(bob_r + 0.5 * thickness, angle)
-            x = length * math.sin(angle) + offset * math.cos(angle)
-            z = -length * math.cos(angle) + offset * math.sin(angle)
-            # rpy pitch -angle turns the block's thin x side along the path's tangent.
-            _visual(main, f'stop_{index}', 'stop',
-                    _box(thickness, 2.0 * bob_r, 2.0 * bob_r),
-                    xyz=(x, 0.0, z), rpy=(0.0, -angle, 0.0))
     pendulum = ET.SubElement(robot, 'link', name='pendulum')
     _visual(pendulum, 'rod', 'absorber', _cylinder(0.1 * bob_r, length),
             xyz=(0.0, 0.0, -0.5 * length))
     bob = ET.SubElement(robot, 'link', name='bob')
     _visual(bob, 'bob', 'absorber', _sphere(bob_r))
     _inertial(bob, m2, bob_r)
+
+
+def _stops(main: ET.Element, params: Params) -> None:
+    for bar in stops(params):
+        # A box whose z axis the pitch turns along the bar, centred between its ends.
+        centre = (0.5 * (bar.start[0] + bar.end[0]), 0.0, 0.5 * (bar.start[1] + bar.end[1]))
+        _visual(main, bar.name, 'stop', _box(bar.thickness, bar.depth, bar.length),
+                xyz=centre, rpy=(0.0, bar.pitch, 0.0))
 
 
 def _classical(robot: ET.Element, main: ET.Element, params: Params, m1: float,
@@ -264,11 +336,8 @@ def _classical(robot: ET.Element, main: ET.Element, params: Params, m1: float,
     # (the origin of its joint).
     _visual(main, 'body', 'structure', _box(2.0 * (gap + ball_r + wall), gap, gap),
             xyz=(0.0, 0.0, -0.5 * gap))
+    _stops(main, params)
     _inertial(main, m1, 0.5 * gap, xyz=(0.0, 0.0, -0.5 * gap))
-    for index, side in enumerate((-1.0, 1.0)):
-        # The ball's centre reaches +-c at an impact, its surface then touches the wall.
-        _visual(main, f'stop_{index}', 'stop', _box(wall, gap, 2.0 * ball_r),
-                xyz=(side * (gap + ball_r + 0.5 * wall), 0.0, ball_r))
     ball = ET.SubElement(robot, 'link', name='ball')
     _visual(ball, 'ball', 'absorber', _sphere(ball_r))
     _inertial(ball, m2, ball_r)

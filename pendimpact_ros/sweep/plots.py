@@ -3,8 +3,12 @@ Plots of a sweep's results: one PNG per metric, beside ``results.csv``.
 
 Each metric is drawn against the sweep's first varied parameter, one curve per value
 of the others, with the bare structure (no absorber, from ``bare.csv``) dashed where
-the metric means something without an absorber. matplotlib draws off-screen (Agg) and
-is imported only by this module, which the sweep imports only when it plots.
+the metric means something without an absorber. The legend stands beside the axes, so
+that it covers no curve; its entries use the paper's symbols (``ω = 0.75 rad/s``) or
+words (``double stop``), never a raw parameter name. The contact metrics are drawn only
+when a run has compliant contacts (a rigid run has none: NaN). matplotlib draws
+off-screen (Agg) and is imported only by this module, which the sweep imports only when
+it plots.
 """
 
 from __future__ import annotations
@@ -17,7 +21,8 @@ import matplotlib
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from pendimpact_ros.core.errors import PendimpactError
-from pendimpact_ros.core.metrics import METRIC_DESCRIPTIONS, METRIC_NAMES, METRIC_UNITS
+from pendimpact_ros.core.metrics import (
+    CONTACT_METRIC_NAMES, METRIC_DESCRIPTIONS, METRIC_NAMES, METRIC_UNITS)
 from pendimpact_ros.core.params import spec
 from pendimpact_ros.sweep.backends import map_tasks, open_executor
 from pendimpact_ros.sweep.bare import bare_key
@@ -37,6 +42,18 @@ SYMBOLS = {
     'absorber.gap': 'c', 'model.gravity': 'g',
 }
 
+#: Words for the parameters without a symbol, and for their values where a word is clearer.
+WORDS = {'absorber.type': 'absorber', 'model.contact': 'contact',
+         'model.formulation': 'equations', 'model.integrator': 'integrator',
+         'contact.damping_model': 'damping', 'contact.stiffness': 'k',
+         'contact.exponent': 'n'}
+VALUE_WORDS = {
+    'absorber.type': {'single': 'single stop', 'double': 'double stop',
+                      'classical': 'classical absorber', 'none': 'no absorber'},
+    'model.contact': {'rigid': 'rigid impacts', 'hunt_crossley': 'Hunt–Crossley contact',
+                      'kelvin_voigt': 'Kelvin–Voigt contact'},
+}
+
 # Lines thin enough for 200-point curves, markers only on coarse ones.
 _MARKER_LIMIT = 30
 
@@ -45,16 +62,26 @@ def axis_label(name: str) -> str:
     """Return an axis label: the parameter's name, symbol and unit."""
     symbol = SYMBOLS.get(name)
     unit = spec(name).unit
-    text = f'{name} {symbol}' if symbol else name
+    words = name.replace('.', ' ').replace('_', ' ')
+    text = f'{words} {symbol}' if symbol else words
     return f'{text} [{unit}]' if unit and unit != '-' else f'{text} [-]'
 
 
 def value_label(name: str, value: Any) -> str:
-    """Return ``symbol = value unit`` for a legend entry."""
-    symbol = SYMBOLS.get(name, name)
+    """Return a legend entry: ``symbol = value unit``, or a word for a named value."""
+    word = VALUE_WORDS.get(name, {}).get(str(value))
+    if word is not None:
+        return word
+    symbol = SYMBOLS.get(name) or WORDS.get(name) or name.rsplit('.', 1)[-1].replace('_', ' ')
     unit = spec(name).unit
-    shown = f'{value:g}' if isinstance(value, float) else str(value)
+    shown = f'{value:g}' if isinstance(value, float) else str(value).replace('_', ' ')
     return f'{symbol} = {shown}' + (f' {unit}' if unit and unit != '-' else '')
+
+
+def drawn_metrics(sweep: Sweep, metrics: Sequence[str] = METRIC_NAMES) -> list[str]:
+    """Return the metrics worth a plot: the contact ones only if a run has compliant contacts."""
+    compliant = any(str(run.params['model.contact']) != 'rigid' for run in sweep.runs)
+    return [m for m in metrics if compliant or m not in CONTACT_METRIC_NAMES]
 
 
 def plot_sweep(sweep: Sweep, out: Path, *, dpi: int = 100, jobs: int = 1,
@@ -80,12 +107,14 @@ def plot_sweep(sweep: Sweep, out: Path, *, dpi: int = 100, jobs: int = 1,
     Returns
     -------
     list of Path
-        The files written, ``out/<metric>.png``; none if nothing is varied.
+        The files written, ``out/<metric>.png``; none if nothing is varied, and none
+        of the contact metrics if no run has compliant contacts.
 
     """
     matplotlib.use('Agg')
     if not sweep.columns:
         return []
+    metrics = drawn_metrics(sweep, metrics)
     plotter = _Plotter(sweep, out, dpi)
     if jobs > 1 and len(metrics) > 1:
         _draw_in_workers(jobs, metrics, plotter)
@@ -156,10 +185,14 @@ class _Plotter:
 
     def _draw_one(self, metric: str) -> None:
         sweep = self.sweep
-        figure = Figure(figsize=(7.0, 4.2), dpi=self.dpi)
+        legend = len(self.curves) > 1 or (bool(self.bare) and metric in BARE_METRICS)
+        # The legend beside the axes, where it covers nothing: the figure grows for it.
+        width = 9.0 if legend else 7.0
+        figure = Figure(figsize=(width, 4.2), dpi=self.dpi)
         FigureCanvasAgg(figure)
         # Fixed margins: an automatic layout would draw every figure twice.
-        figure.subplots_adjust(left=0.1, right=0.97, bottom=0.12, top=0.88)
+        figure.subplots_adjust(left=0.7 / width, right=(5.9 if legend else 6.8) / width,
+                               bottom=0.12, top=0.88)
         ax = figure.add_subplot()
         colors = _colors(len(self.curves))
         failed = 0
@@ -189,8 +222,9 @@ class _Plotter:
             ax.text(0.99, 0.01, f'{failed} failed runs not shown', transform=ax.transAxes,
                     ha='right', va='bottom', fontsize=8, color='firebrick')
         if len(self.curves) > 1 or bare_lines:
-            ax.legend(fontsize=7, loc='best', framealpha=0.85,
-                      ncols=2 if len(self.curves) > 6 else 1)
+            ax.legend(fontsize=8, loc='upper left', bbox_to_anchor=(1.02, 1.0),
+                      borderaxespad=0.0, frameon=False,
+                      ncols=2 if len(self.curves) > 12 else 1)
         # No creation time or version in the file: the same data give the same bytes.
         figure.savefig(self.out / f'{metric}.png', metadata={'Software': None})
 

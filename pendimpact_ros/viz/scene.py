@@ -3,7 +3,9 @@ The drawing of the mechanism in the Rerun views: its sizes from the parameters, 
 
 The wall, the spring and the damper, the main mass on its rail, the pendulum's rod and
 bob or the ball in its cavity, and the stops, in physical coordinates (y up); their
-proportions are those of the URDF (core/geometry.py), so both draw one mechanism.
+proportions are those of the URDF, and the stops are the URDF's own bars
+(:func:`pendimpact_ros.core.geometry.stops`), fixed to the main mass: both draw one
+mechanism.
 """
 
 from __future__ import annotations
@@ -68,7 +70,8 @@ class Scene:
     length: float          # pendulum length l [m]; 0 for the others
     bob_radius: float
     gap: float             # classical: half-width c of the cavity [m]
-    stops: tuple[float, ...]   # pendulum: stop angles [rad]
+    stops: tuple[urdf.Bar, ...]   # in the main mass's frame (x, z up) [m]
+    origin_y: float        # height of the main mass's frame above the box's centre [m]
     x_range: tuple[float, float]
     y_range: tuple[float, float]
 
@@ -81,20 +84,21 @@ class Scene:
             length = params.pendulum_length
             width, height = urdf.BODY_WIDTH * length, urdf.BODY_HEIGHT * length
             bob = urdf.BOB_RADIUS * length
-            alpha = float(params['absorber.clearance_angle'])
-            stops: tuple[float, ...] = (0.0,) if kind == 'single' else (-alpha, alpha)
-            gap = 0.0
+            alpha = 0.0 if kind == 'single' else float(params['absorber.clearance_angle'])
+            gap, origin_y = 0.0, 0.0
             bottom, top = -1.15 * length, 0.6 * height
-            swing = length * math.sin(min(0.6, 2.0 * max(abs(s) for s in stops) + 0.3))
+            swing = length * math.sin(min(0.6, 2.0 * alpha + 0.3))
         elif kind == 'classical':
-            length, stops = 0.0, ()
+            length = 0.0
             gap = float(params['absorber.gap'])
             bob = urdf.BALL_RADIUS * gap
             width, height = 2.4 * (gap + bob), gap
+            # The URDF's frame of the main mass is on the cavity's floor, the box's top.
+            origin_y = 0.5 * height
             bottom, top = -1.0 * height, 0.5 * height + 2.6 * bob
             swing = 0.0
         else:
-            length, stops, gap, bob = 0.0, (), 0.0, 0.0
+            length, gap, bob, origin_y = 0.0, 0.0, 0.0, 0.0
             width = height = 1.0
             bottom, top = -1.0 * height, 1.0 * height
             swing = 0.0
@@ -104,7 +108,7 @@ class Scene:
         reach = max(right - wall_x, top - bottom)
         margin = 0.05 * reach
         return Scene(kind=kind, width=width, height=height, wall_x=wall_x, length=length,
-                     bob_radius=bob, gap=gap, stops=stops,
+                     bob_radius=bob, gap=gap, stops=urdf.stops(params), origin_y=origin_y,
                      x_range=(wall_x - margin, max(right, wall_x + reach) + margin),
                      y_range=(bottom - margin, top + margin))
 
@@ -121,12 +125,12 @@ class Scene:
             'rail': rr.LineStrips2D([rail], colors=[LIGHT], radii=[0.015 * h]),
         }
 
-    def frames(self, x: FloatArray, s: FloatArray, length: float) -> dict[str, Any]:
+    def frames(self, x: FloatArray, s: FloatArray) -> dict[str, Any]:
         """
         Return the moving parts for each frame, as lists (one item per frame).
 
         ``x`` [m] and ``s`` [rad or m] are the main mass's and the absorber's coordinates
-        of the frames; ``length`` is the pendulum length in force now [m].
+        of the frames. ``stops`` holds one strip per bar of :attr:`stops` and frame.
         """
         n = len(x)
         h, w = self.height, self.width
@@ -152,27 +156,17 @@ class Scene:
             dampers.append([cylinder, rod])
         parts['spring'] = springs
         parts['damper'] = dampers
+        length = self.length
         if self.kind in ('single', 'double'):
             bob = np.stack([x + length * np.sin(s), -length * np.cos(s)], axis=1)
             parts['rod'] = [[[xi, 0.0], list(b)] for xi, b in zip(x, bob)]
             parts['bob'] = bob
-            stops = []
-            for xi in x:
-                frame = []
-                for angle in self.stops:
-                    # A bar across the path, where the bob's surface meets it.
-                    side = 1.0 if angle > 0.0 else -1.0
-                    a = angle + side * self.bob_radius / length
-                    inner, outer = length - 1.6 * self.bob_radius, length + 1.6 * self.bob_radius
-                    frame.append([[xi + inner * math.sin(a), -inner * math.cos(a)],
-                                  [xi + outer * math.sin(a), -outer * math.cos(a)]])
-                stops.append(frame)
-            parts['stops'] = stops
         elif self.kind == 'classical':
-            c, r = self.gap, self.bob_radius
-            top = 0.5 * h
-            wall = c + r
-            parts['bob'] = np.stack([x + s, np.full(n, top + r)], axis=1)
-            parts['stops'] = [[[[xi - wall, top + 2.6 * r], [xi - wall, top],
-                                [xi + wall, top], [xi + wall, top + 2.6 * r]]] for xi in x]
+            parts['bob'] = np.stack([x + s, np.full(n, self.origin_y + self.bob_radius)],
+                                    axis=1)
+        if self.stops:
+            y0 = self.origin_y
+            parts['stops'] = [[[[xi + bar.start[0], y0 + bar.start[1]],
+                                [xi + bar.end[0], y0 + bar.end[1]]] for bar in self.stops]
+                              for xi in x]
         return parts

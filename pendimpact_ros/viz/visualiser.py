@@ -30,6 +30,7 @@ another address (``HOST`` or ``HOST:PORT``); ``save`` writes ``rerun.path`` (.rr
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 import sys
 import time
@@ -43,10 +44,11 @@ from pendimpact_ros.core.errors import ConfigError, OutputExistsError
 from pendimpact_ros.core.params import Params, RERUN_MODES
 from pendimpact_ros.core.records import ImpactEvents, Output, Samples
 from pendimpact_ros.viz.scene import (
-    absorber_names, BLACK, BLUE, GREY, ORANGE, PURPLE, RED, Scene, travel)
+    absorber_names, BLACK, BLUE, GREEN, GREY, LIGHT, ORANGE, PURPLE, RED, Scene, travel)
 from pendimpact_ros.viz.viewer import viewer_executable
 import rerun as rr
 import rerun.blueprint as rrb
+import rerun.blueprint.components as rrbe
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -75,8 +77,32 @@ SERIES = (
     ('/absorber/s', R.S_S, 's', ORANGE),
     ('/absorber/sd', R.S_SD, 'ds/dt', ORANGE),
 )
-#: The sample columns the views use: what a log must give back for ``review``.
-COLUMNS = tuple(sorted({column for _, column, _, _ in SERIES} | {R.S_T}))
+#: The sample columns the views use: what a log must give back for ``review`` (the
+#: contact force is the engine's own: NaN in a log, where each contact's peak remains).
+COLUMNS = tuple(sorted({column for _, column, _, _ in SERIES} | {R.S_T, R.S_CONTACT}))
+
+
+def compliant(params: Params) -> bool:
+    """Tell whether ``params`` have compliant contacts (a contact force panel to show)."""
+    return str(params['model.contact']) != 'rigid'
+
+
+def nice_step(extent: float) -> float:
+    """Return a tick step of 1, 2 or 5 times a power of ten, 2 to 5 of them in ``extent``."""
+    if not extent > 0.0 or not math.isfinite(extent):
+        return 1.0
+    power = 10.0 ** math.floor(math.log10(extent))
+    for factor in (0.5, 1.0, 2.0, 5.0, 10.0):
+        if extent / (factor * power) <= 5.0:
+            return factor * power
+    return 10.0 * power
+
+
+def tick_text(value: float, step: float) -> str:
+    """Return a tick label with as many decimals as the step needs."""
+    decimals = max(0, -math.floor(math.log10(step) + 1e-9))
+    text = f'{value:.{decimals}f}'
+    return '0' if float(text) == 0.0 else text
 
 
 # -- the views ------------------------------------------------------------------------
@@ -106,13 +132,24 @@ def blueprint(params: Params) -> rrb.Blueprint:
         origin='/mechanism', name='mechanism', background=[255, 255, 255],
         visual_bounds=rrb.VisualBounds2D(x_range=list(scene.x_range),
                                          y_range=[-scene.y_range[1], -scene.y_range[0]]))
+    # The body alone, which says its time: a time column cut it short, and was cut itself.
+    events = rrb.TextLogView(origin='/events', name='events', columns=rrb.TextLogColumns(
+        timeline_columns=[rrbe.TimelineColumn(TIMELINE, visible=False)],
+        text_log_columns=[rrbe.TextLogColumn(kind, visible=kind == 'Body')
+                          for kind in ('EntityPath', 'LogLevel', 'Body')]))
+    middle = [series['/absorber/s'], series['/absorber/sd']]
+    if compliant(params):
+        middle.append(rrb.TimeSeriesView(
+            origin='/contact', name='contact force at the contact point [N]',
+            plot_legend=hidden, time_ranges=recent))
     return rrb.Blueprint(
         rrb.Horizontal(
+            # The force panel taller: its y range (2 P0, 1 N in the paper) needs the
+            # height for the plot's ticks of 0.1 to be labelled.
             rrb.Vertical(series['/structure/x'], series['/structure/xd'],
-                         series['/structure/xdd'], series['/structure/force']),
-            rrb.Vertical(series['/absorber/s'], series['/absorber/sd'],
-                         rrb.TextLogView(origin='/events', name='events'),
-                         row_shares=[1, 1, 1]),
+                         series['/structure/xdd'], series['/structure/force'],
+                         row_shares=[1, 1, 1, 1.5]),
+            rrb.Vertical(*middle, events, row_shares=[1] * len(middle) + [1.3]),
             rrb.Vertical(mechanism, phase),
             column_shares=[3, 3, 3]),
         rrb.TimePanel(state='collapsed'),
@@ -217,6 +254,8 @@ class Visualiser:
         self._previous: FloatArray | None = None     # last sample row sent
         self._episode: int | None = None
         self._started = False
+        self._axes = (0.0, 0.0)   # the phase map's axis extents drawn: x [m], dx/dt [m/s]
+        self._seen = (0.0, 0.0)   # the largest |x| [m] and |dx/dt| [m/s] drawn
         self._log_statics()
 
     # -- the sink interface of the node ------------------------------------------------
@@ -225,7 +264,10 @@ class Visualiser:
         """Take one core output (the node's sink interface)."""
         if params is not self.params and params != self.params:
             self._send()
+            self._log_changes(output, params)
             self.params = params
+            # The drawing follows what is in force (a pendulum length, a clearance).
+            self._scene = Scene.of(params)
         if self._episode is not None and episode != self._episode:
             self._send()
             # A reset: the trajectory starts anew.
@@ -275,7 +317,7 @@ class Visualiser:
         if self._closed:
             return
         self._rec.set_time(TIMELINE, duration=np.timedelta64(round(t * R.NS_PER_S), 'ns'))
-        self._rec.log('/events', rr.TextLog(text, level=level))
+        self._rec.log('/events', rr.TextLog(f'{t:.4f} s  {text}', level=level))
 
     def flush(self) -> None:
         """Send everything buffered now."""
@@ -304,12 +346,83 @@ class Visualiser:
         rec.log('/phase/map', flip, static=True)
         for name, archetype in self._scene.static().items():
             rec.log(f'/mechanism/scene/{name}', archetype, static=True)
-        # A cross at the origin, small so that the view fits the data, not the cross.
-        arm = 0.05 * travel(self.params)
-        rate = arm * float(self.params['excitation.frequency'])
-        rec.log('/phase/map/origin', rr.LineStrips2D(
-            [[[-arm, 0.0], [arm, 0.0]], [[0.0, -rate], [0.0, rate]]],
-            colors=[GREY], radii=[0.1 * arm]), static=True)
+        if compliant(self.params):
+            rec.log('/contact/force', rr.SeriesLines(colors=[GREEN], names=['contact force'],
+                                                     widths=[1.5]), static=True)
+            rec.log('/contact/force/peaks', rr.SeriesPoints(
+                colors=[RED], names=['peak of a contact'], markers=['cross'],
+                marker_sizes=[4.0]), static=True)
+
+    def _log_axes(self, x_reach: float, xd_reach: float) -> None:
+        """
+        Draw the phase map's axes, ticks and grid to cover |x| <= x_reach, |dx/dt| <= xd_reach.
+
+        Static, so that they stay whatever the time cursor; drawn again (replacing them)
+        when the motion outgrows them.
+        """
+        x_step, xd_step = nice_step(x_reach), nice_step(xd_reach)
+        x_end = x_step * max(1.0, math.ceil(x_reach / x_step - 1e-9))
+        xd_end = xd_step * max(1.0, math.ceil(xd_reach / xd_step - 1e-9))
+        if (x_end, xd_end) == self._axes:
+            return
+        self._axes = (x_end, xd_end)
+        xs = np.arange(-x_end, x_end + 0.5 * x_step, x_step)
+        xds = np.arange(-xd_end, xd_end + 0.5 * xd_step, xd_step)
+        grid = ([[[x, -xd_end], [x, xd_end]] for x in xs]
+                + [[[-x_end, v], [x_end, v]] for v in xds])
+        # Sizes in the data's units: the view scales x and dx/dt alike.
+        scale = max(x_end, xd_end)
+        rec = self._rec
+        rec.log('/phase/map/grid', rr.LineStrips2D(
+            grid, colors=[(225, 225, 225)], radii=[0.002 * scale], draw_order=-10.0),
+            static=True)
+        rec.log('/phase/map/axes', rr.LineStrips2D(
+            [[[-x_end, 0.0], [x_end, 0.0]], [[0.0, -xd_end], [0.0, xd_end]]],
+            colors=[GREY], radii=[0.004 * scale], draw_order=-5.0), static=True)
+        frame = [[-x_end, -xd_end], [x_end, -xd_end], [x_end, xd_end], [-x_end, xd_end],
+                 [-x_end, -xd_end]]
+        rec.log('/phase/map/frame', rr.LineStrips2D(
+            [frame], colors=[LIGHT], radii=[0.003 * scale], draw_order=-5.0), static=True)
+        # Labels outside the frame, as a plot has them: x below it, dx/dt left of it;
+        # at most two a side, Rerun's labels being large in a small view.
+        x_marks = _marks(xs, x_step)
+        xd_marks = _marks(xds, xd_step)
+        ticks = ([(x, -1.12 * xd_end) for x in x_marks]
+                 + [(-x_end - 0.1 * scale, v) for v in xd_marks])
+        labels = ([tick_text(x, x_step) for x in x_marks]
+                  + [tick_text(v, xd_step) for v in xd_marks])
+        rec.log('/phase/map/ticks', rr.Points2D(
+            ticks, labels=labels, show_labels=True, radii=[0.0], colors=[GREY]), static=True)
+        rec.log('/phase/map/titles', rr.Points2D(
+            [(x_end + 0.2 * scale, 0.0), (0.0, 1.1 * xd_end)], labels=['x [m]', 'dx/dt [m/s]'],
+            show_labels=True, radii=[0.0], colors=[BLACK]), static=True)
+
+    def _grow_axes(self, x: FloatArray, xd: FloatArray) -> None:
+        # The axes cover all the motion seen so far (the transient included).
+        seen = (max(self._seen[0], float(np.max(np.abs(x)))),
+                max(self._seen[1], float(np.max(np.abs(xd)))))
+        if math.isfinite(seen[0]) and math.isfinite(seen[1]):
+            self._seen = seen
+            self._log_axes(*seen)
+
+    def _phase_scale(self) -> float:
+        # The phase map's lines and markers are sized by its axes, once there are any.
+        return max(self._axes) if max(self._axes) > 0.0 else travel(self.params)
+
+    def _log_changes(self, output: Output, params: Params) -> None:
+        """Write the parameters that changed in the event log, with their old values."""
+        old, new = self.params.to_flat(), params.to_flat()
+        changed = [f'{name} {old.get(name)} → {value}' for name, value in new.items()
+                   if old.get(name) != value and not name.startswith(('record.', 'rerun.'))]
+        if not changed:
+            return
+        if len(output.samples):
+            t = float(output.samples.t[0])
+        elif len(output.impacts):
+            t = float(output.impacts.t[0])
+        else:
+            return
+        self.log_text(t, 'set ' + ', '.join(changed))
 
     def _log_start(self, t: float) -> None:
         # Temporal, not static: static data on an entity hides all its temporal data.
@@ -332,11 +445,23 @@ class Visualiser:
                 self._rec.send_columns(path, indexes=[times],
                                        columns=rr.Scalars.columns(
                                            scalars=samples[:, col[column]]))
+            if compliant(self.params):
+                force = self._contact_force(samples[:, col[R.S_CONTACT]])
+                self._rec.send_columns('/contact/force', indexes=[times],
+                                       columns=rr.Scalars.columns(scalars=force))
             self._draw(samples, col)
         if len(impacts):
             self._mark(impacts, samples, col)
         if len(samples):
             self._previous = samples[-1]
+
+    def _contact_force(self, contact: FloatArray) -> FloatArray:
+        # The sample column is the generalized force: a torque on the pendulum, which
+        # the bob takes at the distance l (docs/contact.md); a force on the ball.
+        scale = (self.params.pendulum_length
+                 if self.params.absorber_type in ('single', 'double') else 1.0)
+        force: FloatArray = np.abs(contact) / scale
+        return force
 
     def _draw(self, samples: FloatArray, col: Mapping[int, int]) -> None:
         t = samples[:, col[R.S_T]]
@@ -353,8 +478,7 @@ class Visualiser:
         s = samples[picks, col[R.S_S]]
         times = rr.TimeColumn(TIMELINE, duration=_ns(t[picks]))
         scene = self._scene
-        length = (self.params.pendulum_length if scene.kind in ('single', 'double') else 0.0)
-        parts = scene.frames(x, s, length)
+        parts = scene.frames(x, s)
         n = len(picks)
         h = scene.height
         send = self._rec.send_columns
@@ -377,11 +501,13 @@ class Visualiser:
             send('/mechanism/scene/bob', indexes=[times], columns=rr.Points2D.columns(
                 positions=parts['bob'], radii=np.full(n, radius),
                 colors=np.tile(ORANGE, (n, 1))))
-            per_frame = len(parts['stops'][0])
+        if 'stops' in parts:
+            per_frame = len(scene.stops)
             send('/mechanism/scene/stops', indexes=[times], columns=rr.LineStrips2D.columns(
                 strips=[s for frame_stops in parts['stops'] for s in frame_stops],
                 colors=np.tile(BLACK, (n * per_frame, 1)),
-                radii=np.full(n * per_frame, 0.25 * radius)).partition([per_frame] * n))
+                radii=np.tile([0.5 * bar.thickness for bar in scene.stops], n),
+            ).partition([per_frame] * n))
         self._phase(samples, col, picks)
 
     def _phase(self, samples: FloatArray, col: Mapping[int, int],
@@ -395,11 +521,12 @@ class Visualiser:
             starts = np.concatenate([[0], picks[:-1]])
         else:
             starts = np.concatenate([[picks[0]], picks[:-1]])
+        self._grow_axes(points[:, 1], points[:, 2])
         strips = [points[a:b + 1, 1:] for a, b in zip(starts, picks)]
         keep = [i for i, strip in enumerate(strips) if len(strip) >= 2]
         if keep:
             times = rr.TimeColumn(TIMELINE, duration=_ns(points[picks[keep], 0]))
-            amplitude = travel(self.params)
+            amplitude = self._phase_scale()
             self._rec.send_columns('/phase/map/trajectory', indexes=[times],
                                    columns=rr.LineStrips2D.columns(
                                        strips=[strips[i] for i in keep],
@@ -425,28 +552,54 @@ class Visualiser:
         for path, column, _, _ in SERIES:
             self._rec.send_columns(f'{path}/impacts', indexes=[times],
                                    columns=rr.Scalars.columns(scalars=values[column]))
-        amplitude = travel(self.params)
+        amplitude = self._phase_scale()
         self._rec.send_columns('/phase/map/impacts', indexes=[times],
                                columns=rr.Points2D.columns(
                                    positions=np.stack([values[R.S_X], values[R.S_XD]], axis=1),
                                    colors=np.tile(RED, (len(t), 1)),
                                    radii=np.full(len(t), 0.012 * amplitude)))
+        if compliant(self.params):
+            self._rec.send_columns('/contact/force/peaks', indexes=[times],
+                                   columns=rr.Scalars.columns(scalars=events.force_max))
         # From the columns, not ImpactEvent objects: a log read back by ``review`` has
         # NaN in the engine's own columns (the stop index among them).
-        rows = zip(t.tolist(), events.stop.tolist(), events.v_before.tolist(),
-                   events.v_after.tolist(), events.energy_lost.tolist())
-        lines = [impact_line(when, int(stop), before, after, lost)
-                 for when, stop, before, after, lost in rows]
+        rows = zip(events.stop.tolist(), events.v_before.tolist(), events.v_after.tolist(),
+                   events.energy_lost.tolist(), events.duration.tolist(),
+                   events.force_max.tolist(), events.penetration_max.tolist())
+        lines = [f'{when:.4f} s  ' + impact_line(int(stop), before, after, lost, duration,
+                                                 force, depth)
+                 for when, (stop, before, after, lost, duration, force, depth)
+                 in zip(t.tolist(), rows)]
         self._rec.send_columns('/events', indexes=[times], columns=rr.TextLog.columns(
             text=lines, level=['INFO'] * len(lines)))
 
 
-def impact_line(t: float, stop: int, v_before: float, v_after: float,
-                energy_lost: float) -> str:
-    """Return the event-log line of one impact."""
-    where = {-1: 'lower/left stop', 1: 'upper/right stop', 0: 'stop'}.get(stop, f'stop {stop}')
-    return (f'impact at t = {t:.6f} s on the {where}: v {v_before:+.4g} -> {v_after:+.4g} m/s, '
-            f'{energy_lost:.4g} J lost')
+def impact_line(stop: int, v_before: float, v_after: float, energy_lost: float,
+                duration: float = math.nan, force_max: float = math.nan,
+                penetration_max: float = math.nan) -> str:
+    """
+    Return the event-log line of one impact or compliant contact, short enough to read whole.
+
+    Its time is the row's own column. A compliant contact adds its duration, peak force
+    and deepest penetration (NaN, so left out, for a rigid impact).
+    """
+    where = {-1: 'lower stop', 1: 'upper stop', 0: 'stop'}.get(stop, f'stop {stop}')
+    line = f'{where}: v {v_before:+.4g} → {v_after:+.4g} m/s, {energy_lost:.3g} J'
+    if math.isfinite(duration):
+        line += (f'; {_si(duration, "s")}, peak {_si(force_max, "N")}, '
+                 f'{_si(penetration_max, "m")} deep')
+    return line
+
+
+def _si(value: float, unit: str) -> str:
+    """Return ``value unit`` with an SI prefix (1.23 ms, 27.6 kN, 0.45 mm)."""
+    if not math.isfinite(value) or value == 0.0:
+        return f'{value:.3g} {unit}'
+    for factor, prefix in ((1e9, 'G'), (1e6, 'M'), (1e3, 'k'), (1.0, ''), (1e-3, 'm'),
+                           (1e-6, 'µ')):
+        if abs(value) >= factor:
+            return f'{value / factor:.3g} {prefix}{unit}'
+    return f'{value / 1e-9:.3g} n{unit}'
 
 
 def describe(message: Any) -> str:
@@ -461,6 +614,14 @@ def describe(message: Any) -> str:
     parts = [f'{f.lstrip("_")}={getattr(message, f)!r}' for f in fields
              if not f.startswith('_check')]
     return ', '.join(parts) if parts else type(message).__name__
+
+
+def _marks(values: FloatArray, step: float) -> list[float]:
+    # 0 and the ends, and between them only when a side has two ticks or fewer.
+    end = float(np.max(np.abs(values)))
+    per_side = round(end / step)
+    return [float(v) for v in values
+            if per_side <= 2 or abs(v) < 0.5 * step or abs(abs(v) - end) < 0.5 * step]
 
 
 def _ns(seconds: FloatArray) -> npt.NDArray[np.timedelta64]:

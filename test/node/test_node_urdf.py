@@ -109,25 +109,61 @@ def test_joint_limits_are_the_stops() -> None:
     assert limits(classical, 'ball_joint') == (-0.4, 0.4)
 
 
-def test_the_double_stops_are_drawn_where_the_bob_meets_them() -> None:
+def _bar(visual: ElementTree.Element) -> tuple[np.ndarray, np.ndarray, float]:
+    """Return a stop box's two ends [m] and its thickness in the plane of motion [m]."""
+    centre = np.array(numbers(visual.find('origin').get('xyz')))
+    pitch = numbers(visual.find('origin').get('rpy'))[1]
+    thickness, _, length = numbers(visual.find('geometry/box').get('size'))
+    # rpy's pitch turns the box's z axis to (sin, 0, cos).
+    along = np.array([math.sin(pitch), 0.0, math.cos(pitch)])
+    return centre - 0.5 * length * along, centre + 0.5 * length * along, thickness
+
+
+def _distance(point: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    d = (b - a) / np.linalg.norm(b - a)
+    return float(np.linalg.norm((point - a) - np.dot(point - a, d) * d))
+
+
+def _stop_visuals(robot: ElementTree.Element) -> list[ElementTree.Element]:
+    return [v for v in robot.find("link[@name='main_mass']").iter('visual')
+            if v.get('name', '').startswith('stop')]
+
+
+def test_the_double_stops_are_arms_from_the_pivot_where_the_bob_meets_them() -> None:
     alpha = 0.1
     params = Params({'absorber.type': 'double', 'absorber.clearance_angle': alpha})
     robot = parse(params)
     bob_radius = float(robot.find("link[@name='bob']/visual/geometry/sphere").get('radius'))
     length = params.pendulum_length
-    stops = [v for v in robot.find("link[@name='main_mass']").iter('visual')
-             if v.get('name', '').startswith('stop')]
+    stops = _stop_visuals(robot)
     assert len(stops) == 2
     for visual, angle in zip(stops, (-alpha, alpha)):
-        centre = numbers(visual.find('origin').get('xyz'))
-        thickness = numbers(visual.find('geometry/box').get('size'))[0]
+        start, end, thickness = _bar(visual)
+        # Fixed to the main mass: one end at the pivot, the other beyond the bob.
+        # The URDF writes 9 significant digits.
+        assert np.allclose(start, 0.0, atol=1e-6) or np.allclose(end, 0.0, atol=1e-6)
         bob = np.array([length * math.sin(angle), 0.0, -length * math.cos(angle)])
-        tangent = np.array([math.cos(angle), 0.0, math.sin(angle)])
-        # Just beyond the bob's surface, along its path, on the outer side.
-        offset = centre - bob
-        assert np.dot(offset, tangent) * angle > 0.0
-        assert np.allclose(offset, tangent * np.dot(offset, tangent))
-        assert abs(np.dot(offset, tangent)) == pytest.approx(bob_radius + thickness / 2)
+        # The bob's surface on the bar's face at the stop angle, from inside the range.
+        assert _distance(bob, start, end) == pytest.approx(bob_radius + thickness / 2)
+        tip = end if np.linalg.norm(end) > np.linalg.norm(start) else start
+        assert np.linalg.norm(tip) > length + bob_radius
+        assert math.atan2(tip[0], -tip[2]) * angle > alpha * abs(angle)
+
+
+def test_the_single_stop_hangs_from_the_main_mass_where_the_bob_meets_it() -> None:
+    params = Params({'absorber.type': 'single'})
+    robot = parse(params)
+    bob_radius = float(robot.find("link[@name='bob']/visual/geometry/sphere").get('radius'))
+    body = numbers(robot.find("link[@name='main_mass']/visual/geometry/box").get('size'))
+    (visual,) = _stop_visuals(robot)
+    start, end, thickness = _bar(visual)
+    top, bottom = (start, end) if start[2] > end[2] else (end, start)
+    assert top[2] == pytest.approx(-0.5 * body[2]) and abs(top[0]) < 0.5 * body[0]
+    bob = np.array([0.0, 0.0, -params.pendulum_length])
+    assert bottom[2] < bob[2] - bob_radius
+    # At phi = 0 the bob, which swings at phi >= 0, lies on the bar's face.
+    assert top[0] == pytest.approx(-(bob_radius + thickness / 2))
+    assert _distance(bob, top, bottom) == pytest.approx(bob_radius + thickness / 2)
 
 
 def test_the_cavity_walls_stand_where_the_ball_meets_them() -> None:

@@ -79,7 +79,12 @@ def test_resets_parameter_sets_and_commands(tmp_path: Path) -> None:
     review.review(log, mode='save', out=str(out))
     _, texts = mcap_readers.rrd_column(out, '/events', 'TextLog:text')
     lines = [text for batch in texts for text in batch]
-    assert 'excitation: [0.5, 1.2]' in lines and 'reset: episode 1' in lines
+    assert '2.0000 s  excitation: [0.5, 1.2]' in lines
+    assert any(line.endswith('s  reset: episode 1') for line in lines), lines
+    # The parameter set is among the events, where it came into force, with its old value.
+    (line,) = [line for line in lines if '  set ' in line]
+    assert line.startswith('2.') and line.endswith(
+        f"  set excitation.frequency {params['excitation.frequency']} → 1.2"), line
 
 
 def test_refuses_logs_it_cannot_read(tmp_path: Path) -> None:

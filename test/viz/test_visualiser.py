@@ -29,7 +29,8 @@ SERIES = {'/structure/x', '/structure/xd', '/structure/xdd', '/structure/force',
           '/absorber/s', '/absorber/sd'}
 EXPECTED = (SERIES | {f'{s}/impacts' for s in SERIES}
             | {'/events', '/phase/map', '/phase/map/trajectory', '/phase/map/impacts',
-               '/phase/map/origin', '/mechanism/scene', '/mechanism/scene/mass',
+               '/phase/map/axes', '/phase/map/ticks', '/phase/map/grid', '/phase/map/frame',
+               '/phase/map/titles', '/mechanism/scene', '/mechanism/scene/mass',
                '/mechanism/scene/spring', '/mechanism/scene/damper', '/mechanism/scene/wall',
                '/mechanism/scene/rail', '/mechanism/scene/bob', '/mechanism/scene/stops'})
 
@@ -86,7 +87,13 @@ def test_saved_views_hold_the_run(tmp_path: Path) -> None:
     np.testing.assert_array_equal([v[0] for v in values], output.impacts.data[:, R.E_X])
     _, texts = mcap_readers.rrd_column(path, '/events', 'TextLog:text')
     lines = [text for batch in texts for text in batch]
-    assert sum(line.startswith('impact at') for line in lines) == m
+    # One line each, short enough for the view to show whole, the impact's own numbers in it.
+    impact_lines = [line for line in lines if '  stop: v ' in line]
+    assert len(impact_lines) == m
+    for line, impact in zip(impact_lines, output.impacts):
+        assert line.startswith(f'{impact.t:.4f} s  stop: v {impact.v_before:+.4g} → '
+                               f'{impact.v_after:+.4g} m/s, '), line
+        assert len(line) < 60 and 'deep' not in line, line
     # The drawing: at most FRAME_RATE frames per simulated second, the bob where the
     # pendulum puts it.
     times, bobs = mcap_readers.rrd_column(path, '/mechanism/scene/bob', 'Points2D:positions')
@@ -135,8 +142,8 @@ def test_resets_and_commands_reach_the_event_log(tmp_path: Path) -> None:
     view.close()
     _, texts = mcap_readers.rrd_column(path, '/events', 'TextLog:text')
     lines = [text for batch in texts for text in batch]
-    assert 'excitation: [0.5, 1.2]' in lines
-    assert 'reset: episode 1' in lines
+    assert '1.0000 s  excitation: [0.5, 1.2]' in lines
+    assert any(line.endswith('s  reset: episode 1') for line in lines), lines
 
 
 def test_refusals(tmp_path: Path) -> None:
