@@ -30,6 +30,7 @@ import time
 from typing import Any, Callable, Iterator, Sequence
 
 import numpy as np
+from pendimpact_ros.core import records as R
 from pendimpact_ros.core.errors import ConfigError, PendimpactError
 from pendimpact_ros.core.metrics import (
     compute_metrics, CONTACT_METRIC_NAMES, METRIC_NAMES, SeriesExtrema,
@@ -57,8 +58,11 @@ SETTABLE = tuple(spec.name for spec in SPECS
 #: Parameters a run needs the node to have already (it cannot change them).
 FIXED = STRUCTURAL
 
-# Fields of the impacts message (core/records.py, docs/node.md).
-_IMPACT_T, _IMPACT_VB, _IMPACT_LOST = 0, 2, 5
+# Fields of the impacts message (core/records.py, docs/node.md): time, normal speed
+# before, energy lost, and what a compliant contact adds (NaN for a rigid impact; a
+# message of a node from before contacts has only the first eight fields).
+_IMPACT_FIELDS = (R.E_T, R.E_VB, R.E_ELOST, R.E_DURATION, R.E_FORCE_MAX,
+                  R.E_PENETRATION_MAX)
 
 # The reader keeps everything until the run is taken from it.
 _READER = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100_000,
@@ -227,7 +231,8 @@ class LiveBackend:
 
     def _on_impact(self, msg: Float64MultiArray) -> None:
         data = msg.data
-        self._impacts.append((data[_IMPACT_T], data[_IMPACT_VB], data[_IMPACT_LOST]))
+        self._impacts.append(tuple(float(data[i]) if i < len(data) else math.nan
+                                   for i in _IMPACT_FIELDS))
 
     # -- runs ---------------------------------------------------------------------
 
@@ -322,6 +327,10 @@ class LiveBackend:
         series = SeriesExtrema(max(t0, t_end - steady_periods * period), t_end, period)
         series.add_samples(t, x, damping, impact)
         series.add_impacts([i[0] for i in impacts], [i[1] for i in impacts])
+        # The message does not say which contacts ended at rest on the stop: every
+        # duration counts for the shortest, as in a log read back.
+        series.add_contacts([i[4] for i in impacts], [i[3] for i in impacts],
+                            [i[5] for i in impacts])
         values = tuple(compute_metrics(series.result(), params).to_dict().values())
         if lost > 0:
             return values, (f'incomplete: {lost} of {expected} samples were lost (the node '

@@ -187,11 +187,12 @@ class _Plotter:
         sweep = self.sweep
         legend = len(self.curves) > 1 or (bool(self.bare) and metric in BARE_METRICS)
         # The legend beside the axes, where it covers nothing: the figure grows for it.
-        width = 9.0 if legend else 7.0
+        width = 8.6 if legend else 7.0
         figure = Figure(figsize=(width, 4.2), dpi=self.dpi)
         FigureCanvasAgg(figure)
-        # Fixed margins: an automatic layout would draw every figure twice.
-        figure.subplots_adjust(left=0.7 / width, right=(5.9 if legend else 6.8) / width,
+        # Fixed margins: an automatic layout would draw every figure twice. The legend
+        # gets 2.1 inches, about 30 characters.
+        figure.subplots_adjust(left=0.7 / width, right=(width - (2.1 if legend else 0.2)) / width,
                                bottom=0.12, top=0.88)
         ax = figure.add_subplot()
         colors = _colors(len(self.curves))

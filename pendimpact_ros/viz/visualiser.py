@@ -108,8 +108,14 @@ def tick_text(value: float, step: float) -> str:
 # -- the views ------------------------------------------------------------------------
 
 
-def blueprint(params: Params) -> rrb.Blueprint:
-    """Return the layout the viewer opens on: series, phase map, mechanism, events."""
+def blueprint(params: Params, phase_bounds: tuple[float, float, float, float] | None = None,
+              ) -> rrb.Blueprint:
+    """
+    Return the layout the viewer opens on: series, phase map, mechanism, events.
+
+    ``phase_bounds`` (x_min, x_max, xd_min, xd_max), if given, frames the phase map; else
+    the viewer fits it to what it holds.
+    """
     scene = Scene.of(params)
     s_name, sd_name = absorber_names(params.absorber_type)
     titles = {'/structure/x': 'main mass x [m]', '/structure/xd': 'velocity dx/dt [m/s]',
@@ -125,8 +131,13 @@ def blueprint(params: Params) -> rrb.Blueprint:
     series = {path: rrb.TimeSeriesView(origin=path, name=titles[path], plot_legend=hidden,
                                        time_ranges=recent)
               for path, _, _, _ in SERIES}
+    # Flipped (y up) like the drawing: its y range is given negated.
+    bounds = (None if phase_bounds is None else rrb.VisualBounds2D(
+        x_range=[phase_bounds[0], phase_bounds[1]],
+        y_range=[-phase_bounds[3], -phase_bounds[2]]))
     phase = rrb.Spatial2DView(origin='/phase', name='phase map dx/dt(x)',
-                              background=[255, 255, 255], time_ranges=recent)
+                              background=[255, 255, 255], time_ranges=recent,
+                              visual_bounds=bounds)
     # The drawing is flipped (y up): its y range is given negated.
     mechanism = rrb.Spatial2DView(
         origin='/mechanism', name='mechanism', background=[255, 255, 255],
@@ -289,6 +300,14 @@ class Visualiser:
         self._closed = True
         try:
             self._send()
+            if self.mode == 'save' and min(self._axes) > 0.0:
+                # A saved run opens with the phase map framed on its axes (the viewer's
+                # own fit left it small); a live viewer keeps the layout its user has.
+                x_end, xd_end = self._axes
+                scale = max(self._axes)
+                self._rec.send_blueprint(blueprint(self.params, phase_bounds=(
+                    -x_end - 0.45 * scale, x_end + 0.5 * scale, -1.4 * xd_end,
+                    1.2 * xd_end)))
             self._rec.flush()
         finally:
             self._rec.disconnect()

@@ -119,6 +119,14 @@ def check_with_rerun(path: Path, tmp: Path) -> None:
     assert any(p.endswith('/joint_states/position') for p in plots), sorted(plots)
     assert any(p.endswith('/impacts') for p in plots) or not any(
         p.endswith('/impacts') for p in entities), sorted(plots)
+    # The URDF drawn in 3D, moved by /tf: Rerun's importer read robot_description (it
+    # refused it while a link's visuals were not together) and /tf's frames.
+    if any(p.endswith('/robot_description') for p in entities):
+        bodies = [p for p, fields in entities.items()
+                  if p.endswith('/visual_geometries/main_mass/body')]
+        assert bodies and 'Boxes3D:half_sizes' in entities[bodies[0]], sorted(entities)
+        assert any('Transform3D:child_frame' in fields for p, fields in entities.items()
+                   if p.endswith('/tf')), sorted(entities)
 
 
 def rrd_entities(path: Path) -> tuple[dict[str, set[str]], set[str], dict[str, int]]:

@@ -14,7 +14,7 @@ import time
 
 from helpers.files import rows, SINGLE, write
 from helpers.installed import program
-from pendimpact_ros.core.metrics import METRIC_NAMES
+from pendimpact_ros.core.metrics import CONTACT_METRIC_NAMES, METRIC_NAMES
 import pytest
 
 
@@ -46,7 +46,9 @@ def test_small_sweep_end_to_end(tmp_path: Path) -> None:
     lines = done.stderr.splitlines()
     assert len(lines) == 1, done.stderr
     assert lines[0].startswith('sweep: 6 runs (+3 bare) in ') and '2 jobs' in lines[0]
-    assert str(out / 'results.csv') in lines[0] and f'{len(METRIC_NAMES)} plots' in lines[0]
+    # Rigid stops: the contact metrics are in the table, not drawn.
+    drawn = [m for m in METRIC_NAMES if m not in CONTACT_METRIC_NAMES]
+    assert str(out / 'results.csv') in lines[0] and f'{len(drawn)} plots' in lines[0]
     table = rows(out / 'results.csv')
     assert table[0] == ['excitation.frequency', 'absorber.mass_ratio', *METRIC_NAMES,
                         'status']
@@ -57,8 +59,9 @@ def test_small_sweep_end_to_end(tmp_path: Path) -> None:
     assert all(float(row[2]) > 0 for row in table[1:])
     bare = rows(out / 'bare.csv')
     assert bare[0][0] == 'excitation.frequency' and len(bare) == 4
-    for metric in METRIC_NAMES:
+    for metric in drawn:
         assert (out / f'{metric}.png').read_bytes()[:8] == PNG, metric
+    assert not any((out / f'{m}.png').exists() for m in CONTACT_METRIC_NAMES)
     manifest = json.loads((out / 'sweep.json').read_text())
     assert manifest['runs'] == 6 and len(manifest['fingerprint']) == 64
 

@@ -13,7 +13,7 @@ from typing import Iterator
 
 from helpers.files import rows
 from helpers.installed import installed
-from pendimpact_ros.core.metrics import METRIC_NAMES
+from pendimpact_ros.core.metrics import CONTACT_METRIC_NAMES, METRIC_NAMES
 import pytest
 from rcl_interfaces.srv import GetParameters
 import rclpy
@@ -35,13 +35,19 @@ def environment() -> dict[str, str]:
 @pytest.fixture(scope='module')
 def sim(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
     """Start the installed ``sim`` on paper_single.yaml, as fast as it goes."""
+    yield from _start_sim(tmp_path_factory, NAMESPACE)
+
+
+def _start_sim(tmp_path_factory: pytest.TempPathFactory, namespace: str,
+               *settings: str) -> Iterator[Path]:
     log = tmp_path_factory.mktemp('sim') / 'sim.log'
     config = installed('share', 'pendimpact_ros', 'config', 'paper_single.yaml')
+    extra = [arg for setting in settings for arg in ('-p', setting)]
     with open(log, 'wb') as out:
         process = subprocess.Popen(
             [str(installed('lib', 'pendimpact_ros', 'sim')), '--ros-args', '--params-file',
-             str(config), '-r', f'__ns:={NAMESPACE}', '-p', 'sim.real_time_factor:=0.0'],
-            stdout=out, stderr=subprocess.STDOUT, env=environment())
+             str(config), '-r', f'__ns:={namespace}', '-p', 'sim.real_time_factor:=0.0',
+             *extra], stdout=out, stderr=subprocess.STDOUT, env=environment())
     try:
         yield log
     finally:
@@ -132,7 +138,9 @@ def test_live_sweep_matches_the_offline_one(sim: Path, tmp_path: Path) -> None:
         for name in ('damping_loss_per_period', 'impact_loss_per_period'):
             assert metrics[name] == pytest.approx(exact[name], rel=2e-2, abs=1e-6), name
     for metric in METRIC_NAMES:
-        assert (tmp_path / 'live' / f'{metric}.png').is_file()
+        # Rigid stops: no contacts, and no empty plots of their metrics.
+        drawn = metric not in CONTACT_METRIC_NAMES
+        assert (tmp_path / 'live' / f'{metric}.png').is_file() == drawn, metric
     # The node keeps the last set, and gets its own real-time factor back.
     assert node_parameter('excitation.frequency') == 1.55
     assert node_parameter('absorber.mass_ratio') == 0.06
@@ -162,3 +170,45 @@ def test_live_without_a_node_is_one_line(tmp_path: Path) -> None:
     assert done.returncode == 2
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and 'no node /nobody/here answers' in lines[0], done.stderr
+
+
+CONTACT_NAMESPACE = f'{NAMESPACE}_contact'
+CONTACT_SWEEP = f"""\
+    base: {Path(__file__).resolve().parents[2] / 'config' / 'paper_single.yaml'}
+    duration: 20
+    steady_periods: 2
+    set: {{model.contact: hunt_crossley, contact.stiffness: 1.0e5}}
+    vary:
+      excitation.frequency: [1.5]
+    """
+
+
+@pytest.fixture()
+def contact_sim(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
+    """Start a second ``sim`` with compliant (soft, Hunt-Crossley) stops."""
+    yield from _start_sim(tmp_path_factory, CONTACT_NAMESPACE, 'model.contact:=hunt_crossley',
+                          'contact.stiffness:=100000.0')
+
+
+def test_live_contact_metrics_are_the_offline_ones(contact_sim: Path, tmp_path: Path) -> None:
+    path = tmp_path / 'sweep.yaml'
+    path.write_text(textwrap.dedent(CONTACT_SWEEP))
+    live = sweep(path, '--out', tmp_path / 'live', '--live', '--node',
+                 f'{CONTACT_NAMESPACE}/pendimpact_sim', '--live-real-time-factor', '10',
+                 '--no-plots')
+    assert live.returncode == 0, live.stderr + contact_sim.read_text()
+    offline = sweep(path, '--out', tmp_path / 'offline', '--no-plots')
+    assert offline.returncode == 0, offline.stderr
+    (got,) = rows(tmp_path / 'live' / 'results.csv')[1:]
+    (want,) = rows(tmp_path / 'offline' / 'results.csv')[1:]
+    width = len(got) - len(METRIC_NAMES) - 1
+    assert got[-1] == 'ok', got
+    metrics = dict(zip(METRIC_NAMES, map(float, got[width:-1])))
+    exact = dict(zip(METRIC_NAMES, map(float, want[width:-1])))
+    # From the impacts messages, which carry the located contact's own numbers; the node
+    # stops its integrator at every tick, the offline run does not.
+    for name in ('contact_force_max', 'penetration_max'):
+        assert exact[name] > 0.0
+        assert metrics[name] == pytest.approx(exact[name], rel=1e-5), name
+    # The shortest contact: every one counts live, only those that separate offline.
+    assert 0.0 < metrics['contact_duration_min'] <= exact['contact_duration_min'] * (1 + 1e-5)
