@@ -52,7 +52,11 @@ VALUE_WORDS = {
                       'classical': 'classical absorber', 'none': 'no absorber'},
     'model.contact': {'rigid': 'rigid impacts', 'hunt_crossley': 'Hunt–Crossley contact',
                       'kelvin_voigt': 'Kelvin–Voigt contact'},
+    'model.formulation': {'exact': 'exact equations', 'paper': "paper's equations"},
+    'model.integrator': {'event': 'located impacts', 'euler': 'Euler scheme'},
 }
+#: Longest legend line [characters] in the room beside the axes; longer entries wrap.
+LEGEND_WIDTH = 30
 
 # Lines thin enough for 200-point curves, markers only on coarse ones.
 _MARKER_LIMIT = 30
@@ -192,7 +196,7 @@ class _Plotter:
         FigureCanvasAgg(figure)
         # Fixed margins: an automatic layout would draw every figure twice. The legend
         # gets 2.1 inches, about 30 characters.
-        figure.subplots_adjust(left=0.7 / width, right=(width - (2.1 if legend else 0.2)) / width,
+        figure.subplots_adjust(left=0.9 / width, right=(width - (2.1 if legend else 0.2)) / width,
                                bottom=0.12, top=0.88)
         ax = figure.add_subplot()
         colors = _colors(len(self.curves))
@@ -202,8 +206,8 @@ class _Plotter:
             xs = [self.x_of(run) for run in runs]
             ys = [_metric(self.rows.get(run.key), metric) for run in runs]
             failed += sum(1 for run in runs if _failed(self.rows.get(run.key)))
-            label = ', '.join(value_label(name, value)
-                              for name, value in zip(sweep.columns[1:], group)) or None
+            label = _wrap(', '.join(value_label(name, value)
+                                    for name, value in zip(sweep.columns[1:], group))) or None
             ax.plot(xs, ys, color=color, lw=1.2, label=label,
                     marker='o' if len(xs) <= _MARKER_LIMIT else None, ms=3)
             if self.bare and metric in BARE_METRICS:
@@ -228,6 +232,17 @@ class _Plotter:
                       ncols=2 if len(self.curves) > 12 else 1)
         # No creation time or version in the file: the same data give the same bytes.
         figure.savefig(self.out / f'{metric}.png', metadata={'Software': None})
+
+
+def _wrap(label: str) -> str:
+    """Break a legend entry after its commas to fit :data:`LEGEND_WIDTH`."""
+    lines: list[str] = []
+    for part in label.split(', '):
+        if lines and len(lines[-1]) + 2 + len(part) <= LEGEND_WIDTH:
+            lines[-1] += ', ' + part
+        else:
+            lines.append(part)
+    return ',\n'.join(lines)
 
 
 def _metric(row: Mapping[str, Any] | None, metric: str) -> float:

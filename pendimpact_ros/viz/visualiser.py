@@ -366,8 +366,11 @@ class Visualiser:
         for name, archetype in self._scene.static().items():
             rec.log(f'/mechanism/scene/{name}', archetype, static=True)
         if compliant(self.params):
-            rec.log('/contact/force', rr.SeriesLines(colors=[GREEN], names=['contact force'],
-                                                     widths=[1.5]), static=True)
+            # MinMax: a contact lasts a few samples, which the plot's default average
+            # over the samples of a pixel flattens.
+            rec.log('/contact/force', rr.SeriesLines(
+                colors=[GREEN], names=['contact force'], widths=[1.5],
+                aggregation_policy='MinMax'), static=True)
             rec.log('/contact/force/peaks', rr.SeriesPoints(
                 colors=[RED], names=['peak of a contact'], markers=['cross'],
                 marker_sizes=[4.0]), static=True)

@@ -239,3 +239,36 @@ def test_connect_streams_to_a_viewer(tmp_path: Path) -> None:
     finally:
         os.killpg(server.pid, signal.SIGTERM)
         server.wait(20)
+
+
+def test_compliant_contacts_have_a_force_panel_and_full_event_lines(tmp_path: Path) -> None:
+    params = Params({'absorber.type': 'single', 'model.contact': 'hunt_crossley',
+                     'contact.stiffness': 1e5})
+    path = tmp_path / 'contact.rrd'
+    output = record(path, params, 15.0)
+    m = len(output.impacts)
+    assert m > 0
+    entities, _, rows = mcap_readers.rrd_entities(path)
+    assert rows['/contact/force'] == len(output.samples) and rows['/contact/force/peaks'] == m
+    # The sample column is the torque on the pendulum: the force at the bob is it over l.
+    _, forces = mcap_readers.rrd_column(path, '/contact/force', 'Scalars:scalars')
+    np.testing.assert_allclose([f[0] for f in forces],
+                               np.abs(output.samples.data[:, R.S_CONTACT])
+                               / params.pendulum_length, rtol=1e-12)
+    _, peaks = mcap_readers.rrd_column(path, '/contact/force/peaks', 'Scalars:scalars')
+    np.testing.assert_array_equal([p[0] for p in peaks], output.impacts.force_max)
+    # The sampled force never exceeds the located peak of its contact.
+    assert max(f[0] for f in forces) <= max(output.impacts.force_max) * (1 + 1e-9)
+    _, texts = mcap_readers.rrd_column(path, '/events', 'TextLog:text')
+    lines = [text for batch in texts for text in batch if '  stop: v ' in text]
+    assert len(lines) == m
+    for line, impact in zip(lines, output.impacts):
+        assert line.endswith(' deep') and ' ms, peak ' in line, line
+        assert f'{impact.duration * 1e3:.3g} ms' in line, line
+
+
+def test_a_rigid_run_has_no_contact_panel(tmp_path: Path) -> None:
+    path = tmp_path / 'rigid.rrd'
+    record(path, Params({'absorber.type': 'single'}), 2.0)
+    entities, _, _ = mcap_readers.rrd_entities(path)
+    assert not any(e.startswith('/contact') for e in entities)
