@@ -141,7 +141,8 @@ class LiveBackend:
         self._executor: SingleThreadedExecutor | None = None
         self._clients: dict[str, Any] = {}
         self._samples: list[tuple[float, float, float]] = []
-        self._impacts: list[tuple[float, float, float]] = []
+        # (t, v_before, energy_lost, duration, force_max, penetration_max) of each impact.
+        self._impacts: list[tuple[float, ...]] = []
         self._real_time_factor = 0.0
         self._wanted_factor = real_time_factor
         self._own_factor: float | None = None
