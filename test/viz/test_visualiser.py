@@ -29,7 +29,8 @@ SERIES = {'/structure/x', '/structure/xd', '/structure/xdd', '/structure/force',
           '/absorber/s', '/absorber/sd'}
 EXPECTED = (SERIES | {f'{s}/impacts' for s in SERIES}
             | {'/events', '/phase/map', '/phase/map/trajectory', '/phase/map/impacts',
-               '/phase/map/origin', '/mechanism/scene', '/mechanism/scene/mass',
+               '/phase/map/axes', '/phase/map/ticks', '/phase/map/grid', '/phase/map/frame',
+               '/phase/map/titles', '/mechanism/scene', '/mechanism/scene/mass',
                '/mechanism/scene/spring', '/mechanism/scene/damper', '/mechanism/scene/wall',
                '/mechanism/scene/rail', '/mechanism/scene/bob', '/mechanism/scene/stops'})
 
@@ -86,7 +87,13 @@ def test_saved_views_hold_the_run(tmp_path: Path) -> None:
     np.testing.assert_array_equal([v[0] for v in values], output.impacts.data[:, R.E_X])
     _, texts = mcap_readers.rrd_column(path, '/events', 'TextLog:text')
     lines = [text for batch in texts for text in batch]
-    assert sum(line.startswith('impact at') for line in lines) == m
+    # One line each, short enough for the view to show whole, the impact's own numbers in it.
+    impact_lines = [line for line in lines if '  stop: v ' in line]
+    assert len(impact_lines) == m
+    for line, impact in zip(impact_lines, output.impacts):
+        assert line.startswith(f'{impact.t:.4f} s  stop: v {impact.v_before:+.4g} → '
+                               f'{impact.v_after:+.4g} m/s, '), line
+        assert len(line) < 60 and 'deep' not in line, line
     # The drawing: at most FRAME_RATE frames per simulated second, the bob where the
     # pendulum puts it.
     times, bobs = mcap_readers.rrd_column(path, '/mechanism/scene/bob', 'Points2D:positions')
@@ -135,8 +142,8 @@ def test_resets_and_commands_reach_the_event_log(tmp_path: Path) -> None:
     view.close()
     _, texts = mcap_readers.rrd_column(path, '/events', 'TextLog:text')
     lines = [text for batch in texts for text in batch]
-    assert 'excitation: [0.5, 1.2]' in lines
-    assert 'reset: episode 1' in lines
+    assert '1.0000 s  excitation: [0.5, 1.2]' in lines
+    assert any(line.endswith('s  reset: episode 1') for line in lines), lines
 
 
 def test_refusals(tmp_path: Path) -> None:
@@ -243,3 +250,36 @@ def test_a_joint_command_reads_as_the_efforts_it_drives_with() -> None:
     assert visualiser.describe(refused) == 'position [0.1]'
     assert visualiser.describe(SimpleNamespace(name=[], effort=[], position=[],
                                                velocity=[])) == 'no joint driven'
+
+
+def test_compliant_contacts_have_a_force_panel_and_full_event_lines(tmp_path: Path) -> None:
+    params = Params({'absorber.type': 'single', 'model.contact': 'hunt_crossley',
+                     'contact.stiffness': 1e5})
+    path = tmp_path / 'contact.rrd'
+    output = record(path, params, 15.0)
+    m = len(output.impacts)
+    assert m > 0
+    entities, _, rows = mcap_readers.rrd_entities(path)
+    assert rows['/contact/force'] == len(output.samples) and rows['/contact/force/peaks'] == m
+    # The sample column is the torque on the pendulum: the force at the bob is it over l.
+    _, forces = mcap_readers.rrd_column(path, '/contact/force', 'Scalars:scalars')
+    np.testing.assert_allclose([f[0] for f in forces],
+                               np.abs(output.samples.data[:, R.S_CONTACT])
+                               / params.pendulum_length, rtol=1e-12)
+    _, peaks = mcap_readers.rrd_column(path, '/contact/force/peaks', 'Scalars:scalars')
+    np.testing.assert_array_equal([p[0] for p in peaks], output.impacts.force_max)
+    # The sampled force never exceeds the located peak of its contact.
+    assert max(f[0] for f in forces) <= max(output.impacts.force_max) * (1 + 1e-9)
+    _, texts = mcap_readers.rrd_column(path, '/events', 'TextLog:text')
+    lines = [text for batch in texts for text in batch if '  stop: v ' in text]
+    assert len(lines) == m
+    for line, impact in zip(lines, output.impacts):
+        assert line.endswith(' deep') and ' ms, peak ' in line, line
+        assert f'{impact.duration * 1e3:.3g} ms' in line, line
+
+
+def test_a_rigid_run_has_no_contact_panel(tmp_path: Path) -> None:
+    path = tmp_path / 'rigid.rrd'
+    record(path, Params({'absorber.type': 'single'}), 2.0)
+    entities, _, _ = mcap_readers.rrd_entities(path)
+    assert not any(e.startswith('/contact') for e in entities)
