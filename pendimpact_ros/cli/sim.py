@@ -4,7 +4,8 @@
 What happens here, before ROS starts: ``--help`` and ``--version``; the ``ros`` extra
 (rclpy and the message packages) looked up; every ``-p NAME:=VALUE`` on the command
 line checked against the node's parameters, a misspelt name refused with the nearest
-one (ROS itself would ignore it silently); and the signals taken over, so that once
+one (ROS itself would ignore it silently), and a value rcl cannot parse refused in one
+line (rcl would end in a traceback); and the signals taken over, so that once
 the node has begun to stop, another SIGINT or SIGTERM changes nothing. Then the node
 runs (:func:`pendimpact_ros.node.sim_node.main`).
 """
@@ -22,6 +23,8 @@ from pendimpact_ros.cli import common as cli
 from pendimpact_ros.cli import extras
 from pendimpact_ros.core.errors import ConfigError
 from pendimpact_ros.core.params import NODE_NAME, SPEC_BY_NAME, unknown_name_message
+from pendimpact_ros.core.yaml_files import quote
+import yaml
 
 USAGE = """\
 usage: {prog} [-h] [--version] [--ros-args [--params-file FILE] [-p NAME:=VALUE]...
@@ -116,20 +119,58 @@ def split_arguments(args: Sequence[str]) -> tuple[list[str], list[str], str]:
 
 def check_parameter_rules(rules: Sequence[str], node_name: str = NODE_NAME) -> None:
     """
-    Refuse a ``-p`` rule that names no parameter of the node (ConfigError).
+    Refuse a ``-p`` rule rcl cannot parse, or that names no parameter of the node.
 
-    A rule for another node (``other:NAME:=VALUE``) is that node's business. Values are
-    not checked here: the node checks them, with the rest of its parameters.
+    A rule for another node (``other:NAME:=VALUE``) names that node's business, but its
+    value is parsed by this process's rcl as well. Values that parse are checked by the
+    node, with the rest of its parameters.
+
+    Raises
+    ------
+    ConfigError
+        Saying which rule and why, in one line.
+
     """
     for rule in rules:
-        target, found, _ = rule.partition(':=')
+        target, found, value = rule.partition(':=')
         if not found:
             continue        # rcl itself refuses a rule without ':='
+        problem = value_problem(value)
+        if problem:
+            raise ConfigError(f'-p {quote(rule)}: {problem}')
         node, _, name = target.rpartition(':')
         if node and node.rsplit('/', 1)[-1] not in (node_name, NODE_NAME):
             continue
         if name not in SPEC_BY_NAME and name not in ROS_NODE_PARAMETERS:
             raise ConfigError(unknown_name_message(name, f'-p {rule}: '))
+
+
+def value_problem(text: str) -> str:
+    """
+    Say why rcl would refuse ``text`` as the value of a ``-p`` rule ('' if it would not).
+
+    rcl reads the value as one YAML value: a scalar, or a list of scalars of one type.
+    Anything else (broken YAML, a mapping, nothing, a list of mixed types) makes
+    ``rclpy.init`` raise, with a traceback.
+    """
+    if not text.strip() or text.strip() in ('---', '...', '|', '>'):
+        return 'no value after :='
+    try:
+        value = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, 'problem_mark', None)
+        where = '' if mark is None else f' at column {mark.column + 1}'
+        problem = getattr(exc, 'problem', None) or 'invalid'
+        return (f'the value is not valid YAML{where} ({problem}); a string with special '
+                'characters of YAML goes in quotes, as -p \'record.path:="[1].mcap"\'')
+    if isinstance(value, dict):
+        return 'the value is a mapping; a parameter takes a number, a string, a bool or a list'
+    if isinstance(value, list):
+        kinds = {type(item) for item in value}
+        if dict in kinds or len(kinds) > 1:
+            return ('the list mixes types (write every number with a decimal point: '
+                    '[0.0, 1.5])')
+    return ''
 
 
 def _check(rules: Sequence[str], node_name: str) -> int:

@@ -74,3 +74,31 @@ def test_rules_for_the_node_or_for_others_pass(rule: str) -> None:
 def test_rules_for_no_parameter_of_the_node_fail(rule: str, nearest: str) -> None:
     with pytest.raises(ConfigError, match=f"did you mean '{nearest}'"):
         check_parameter_rules([rule], node_name='rig')
+
+
+@pytest.mark.parametrize('rule', [
+    'sim.publish_rate:=[1', 'absorber.restitution:={a', "record.path:='", 'record.path:=]',
+    'absorber.restitution:=', 'absorber.restitution:={a: 1}', 'absorber.restitution:=a: b',
+    'model.rtol:=[1, 2.5]', 'other_node:x:=[true, 1]', 'record.path:=*a', 'record.path:=@x'])
+def test_values_rcl_cannot_parse_are_refused_before_it_sees_them(rule: str) -> None:
+    # Each of these makes rclpy.init raise (checked by hand with rclpy.init(args=...)).
+    with pytest.raises(ConfigError, match='^-p .*:=') as refused:
+        check_parameter_rules([rule], node_name='rig')
+    assert '\n' not in str(refused.value) and len(str(refused.value)) < 240
+
+
+@pytest.mark.parametrize('rule', [
+    'record.path:=abc', 'model.rtol:=[1.0, 2.5]', 'record.path:="[1].mcap"', 'sim.paused:=~',
+    'record.path:=a # b'])
+def test_values_rcl_parses_pass(rule: str) -> None:
+    name = rule.partition(':=')[0]
+    check_parameter_rules([rule.replace(name, 'other:' + name)], node_name='rig')
+
+
+def test_a_malformed_value_ends_sim_in_one_line_and_exit_2() -> None:
+    done, _ = sim('--ros-args', '-p', 'sim.publish_rate:=[1')
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.splitlines() == [
+        "sim: error: -p 'sim.publish_rate:=[1': the value is not valid YAML at column 3 "
+        "(expected ',' or ']', but got '<stream end>'); a string with special characters "
+        "of YAML goes in quotes, as -p 'record.path:=\"[1].mcap\"'"]
