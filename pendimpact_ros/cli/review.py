@@ -17,7 +17,10 @@ DESCRIPTION = """\
 Replay an MCAP log written by the node (record.path) or by simulate --record in the
 views of the live Rerun visualiser: the time series of the main mass and the absorber
 with the impacts marked, the phase map dx/dt(x), the animated mechanism and the event
-log. Works offline, without ROS.
+log. Works offline, without ROS. A recording split into files (record.max_size,
+record.max_duration) is read whole, in order, from its first file NAME_0.mcap, from
+the record.path it was recorded with (NAME.mcap) or from the folder that holds it; a
+later file of the set alone is read alone.
 
 exit codes: 0 ok, 1 the log cannot be read or the output cannot be written,
 2 invalid arguments, OUT.rrd exists (--overwrite replaces it) or a missing extra"""
@@ -26,7 +29,9 @@ exit codes: 0 ok, 1 the log cannot be read or the output cannot be written,
 def build_parser(prog: str) -> cli.ArgumentParser:
     """Return the argument parser of ``review``."""
     parser = cli.ArgumentParser(prog=prog, description=DESCRIPTION)
-    parser.add_argument('log', metavar='RUN.mcap', help='the log to replay')
+    parser.add_argument('log', metavar='RUN.mcap',
+                        help='the log to replay: a file, a split set (its first file, its '
+                             'record.path) or a folder holding one log')
     where = parser.add_mutually_exclusive_group(required=True)
     where.add_argument('--save', metavar='OUT.rrd', help='write the views to an .rrd file')
     where.add_argument('--spawn', action='store_true', help='start a Rerun viewer and show them')
@@ -58,7 +63,9 @@ def _review(args: argparse.Namespace) -> int:
         run = review(args.log, mode='connect', url=args.connect)
         where = args.connect or 'the viewer at rerun+http://127.0.0.1:9876/proxy'
     duration = run.samples[-1, 0] - run.samples[0, 0] if len(run.samples) else 0.0
-    print(f'{args.log}: {len(run.samples)} samples over {duration:.6g} s, '
+    files = f' ({len(run.files)} files, {run.files[0]} to {run.files[-1]})' \
+        if len(run.files) > 1 else ''
+    print(f'{args.log}{files}: {len(run.samples)} samples over {duration:.6g} s, '
           f'{len(run.impacts)} impacts, {len(run.commands)} commands -> {where}')
     return cli.EXIT_OK
 

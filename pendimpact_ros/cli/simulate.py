@@ -64,7 +64,9 @@ def build_parser(prog: str) -> cli.ArgumentParser:
     parser.add_argument('--json', action='store_true',
                         help='print one JSON object (metrics and run facts) instead of a table')
     parser.add_argument('--record', metavar='FILE.mcap',
-                        help='write the run to an MCAP log, as the node records it')
+                        help='write the run to an MCAP log, as the node records it (split '
+                             'into FILE_0.mcap, FILE_1.mcap, ... by --set '
+                             'record.max_size=BYTES or record.max_duration=SECONDS)')
     parser.add_argument('--overwrite', action='store_true',
                         help='let --record, --rerun and --sections replace existing files')
     parser.add_argument('--rerun', metavar='FILE.rrd',
@@ -204,13 +206,16 @@ class _Outputs:
         self.sample_rate = float(args.sample_rate)
         from pendimpact_ros.sinks.factory import check_output_paths
 
-        check_output_paths(args.record or '', args.rerun or '', names=('--record', '--rerun'))
+        split = (int(params['record.max_size']), float(params['record.max_duration']))
+        check_output_paths(args.record or '', args.rerun or '', names=('--record', '--rerun'),
+                           split=split)
         try:
             if args.record is not None:
                 from pendimpact_ros.recording.recorder import Recorder
 
                 self._recorder = Recorder(args.record, params, overwrite=args.overwrite,
-                                          sample_rate=self.sample_rate)
+                                          sample_rate=self.sample_rate, max_size=split[0],
+                                          max_duration=split[1])
             if args.rerun is not None:
                 from pendimpact_ros.viz.visualiser import Visualiser
 

@@ -262,6 +262,12 @@ SPECS: tuple[ParamSpec, ...] = (
               read_only=True),
     ParamSpec('record.overwrite', 'bool', False, '-',
               'allow record.path to replace an existing file', read_only=True),
+    ParamSpec('record.max_size', 'int', 0, 'B',
+              'split the log: a new file NAME_N.mcap once one holds this many bytes (0 = no '
+              'split)', low=0, high=1e15, read_only=True),
+    ParamSpec('record.max_duration', 'float', 0.0, 's',
+              'split the log: a new file NAME_N.mcap after this much simulated time in one '
+              '(0 = no split)', low=0.0, high=1e9, read_only=True),
     ParamSpec('rerun.mode', 'str', 'off', '-', 'live Rerun view: off, spawn, connect, serve '
               'or save', choices=RERUN_MODES, read_only=True),
     ParamSpec('rerun.url', 'str', '', '-', 'viewer address for rerun.mode connect (empty = '

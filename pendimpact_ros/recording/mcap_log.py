@@ -306,6 +306,11 @@ class McapLog:
         return max(0.0, self._last_flush + self._flush_interval - time.monotonic())
 
     @property
+    def size(self) -> int:
+        """Bytes written to the file so far (the open chunk not included)."""
+        return self._offset
+
+    @property
     def closed(self) -> bool:
         """Tell whether :meth:`close` has run."""
         return self._closed

@@ -55,6 +55,8 @@ class Run:
         (time [s], topic, message) of each command received, as decoded.
     version
         Version of the package that wrote the log.
+    files
+        The files it was read from, in order (several for a split recording).
 
     """
 
@@ -65,18 +67,59 @@ class Run:
     changes: list[tuple[float, Params]]
     commands: list[tuple[float, str, Any]]
     version: str
+    files: list[str] = dataclasses.field(default_factory=list)
 
 
 def read(path: str | os.PathLike[str]) -> Run:
     """
     Read the run in an MCAP log written by the node or ``simulate --record``.
 
+    ``path`` is a file, or a split recording: its first file (``NAME_0.mcap``), the
+    ``record.path`` it was recorded with, or a folder that holds it; the files are read
+    in order, as one run (:func:`pendimpact_ros.recording.split_log.split_set`).
+
     Raises
     ------
     RecorderError
-        If the file cannot be read or was not written by this project.
+        If a file cannot be read or was not written by this project.
 
     """
+    from pendimpact_ros.recording.split_log import split_set
+
+    files = split_set(path)
+    parts = [_read_file(file) for file in files]
+    meta = parts[0].meta
+    params = Params(json.loads(meta['parameters']))
+    # Every file of a split set repeats the set of parameters in force at its start.
+    changes: list[tuple[float, Params]] = []
+    seen: set[tuple[str, str]] = set()
+    for part in parts:
+        for when, text in part.changes:
+            if (when, text) not in seen:
+                seen.add((when, text))
+                changes.append((float(when), Params(json.loads(text))))
+    joints = [row for part in parts for row in part.joints]
+    accel = {t_ns: value for part in parts for t_ns, value in part.accel.items()}
+    impacts = [row for part in parts for row in part.impacts]
+    commands = [command for part in parts for command in part.commands]
+    run = _run(params, joints, accel, impacts, changes, commands, meta.get('version', ''))
+    run.files = [str(file) for file in files]
+    return run
+
+
+@dataclasses.dataclass
+class _File:
+    """What one file of a log holds, as read."""
+
+    meta: dict[str, str]
+    changes: list[tuple[str, str]]
+    joints: list[tuple[int, list[float]]]
+    accel: dict[int, float]
+    impacts: list[list[float]]
+    commands: list[tuple[float, str, Any]]
+
+
+def _read_file(path: str | os.PathLike[str]) -> _File:
     from mcap.exceptions import McapError
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
@@ -92,32 +135,36 @@ def read(path: str | os.PathLike[str]) -> Run:
             if METADATA_NAME not in records:
                 raise RecorderError(f'{path}: no {METADATA_NAME!r} metadata record: not a log '
                                     'this project wrote')
-            meta = records[METADATA_NAME]
-            params = Params(json.loads(meta['parameters']))
+            meta = dict(records[METADATA_NAME])
             namespace = meta.get('namespace', '')
-            changes = [(float(m.metadata['t']), Params(json.loads(m.metadata['parameters'])))
+            changes = [(m.metadata['t'], m.metadata['parameters'])
                        for m in reader.iter_metadata()
                        if m.name == f'{METADATA_NAME}.parameters']
             topics = {resolve(name, namespace): name for name in
                       ('joint_states', 'main_mass/accel', 'impacts', *_COMMANDS)}
-            joints: list[tuple[int, list[float]]] = []
-            accel: dict[int, float] = {}
-            impacts: list[list[float]] = []
-            commands: list[tuple[float, str, Any]] = []
+            part = _File(meta=meta, changes=changes, joints=[], accel={}, impacts=[],
+                         commands=[])
             for _, channel, message, decoded in reader.iter_decoded_messages(
                     topics=list(topics), log_time_order=True):
                 name = topics[channel.topic]
                 if name == 'joint_states':
-                    joints.append((message.log_time, _joint_row(decoded)))
+                    part.joints.append((message.log_time, _joint_row(decoded)))
                 elif name == 'main_mass/accel':
-                    accel[message.log_time] = float(decoded.linear_acceleration.x)
+                    part.accel[message.log_time] = float(decoded.linear_acceleration.x)
                 elif name == 'impacts':
-                    impacts.append(list(decoded.data))
+                    part.impacts.append(list(decoded.data))
                 else:
-                    commands.append((message.log_time / NS_PER_S, name, decoded))
+                    part.commands.append((message.log_time / NS_PER_S, name, decoded))
         except (McapError, OSError, ValueError, KeyError) as exc:
             raise RecorderError(f'cannot read {path}: {type(exc).__name__}: {exc} (a log cut '
-                                'short by a crash: try mcap-recover)') from None
+                                f'short by a crash: try mcap-recover {path} FIXED.mcap)'
+                                ) from None
+    return part
+
+
+def _run(params: Params, joints: list[tuple[int, list[float]]], accel: dict[int, float],
+         impacts: list[list[float]], changes: list[tuple[float, Params]],
+         commands: list[tuple[float, str, Any]], version: str) -> Run:
     samples = np.full((len(joints), R.NS), np.nan)
     if joints:
         samples[:, [R.S_T, *(c for joint in JOINT_STATE_COLUMNS for c in joint)]] = [
@@ -129,7 +176,7 @@ def read(path: str | os.PathLike[str]) -> Run:
         if len(times) else np.zeros(0, dtype=np.int64)
     events = R.impact_rows(impacts)
     return Run(params=params, samples=samples, impacts=events, episodes=episodes,
-               changes=changes, commands=commands, version=meta.get('version', ''))
+               changes=changes, commands=commands, version=version)
 
 
 def _joint_row(msg: Any) -> list[float]:

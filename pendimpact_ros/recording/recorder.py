@@ -52,7 +52,7 @@ import numpy.typing as npt
 from pendimpact_ros import __version__
 from pendimpact_ros.core import geometry
 from pendimpact_ros.core import records as R
-from pendimpact_ros.core.errors import RecorderError
+from pendimpact_ros.core.errors import OutputExistsError, RecorderError
 from pendimpact_ros.core.params import Params
 from pendimpact_ros.core.records import (
     impact_fields_json, ImpactEvent, ImpactEvents, NS_PER_S, Output, to_nanoseconds,
@@ -60,7 +60,7 @@ from pendimpact_ros.core.records import (
 from pendimpact_ros.core.topics import TOPICS
 from pendimpact_ros.recording import typestore
 from pendimpact_ros.recording.bulk_cdr import StateEncoder
-from pendimpact_ros.recording.mcap_log import McapLog
+from pendimpact_ros.recording.split_log import describe, existing_member, split_path, SplitLog
 from pendimpact_ros.recording.tf import TransformBuilder
 from pendimpact_ros.sinks.pipe import WhenFull
 from pendimpact_ros.sinks.worker import (
@@ -129,12 +129,14 @@ def metadata(params: Params, *, sample_rate: float, namespace: str = '') -> dict
 class _Writer:
     """What runs where the file is written: core output in, payloads out to the log."""
 
-    def __init__(self, log: McapLog, params: Params, *, sample_rate: float,
+    def __init__(self, log: SplitLog, params: Params, *, sample_rate: float,
                  robot_description: str | None, start_time: float, namespace: str) -> None:
         self.log = log
         self.factory = MessageFactory(params, robot_description)
+        # Repeated at the start of every file of a split recording, as are the latched
+        # messages below (SplitLog).
         log.add_metadata(METADATA_NAME, metadata(params, sample_rate=sample_rate,
-                                                 namespace=namespace))
+                                                 namespace=namespace), repeat=True)
         t_ns = to_nanoseconds(start_time)
         log.write('robot_description', self.factory.description(), t_ns)
         log.write('impacts/fields', self.factory.impact_fields(), t_ns)
@@ -193,7 +195,7 @@ class _Writer:
         """Note a new parameter set in force from ``t_ns`` on."""
         self.log.add_metadata(f'{METADATA_NAME}.parameters', {
             't': repr(t_ns / NS_PER_S),
-            'parameters': json.dumps(params.to_flat(), sort_keys=True)})
+            'parameters': json.dumps(params.to_flat(), sort_keys=True)}, repeat=True)
 
 
 # -- the recorder the node and simulate use -------------------------------------------
@@ -206,7 +208,8 @@ class Recorder:
     Parameters
     ----------
     path
-        The ``.mcap`` file to create.
+        The ``.mcap`` file to create; with a limit, the name of the files of the split
+        set, ``NAME_0.mcap``, ... (:mod:`pendimpact_ros.recording.split_log`).
     params
         The parameters the run starts with (the ``pendimpact`` metadata record).
     overwrite
@@ -219,6 +222,9 @@ class Recorder:
         The URDF; default: :func:`pendimpact_ros.core.geometry.robot_description` of ``params``.
     start_time
         Simulated time [s] of the latched messages written first.
+    max_size, max_duration
+        Begin a new file when one holds this many bytes, or this much simulated time
+        [s] (0: no limit; ``record.max_size``, ``record.max_duration``).
     background
         Write in a process of its own (see the module's notes), for the node.
     queue_bytes, close_timeout
@@ -236,13 +242,22 @@ class Recorder:
     def __init__(self, path: str | os.PathLike[str], params: Params, *,
                  overwrite: bool = False, namespace: str = '', sample_rate: float = 0.0,
                  robot_description: str | None = None, start_time: float = 0.0,
+                 max_size: int = 0, max_duration: float = 0.0,
                  background: bool = False, queue_bytes: int = LOG_QUEUE_BYTES,
                  close_timeout: float = CLOSE_TIMEOUT) -> None:
         self.path = Path(path)
         self._params = params
         self._closed = False
         options = {'overwrite': overwrite, 'namespace': namespace, 'sample_rate': sample_rate,
-                   'robot_description': robot_description, 'start_time': start_time}
+                   'robot_description': robot_description, 'start_time': start_time,
+                   'max_size': max_size, 'max_duration': max_duration}
+        files = describe(self.path, max_size=max_size, max_duration=max_duration)
+        if (max_size or max_duration) and not overwrite:
+            # Refused here, before the writer process opens anything: a file of an earlier
+            # set would otherwise stop this one where it came to that file's name.
+            found = existing_member(self.path)
+            if found is not None:
+                raise OutputExistsError(found)
         # The same sink either way: in a writer process, or here (written at every call).
         self._worker: WorkerClient | None = None
         self._local: _WriterSink | None = None
@@ -252,8 +267,10 @@ class Recorder:
                 'pendimpact_ros.recording.recorder:open_writer',
                 [str(self.path), params.to_flat(), options], name='the recorder process',
                 status_name='recorder', queue_bytes=queue_bytes, when_full=WhenFull.STOP,
-                stopped_note=f'; {self.path} ends there, complete',
-                killed_note=f'; {_left_partial(self.path)}', close_timeout=close_timeout)
+                stopped_note=f'; {files} ends there, complete',
+                killed_note='; ' + (_left_partial(files) if files == str(self.path)
+                                    else _left_last(files)),
+                close_timeout=close_timeout)
         else:
             self._local = _WriterSink(str(self.path), params, options)
             client = LocalClient(self._local)
@@ -395,8 +412,10 @@ class _WriterSink:
 
     def __init__(self, path: str, params: Params, options: Mapping[str, Any]) -> None:
         self._options = dict(options)
-        self.log = McapLog(path, overwrite=self._options.pop('overwrite'),
-                           namespace=self._options['namespace'])
+        self.log = SplitLog(path, overwrite=self._options.pop('overwrite'),
+                            namespace=self._options['namespace'],
+                            max_size=self._options.pop('max_size', 0),
+                            max_duration=self._options.pop('max_duration', 0.0))
         self._params = params
         self._writer: _Writer | None = None
 
@@ -440,6 +459,9 @@ class _WriterSink:
                 self.log.close()
         except OSError as exc:
             raise self._failed(exc) from None
+        if self.log.files > 1:
+            return (f'finished {self.log.base.name}: {self.log.files} files '
+                    f'{split_path(self.log.base, 0)} to {self.log.path.name}, each complete')
         return f'finished {self.log.path}: it is complete'
 
     def _failed(self, exc: OSError) -> RecorderError:
@@ -449,9 +471,14 @@ class _WriterSink:
                              f'{_left_partial(self.log.path)}')
 
 
-def _left_partial(path: Path) -> str:
+def _left_partial(path: Path | str) -> str:
     return (f'{path} is left without its summary: `mcap-recover {path} FIXED.mcap` rebuilds '
             'what was written')
+
+
+def _left_last(files: str) -> str:
+    return (f'the last file of {files} is left without its summary (the others are '
+            'complete): `mcap-recover NAME_N.mcap FIXED.mcap` rebuilds what was written')
 
 
 def open_writer(path: str, flat: Mapping[str, Any], options: Mapping[str, Any]) -> _WriterSink:

@@ -112,7 +112,9 @@ def open_sinks(params: Params, *, namespace: str = '', description: str | None =
 
     """
     check_output_paths(str(params['record.path']),
-                       str(params['rerun.path']) if params['rerun.mode'] == 'save' else '')
+                       str(params['rerun.path']) if params['rerun.mode'] == 'save' else '',
+                       split=(int(params['record.max_size']),
+                              float(params['record.max_duration'])))
     # Both import their libraries late (the view in its own process): look them up now.
     if params['record.path']:
         require_output('record', 'record.path')
@@ -129,7 +131,9 @@ def open_sinks(params: Params, *, namespace: str = '', description: str | None =
             sinks.append(Recorder(
                 str(params['record.path']), params, overwrite=bool(params['record.overwrite']),
                 namespace=namespace, sample_rate=float(params['sim.publish_rate']),
-                robot_description=description, start_time=start_time, background=True))
+                robot_description=description, start_time=start_time,
+                max_size=int(params['record.max_size']),
+                max_duration=float(params['record.max_duration']), background=True))
         if params['rerun.mode'] != 'off':
             sinks.append(RemoteVisualiser(params, overwrite=bool(params['record.overwrite'])))
     except BaseException:
@@ -140,7 +144,8 @@ def open_sinks(params: Params, *, namespace: str = '', description: str | None =
 
 
 def check_output_paths(record: str, rerun: str, *,
-                       names: tuple[str, str] = ('record.path', 'rerun.path')) -> None:
+                       names: tuple[str, str] = ('record.path', 'rerun.path'),
+                       split: tuple[int, float] = (0, 0.0)) -> None:
     """
     Refuse output files that cannot be written, before either is opened.
 
@@ -152,6 +157,9 @@ def check_output_paths(record: str, rerun: str, *,
         The .rrd file the view saves to ('' for none).
     names
         What the two are called where the user gave them (``('--record', '--rerun')``).
+    split
+        ``record.max_size`` and ``record.max_duration``: a split log writes
+        ``NAME_0.mcap``, ... instead of ``record``.
 
     Raises
     ------
@@ -163,14 +171,24 @@ def check_output_paths(record: str, rerun: str, *,
         if path and os.path.isdir(path):
             raise ConfigError(f'{name} = {path!r} is a folder: it names the file to write, '
                               f'such as {os.path.join(path, example)!r}')
-    if record and rerun and os.path.realpath(record) == os.path.realpath(rerun):
-        raise ConfigError(f'{names[0]} and {names[1]} are the same file ({record!r}): the MCAP '
-                          'log and the Rerun view need a file each')
+    if record and rerun:
+        from pendimpact_ros.recording.split_log import is_member
+
+        same = os.path.realpath(rerun) == os.path.realpath(record)
+        if same or ((split[0] or split[1]) and is_member(record, rerun)):
+            raise ConfigError(f'{names[0]} and {names[1]} are the same file ({rerun!r}): the '
+                              'MCAP log and the Rerun view need a file each')
 
 
 def _refuse_existing(params: Params) -> None:
     if params['record.overwrite']:
         return
+    if params['record.path'] and (params['record.max_size'] or params['record.max_duration']):
+        from pendimpact_ros.recording.split_log import existing_member
+
+        found = existing_member(str(params['record.path']))
+        if found is not None:
+            raise OutputExistsError(found)
     for path in (params['record.path'],
                  params['rerun.path'] if params['rerun.mode'] == 'save' else ''):
         if path and os.path.lexists(str(path)):
