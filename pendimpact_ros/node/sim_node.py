@@ -572,7 +572,11 @@ class SimNode(Node):
             f'{rtf:g}{" (as fast as possible)" if rtf == 0.0 else ""}'
             f'{", paused" if self._paused else ""}')
         if p['record.path']:
-            self.get_logger().info(f'recording to {p["record.path"]}')
+            from pendimpact_ros.recording.split_log import describe
+
+            self.get_logger().info('recording to ' + describe(
+                str(p['record.path']), max_size=int(p['record.max_size']),
+                max_duration=float(p['record.max_duration'])))
         if p['rerun.mode'] != 'off':
             self.get_logger().info(f'Rerun view: {p["rerun.mode"]}')
 
