@@ -18,6 +18,11 @@ Rebuild an MCAP log whose writer was killed: keep every complete chunk (and the
 schemas, channels and metadata records written before it) and write them to FIXED as a
 complete file that every reader opens. Prints how many messages were saved.
 
+A split recording (record.max_size, record.max_duration: NAME_0.mcap, NAME_1.mcap, ...)
+is recovered one file at a time: a killed writer leaves only its last file without a
+summary. FIXED keeps the file's place in the set (its pendimpact.split record): moved
+over BROKEN, the set reads whole again in review.
+
 exit codes: 0 ok, 1 BROKEN cannot be read (no MCAP header) or FIXED cannot be written,
 2 invalid arguments, FIXED exists (--overwrite replaces it) or a missing extra"""
 
@@ -42,12 +47,18 @@ def _recover(args: argparse.Namespace) -> int:
     extras.require('mcap-recover', 'record')
     from pendimpact_ros.recording.recover import recover
 
+    from pendimpact_ros.recording.split_log import split_record
+
     result = recover(args.broken, args.fixed, overwrite=args.overwrite)
     state = ('the file was complete' if result.complete
              else f'the rest was lost ({result.stopped or "the file ends there"})')
+    place = split_record(args.broken)
+    member = '' if place is None else (
+        f'; {args.broken} is file {place.get("index", "?")} of a split recording: '
+        f'`mv {args.fixed} {args.broken}` puts it back in the set')
     print(f'{args.fixed}: saved {result.messages} messages on {result.channels} channels '
           f'from {result.chunks} complete chunks, {result.metadata} metadata records; '
-          f'{state}')
+          f'{state}{member}')
     return cli.EXIT_OK
 
 

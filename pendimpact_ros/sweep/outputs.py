@@ -69,8 +69,11 @@ def write_output(key: str, path: Path, params: Params, output: Output) -> None:
     writer_class = output_writer(key)
     path.parent.mkdir(parents=True, exist_ok=True)
     if key == 'record':
+        # Split as the node would, if the run's parameters say so (record.max_*).
         writer = writer_class(path, params, overwrite=True,
-                              sample_rate=float(params['sim.publish_rate']))
+                              sample_rate=float(params['sim.publish_rate']),
+                              max_size=int(params['record.max_size']),
+                              max_duration=float(params['record.max_duration']))
         try:
             writer.record_output(output)
         finally:

@@ -197,8 +197,6 @@ def test_limits_must_be_non_negative(tmp_path: Path) -> None:
 
 
 def test_a_broken_last_file_is_named_and_recovered_alone(tmp_path: Path) -> None:
-    from pendimpact_ros.recording.recover import recover
-
     path = tmp_path / 'run.mcap'
     record(path, Params(), [(t, t + 1.0) for t in range(6)], max_duration=2.0)
     last = split_path(path, 2)
@@ -207,7 +205,10 @@ def test_a_broken_last_file_is_named_and_recovered_alone(tmp_path: Path) -> None
     with pytest.raises(RecorderError, match=f'cannot read {last}: .*mcap-recover {last}'):
         reader.read(path)
     fixed = tmp_path / 'fixed.mcap'
-    recover(last, fixed)
+    done = mcap_readers.run_program('mcap-recover', str(last), str(fixed))
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip().endswith(
+        f'; {last} is file 2 of a split recording: `mv {fixed} {last}` puts it back in the set')
     fixed.replace(last)
     run = reader.read(path)
     assert len(run.files) == 3 and run.samples[0, R.S_T] == 0.0
