@@ -1,6 +1,10 @@
 """
 The MCAP recorder: the node's topics, as rosbag2 would record them, in one bare file.
 
+Or in several: ``max_size`` and ``max_duration`` split a long recording into files
+``NAME_0.mcap``, ``NAME_1.mcap``, ..., each complete alone
+(:mod:`pendimpact_ros.recording.split_log`, which writes the files).
+
 The file is laid out as rosbag2 Jazzy writes it (docs/recording.md;
 :mod:`pendimpact_ros.recording.mcap_log`), with CDR payloads encoded by rosbags
 (:mod:`pendimpact_ros.recording.typestore`; the state at every sample in bulk,
@@ -460,8 +464,8 @@ class _WriterSink:
         except OSError as exc:
             raise self._failed(exc) from None
         if self.log.files > 1:
-            return (f'finished {self.log.base.name}: {self.log.files} files '
-                    f'{split_path(self.log.base, 0)} to {self.log.path.name}, each complete')
+            return (f'finished {split_path(self.log.base, 0)} to {self.log.path.name} '
+                    f'({self.log.files} files): each is complete')
         return f'finished {self.log.path}: it is complete'
 
     def _failed(self, exc: OSError) -> RecorderError:

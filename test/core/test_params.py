@@ -121,6 +121,13 @@ def _bad_values(spec_name: str) -> list[object]:
         if spec.high is not None:
             bad.append(spec.high if spec.high_open else spec.high * 2 + 1.0)
         return bad
+    if spec.kind == 'int':
+        bad = [1.5, 1.0, 'one', None, True]
+        if spec.low is not None:
+            bad.append(int(spec.low) - 1)
+        if spec.high is not None:
+            bad.append(int(spec.high) + 1)
+        return bad
     if spec.kind == 'bool':
         return [1, 'true', None]
     if spec.kind == 'str':
