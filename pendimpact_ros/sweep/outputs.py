@@ -70,10 +70,11 @@ def write_output(key: str, path: Path, params: Params, output: Output) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     if key == 'record':
         # Split as the node would, if the run's parameters say so (record.max_*).
+        split = {name: value for name, value in (
+            ('max_size', int(params['record.max_size'])),
+            ('max_duration', float(params['record.max_duration']))) if value}
         writer = writer_class(path, params, overwrite=True,
-                              sample_rate=float(params['sim.publish_rate']),
-                              max_size=int(params['record.max_size']),
-                              max_duration=float(params['record.max_duration']))
+                              sample_rate=float(params['sim.publish_rate']), **split)
         try:
             writer.record_output(output)
         finally:
