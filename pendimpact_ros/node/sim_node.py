@@ -810,7 +810,11 @@ class SimNode(Node):
             f'{", paused" if self._paused else ""}'
             f'{LOCKSTEP_NOTE if self._lockstep.enabled else ""}')
         if p['record.path']:
-            self.get_logger().info(f'recording to {p["record.path"]}')
+            from pendimpact_ros.recording.split_log import describe
+
+            self.get_logger().info('recording to ' + describe(
+                str(p['record.path']), max_size=int(p['record.max_size']),
+                max_duration=float(p['record.max_duration'])))
         if p['rerun.mode'] != 'off':
             self.get_logger().info(f'Rerun view: {p["rerun.mode"]}')
 
