@@ -125,6 +125,8 @@ def _interpret(path: str | os.PathLike[str], records: list[Any], *, complete: bo
     if not (math.isfinite(rate) and rate > 0.0):
         raise RecorderError(f'{path}: sample rate {rate!r}: a log without samples')
     namespace = head.get('namespace', '')
+    # Log time is simulated time plus this (record.log_time; 0 in logs without the key).
+    offset = int(head.get('log_time_offset', '0'))
     wanted = {resolve(name, namespace): name for name in (
         'joint_states', 'impacts', 'replay/advance_times', 'external_force',
         'joint_commands', SERVICE_EVENT_TOPICS['~/reset'])}
@@ -138,7 +140,7 @@ def _interpret(path: str | os.PathLike[str], records: list[Any], *, complete: bo
             elif isinstance(record, Message) and record.channel_id in channels:
                 name = channels[record.channel_id]
                 typename = TOPICS[name].typename if name in TOPICS else _TYPES[name]
-                reading[name].append((record.log_time, index,
+                reading[name].append((record.log_time - offset, index,
                                       decode(record.data, typename)))
     except Exception as exc:  # noqa: B902 - a payload rosbags cannot decode
         raise RecorderError(f'{path}: a message cannot be decoded ({type(exc).__name__}: '
