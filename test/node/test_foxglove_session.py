@@ -364,7 +364,8 @@ def test_stops_cleanly_and_its_log_opens_in_foxglove(session: Session) -> None:
             schema = summary.schemas[channel.schema_id]
             assert channel.message_encoding == 'cdr', channel.topic
             assert schema.encoding == 'ros2msg', channel.topic
-            assert re.fullmatch(r'\w+/msg/\w+', schema.name), schema.name
+            # Messages, and the service events of rosbag2's --all-services (<srv>_Event).
+            assert re.fullmatch(r'\w+/(msg/\w+|srv/\w+_Event)', schema.name), schema.name
             # rosbag2's channel metadata: what Foxglove shows as the topic's QoS.
             assert 'offered_qos_profiles' in channel.metadata, channel.topic
             # What the live session advertised for the topic is what the log holds.
@@ -374,7 +375,12 @@ def test_stops_cleanly_and_its_log_opens_in_foxglove(session: Session) -> None:
                     schema.name, schema.data.decode()), channel.topic
         wanted = {f'{NAMESPACE}/joint_states', '/tf', f'{NAMESPACE}/robot_description'}
         assert {c.topic for c in channels} >= wanted
-        # Every message decodes from its schema alone, with Foxglove's own ROS 2 decoder.
+        # Every message decodes from its schema alone, with Foxglove's own ROS 2 decoder,
+        # but the service events: mcap-ros2-support's parser refuses the `_` in
+        # `Trigger_Event` (docs/recording.md#service-events; test_recorder_node reads them).
+        messages = [c.topic for c in channels if '/srv/' not in
+                    summary.schemas[c.schema_id].name]
         decoded = collections.Counter(
-            channel.topic for _, channel, _, _ in reader.iter_decoded_messages())
+            channel.topic for _, channel, _, _ in reader.iter_decoded_messages(
+                topics=messages))
     assert decoded[f'{NAMESPACE}/joint_states'] > 100

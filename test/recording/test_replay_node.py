@@ -181,11 +181,13 @@ def test_a_sample_edited_by_hand_is_caught_at_its_time(
 
     log, _ = run
     store = get_typestore(Stores.ROS2_JAZZY)
-    times = mcap_readers.read_rosbags(log).times[f'{NAMESPACE}/joint_states']
-    edited_at = times[len(times) // 2]
+    content = mcap_readers.read_rosbags(log)
+    times = content.times[f'{NAMESPACE}/joint_states']
+    edited_at = times[len(times) // 2]          # simulated time [ns]
 
     def nudge(topic: str, t_ns: int, data: bytes) -> bytes:
-        if topic != f'{NAMESPACE}/joint_states' or t_ns != edited_at:
+        # t_ns is the log time: simulated time plus the log's offset (record.log_time).
+        if topic != f'{NAMESPACE}/joint_states' or t_ns != edited_at + content.log_time_offset:
             return data
         msg = store.deserialize_cdr(data, 'sensor_msgs/msg/JointState')
         msg.position = msg.position.copy()
