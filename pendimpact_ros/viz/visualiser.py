@@ -9,7 +9,7 @@ What is shown (entity paths in brackets), all on one ``sim_time`` timeline:
   (``/absorber/s``, ``/absorber/sd``); each impact is a marked point on every one of them
   (``.../impacts``) and a line in the event log (``/events``);
 * the phase map dx/dt against x (``/phase``), the paper's Figs. 5e and 6e, over the last
-  :data:`PHASE_PERIODS` excitation periods before the time cursor, impacts marked;
+  :data:`~.layout.PHASE_PERIODS` excitation periods before the time cursor, impacts marked;
 * an animated drawing of the mechanism (``/mechanism``, drawn by :mod:`.scene`): the
   wall, the spring and the damper, the main mass on its rail, the pendulum's rod and bob
   or the ball in its cavity, and the stops, to scale.
@@ -44,48 +44,30 @@ from pendimpact_ros.core.errors import ConfigError, OutputExistsError
 from pendimpact_ros.core.param_specs import RERUN_MODES
 from pendimpact_ros.core.params import Params
 from pendimpact_ros.core.records import ImpactEvents, Output, Samples
+from pendimpact_ros.viz.layout import blueprint, compliant, SERIES, TIMELINE
 from pendimpact_ros.viz.scene import (
-    absorber_names, BLACK, BLUE, GREEN, GREY, LIGHT, ORANGE, PURPLE, RED, Scene, travel)
+    absorber_names, BLACK, BLUE, GREEN, GREY, LIGHT, ORANGE, RED, Scene, travel)
 from pendimpact_ros.viz.viewer import viewer_executable
 import rerun as rr
-import rerun.blueprint as rrb
-import rerun.blueprint.components as rrbe
 
 FloatArray = npt.NDArray[np.float64]
 
 APPLICATION_ID = 'pendimpact'
-TIMELINE = 'sim_time'
 #: Frames of the mechanism drawing per simulated second.
 FRAME_RATE = 30.0
 #: Longest wall time [s] samples wait in the buffers before they are sent.
 SEND_INTERVAL = 0.1
 #: Samples that make the buffers be sent whatever the wall time.
 SEND_SAMPLES = 50_000
-#: The phase map shows this many excitation periods before the time cursor.
-PHASE_PERIODS = 10
 #: Default port of ``serve``: Rerun's own.
 SERVE_PORT = 9876
 #: The modes that open a view: every ``rerun.mode`` but ``off``.
 MODES = tuple(mode for mode in RERUN_MODES if mode != 'off')
 
 
-#: The series: entity, sample column, display name, colour.
-SERIES = (
-    ('/structure/x', R.S_X, 'x [m]', BLUE),
-    ('/structure/xd', R.S_XD, 'dx/dt [m/s]', BLUE),
-    ('/structure/xdd', R.S_XDD, 'd2x/dt2 [m/s^2]', BLUE),
-    ('/structure/force', R.S_FORCE, 'force [N]', PURPLE),
-    ('/absorber/s', R.S_S, 's', ORANGE),
-    ('/absorber/sd', R.S_SD, 'ds/dt', ORANGE),
-)
 #: The sample columns the views use: what a log must give back for ``review`` (the
 #: contact force is the engine's own: NaN in a log, where each contact's peak remains).
 COLUMNS = tuple(sorted({column for _, column, _, _ in SERIES} | {R.S_T, R.S_CONTACT}))
-
-
-def compliant(params: Params) -> bool:
-    """Tell whether ``params`` have compliant contacts (a contact force panel to show)."""
-    return str(params['model.contact']) != 'rigid'
 
 
 def nice_step(extent: float) -> float:
@@ -104,70 +86,6 @@ def tick_text(value: float, step: float) -> str:
     decimals = max(0, -math.floor(math.log10(step) + 1e-9))
     text = f'{value:.{decimals}f}'
     return '0' if float(text) == 0.0 else text
-
-
-# -- the views ------------------------------------------------------------------------
-
-
-def blueprint(params: Params, phase_bounds: tuple[float, float, float, float] | None = None,
-              ) -> rrb.Blueprint:
-    """
-    Return the layout the viewer opens on: series, phase map, mechanism, events.
-
-    ``phase_bounds`` (x_min, x_max, xd_min, xd_max), if given, frames the phase map; else
-    the viewer fits it to what it holds.
-    """
-    scene = Scene.of(params)
-    s_name, sd_name = absorber_names(params.absorber_type)
-    titles = {'/structure/x': 'main mass x [m]', '/structure/xd': 'velocity dx/dt [m/s]',
-              '/structure/xdd': 'acceleration d2x/dt2 [m/s^2]',
-              '/structure/force': 'force on the main mass [N]', '/absorber/s': s_name,
-              '/absorber/sd': sd_name}
-    window = PHASE_PERIODS * params.excitation_period
-    # The series and the phase map show the same stretch of time, up to the cursor.
-    recent = rrb.VisibleTimeRange(
-        TIMELINE, start=rrb.TimeRangeBoundary.cursor_relative(seconds=-window),
-        end=rrb.TimeRangeBoundary.cursor_relative())
-    hidden = rrb.PlotLegend(visible=False)
-    series = {path: rrb.TimeSeriesView(origin=path, name=titles[path], plot_legend=hidden,
-                                       time_ranges=recent)
-              for path, _, _, _ in SERIES}
-    # Flipped (y up) like the drawing: its y range is given negated.
-    bounds = (None if phase_bounds is None else rrb.VisualBounds2D(
-        x_range=[phase_bounds[0], phase_bounds[1]],
-        y_range=[-phase_bounds[3], -phase_bounds[2]]))
-    phase = rrb.Spatial2DView(origin='/phase', name='phase map dx/dt(x)',
-                              background=[255, 255, 255], time_ranges=recent,
-                              visual_bounds=bounds)
-    # The drawing is flipped (y up): its y range is given negated.
-    mechanism = rrb.Spatial2DView(
-        origin='/mechanism', name='mechanism', background=[255, 255, 255],
-        visual_bounds=rrb.VisualBounds2D(x_range=list(scene.x_range),
-                                         y_range=[-scene.y_range[1], -scene.y_range[0]]))
-    # The body alone, which says its time: a time column cut it short, and was cut itself.
-    events = rrb.TextLogView(origin='/events', name='events', columns=rrb.TextLogColumns(
-        timeline_columns=[rrbe.TimelineColumn(TIMELINE, visible=False)],
-        text_log_columns=[rrbe.TextLogColumn(kind, visible=kind == 'Body')
-                          for kind in ('EntityPath', 'LogLevel', 'Body')]))
-    middle = [series['/absorber/s'], series['/absorber/sd']]
-    if compliant(params):
-        middle.append(rrb.TimeSeriesView(
-            origin='/contact', name='contact force at the contact point [N]',
-            plot_legend=hidden, time_ranges=recent))
-    return rrb.Blueprint(
-        rrb.Horizontal(
-            # The force panel taller: its y range (2 P0, 1 N in the paper) needs the
-            # height for the plot's ticks of 0.1 to be labelled.
-            rrb.Vertical(series['/structure/x'], series['/structure/xd'],
-                         series['/structure/xdd'], series['/structure/force'],
-                         row_shares=[1, 1, 1, 1.5]),
-            rrb.Vertical(*middle, events, row_shares=[1] * len(middle) + [1.3]),
-            rrb.Vertical(mechanism, phase),
-            column_shares=[3, 3, 3]),
-        rrb.TimePanel(state='collapsed'),
-        rrb.SelectionPanel(state='collapsed'),
-        rrb.BlueprintPanel(state='collapsed'),
-        collapse_panels=True)
 
 
 def parse_serve_address(url: str) -> tuple[str, int]:
