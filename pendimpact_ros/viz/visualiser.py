@@ -7,12 +7,15 @@ What is shown (entity paths in brackets), all on one ``sim_time`` timeline:
   (``/structure/x``, ``/structure/xd``, ``/structure/xdd``), of the force on it [N]
   (``/structure/force``), and of the absorber's angle [rad] or position [m] and its rate
   (``/absorber/s``, ``/absorber/sd``); each impact is a marked point on every one of them
-  (``.../impacts``) and a line in the event log (``/events``);
+  (``.../impacts``) and a line in the event log (``/events``, its text from
+  :mod:`.event_text`);
 * the phase map dx/dt against x (``/phase``), the paper's Figs. 5e and 6e, over the last
   :data:`~.layout.PHASE_PERIODS` excitation periods before the time cursor, impacts marked;
 * an animated drawing of the mechanism (``/mechanism``, drawn by :mod:`.scene`): the
   wall, the spring and the damper, the main mass on its rail, the pendulum's rod and bob
   or the ball in its cavity, and the stops, to scale.
+
+The layout the viewer opens on, and the series' entity paths, are :mod:`.layout`'s.
 
 Rerun's 2D views draw y downwards; the drawing and the phase map are logged in physical
 coordinates (y up) under an entity flipped by a static ``Transform3D(scale=[1, -1, 1])``.
@@ -44,6 +47,8 @@ from pendimpact_ros.core.errors import ConfigError, OutputExistsError
 from pendimpact_ros.core.param_specs import RERUN_MODES
 from pendimpact_ros.core.params import Params
 from pendimpact_ros.core.records import ImpactEvents, Output, Samples
+from pendimpact_ros.viz.event_text import (
+    changed_parameters, describe, impact_line, start_line)
 from pendimpact_ros.viz.layout import blueprint, compliant, SERIES, TIMELINE
 from pendimpact_ros.viz.scene import (
     absorber_names, BLACK, BLUE, GREEN, GREY, LIGHT, ORANGE, RED, Scene, travel)
@@ -352,9 +357,7 @@ class Visualiser:
 
     def _log_changes(self, output: Output, params: Params) -> None:
         """Write the parameters that changed in the event log, with their old values."""
-        old, new = self.params.to_flat(), params.to_flat()
-        changed = [f'{name} {old.get(name)} → {value}' for name, value in new.items()
-                   if old.get(name) != value and not name.startswith(('record.', 'rerun.'))]
+        changed = changed_parameters(self.params, params)
         if not changed:
             return
         if len(output.samples):
@@ -367,9 +370,7 @@ class Visualiser:
 
     def _log_start(self, t: float) -> None:
         # Temporal, not static: static data on an entity hides all its temporal data.
-        self.log_text(t, f'absorber {self.params.absorber_type}; parameters: ' + ', '.join(
-            f'{k}={v}' for k, v in self.params.to_flat().items()
-            if not k.startswith(('record.', 'rerun.'))))
+        self.log_text(t, start_line(self.params))
 
     def _send(self) -> None:
         if not self._buffer and not self._impacts:
@@ -513,56 +514,6 @@ class Visualiser:
                  in zip(t.tolist(), rows)]
         self._rec.send_columns('/events', indexes=[times], columns=rr.TextLog.columns(
             text=lines, level=['INFO'] * len(lines)))
-
-
-def impact_line(stop: int, v_before: float, v_after: float, energy_lost: float,
-                duration: float = math.nan, force_max: float = math.nan,
-                penetration_max: float = math.nan) -> str:
-    """
-    Return the event-log line of one impact or compliant contact, short enough to read whole.
-
-    Its time is the row's own column. A compliant contact adds its duration, peak force
-    and deepest penetration (NaN, so left out, for a rigid impact).
-    """
-    where = {-1: 'lower stop', 1: 'upper stop', 0: 'stop'}.get(stop, f'stop {stop}')
-    line = f'{where}: v {v_before:+.4g} → {v_after:+.4g} m/s, {energy_lost:.3g} J'
-    if math.isfinite(duration):
-        line += (f'; {_si(duration, "s")}, peak {_si(force_max, "N")}, '
-                 f'{_si(penetration_max, "m")} deep')
-    return line
-
-
-def _si(value: float, unit: str) -> str:
-    """Return ``value unit`` with an SI prefix (1.23 ms, 27.6 kN, 0.45 mm)."""
-    if not math.isfinite(value) or value == 0.0:
-        return f'{value:.3g} {unit}'
-    for factor, prefix in ((1e9, 'G'), (1e6, 'M'), (1e3, 'k'), (1.0, ''), (1e-3, 'm'),
-                           (1e-6, 'µ')):
-        if abs(value) >= factor:
-            return f'{value / factor:.3g} {prefix}{unit}'
-    return f'{value / 1e-9:.3g} n{unit}'
-
-
-def describe(message: Any) -> str:
-    """Return a short text for a command message (excitation, forces, joint commands, services)."""
-    data = getattr(message, 'data', None)
-    if data is not None and not isinstance(data, (str, bytes, bool, int, float)):
-        return '[' + ', '.join(f'{float(v):.6g}' for v in data) + ']'
-    wrench = getattr(message, 'wrench', None)
-    if wrench is not None:
-        return f'force.x = {float(wrench.force.x):.6g} N'
-    effort = getattr(message, 'effort', None)
-    if effort is not None and hasattr(message, 'name'):
-        # A joint command (ros2_control's JointState): what each joint is driven with.
-        driven = [f'{name} effort {float(value):.6g} N'
-                  for name, value in zip(message.name, effort)]
-        others = [f for f in ('position', 'velocity') if len(getattr(message, f, ()))]
-        return ', '.join(driven + [f'{f} {list(getattr(message, f))}' for f in others]) or \
-            'no joint driven'
-    fields = getattr(message, '__slots__', ())
-    parts = [f'{f.lstrip("_")}={getattr(message, f)!r}' for f in fields
-             if not f.startswith('_check')]
-    return ', '.join(parts) if parts else type(message).__name__
 
 
 def _marks(values: FloatArray, step: float) -> list[float]:

@@ -241,17 +241,6 @@ def test_connect_streams_to_a_viewer(tmp_path: Path) -> None:
         server.wait(20)
 
 
-def test_a_joint_command_reads_as_the_efforts_it_drives_with() -> None:
-    command = SimpleNamespace(name=['main_mass_joint'], effort=[0.75], position=[],
-                              velocity=[])
-    assert visualiser.describe(command) == 'main_mass_joint effort 0.75 N'
-    refused = SimpleNamespace(name=['main_mass_joint'], effort=[], position=[0.1],
-                              velocity=[])
-    assert visualiser.describe(refused) == 'position [0.1]'
-    assert visualiser.describe(SimpleNamespace(name=[], effort=[], position=[],
-                                               velocity=[])) == 'no joint driven'
-
-
 def test_compliant_contacts_have_a_force_panel_and_full_event_lines(tmp_path: Path) -> None:
     params = Params({'absorber.type': 'single', 'model.contact': 'hunt_crossley',
                      'contact.stiffness': 1e5})
