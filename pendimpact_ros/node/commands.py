@@ -204,3 +204,22 @@ def step_reply(t: float) -> str:
 def refusal(refused: str, text: str, **fields: Any) -> str:
     """Return the reply of a refused call: why, as a word (``refused``) and in words."""
     return reply(text, refused=refused, **fields)
+
+
+def step_refusal(*, paused: bool, failure: str | None, steps: int, most: int) -> str | None:
+    """
+    Return the reply refusing a ``~/step`` call, or None if it can be taken.
+
+    ``paused``: paused once what is queued is applied (or in lockstep, where a step needs
+    no pause); ``failure``: why the simulation stopped, unless a reset is queued;
+    ``steps`` queued already, of at most ``most`` (each tick takes all of them at once).
+    """
+    if not paused:
+        return refusal('not_paused', 'not paused: call ~/pause with data: true first')
+    if failure is not None:
+        return refusal('failed', f'the simulation failed ({failure}): call ~/reset',
+                       failure=failure)
+    if steps >= most:
+        return refusal('busy', f'{steps} steps are queued already, the most the node takes '
+                       'before a tick: call again after their replies', queued=steps)
+    return None

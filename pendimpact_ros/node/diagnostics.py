@@ -5,7 +5,7 @@ Its level is OK while the simulation runs (or is paused), WARN when the real-tim
 factor measured since the last status fell below ``BEHIND_SHARE`` of the target (unless
 the simulation was paused, reset or its factor changed in between, which says nothing
 about the machine), and ERROR after a failure, with the reason. Its values are the
-counters of the node (see ``SimNode.counters``) and what is in force; the names are
+counters of the node (:class:`CommandCounters`) and what is in force; the names are
 part of the node's interface (docs/node.md).
 
 In lockstep (:mod:`pendimpact_ros.node.lockstep`) the real-time factor says nothing about
@@ -23,6 +23,8 @@ from typing import Mapping, Sequence
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from pendimpact_ros.core.simulator import Simulator
 from pendimpact_ros.node import messages as rm
+from pendimpact_ros.node.joint_commands import REFUSAL_KINDS as JOINT_REFUSAL_KINDS
+from pendimpact_ros.node.lockstep import Lockstep
 from pendimpact_ros.node.pacing import Pacer
 from pendimpact_ros.sinks.worker import SinkStatus
 
@@ -39,6 +41,61 @@ COMMAND_TOPICS = ('excitation', 'external_force', 'joint_commands')
 #: counts of the joint commands' watchdog and of lockstep.
 BY_KIND = ('commands_', 'refused_commands_', 'refused_parameter_sets_by_',
            'refused_joint_commands_by_', 'joint_commands_', 'lockstep_')
+
+
+class CommandCounters:
+    """
+    The node's counts of commands received and refused, and the report of all its counters.
+
+    The callbacks count into ``received`` and ``refused`` (by topic of
+    :data:`COMMAND_TOPICS`) and ``refused_joint`` (by kind of
+    joint_commands.REFUSAL_KINDS); :meth:`report` gathers them with the counts the other
+    parts of the node keep, under the names /diagnostics reports.
+    """
+
+    def __init__(self) -> None:
+        self.received = dict.fromkeys(COMMAND_TOPICS, 0)
+        self.refused = dict.fromkeys(COMMAND_TOPICS, 0)
+        self.refused_joint = dict.fromkeys(JOINT_REFUSAL_KINDS, 0)
+
+    def report(self, pacer: Pacer, *, impacts: int, parameter_sets: Mapping[str, int],
+               external_force_timeouts: int, joint_commands_timeouts: int,
+               lockstep: Lockstep) -> dict[str, int]:
+        """
+        Return the counts since the start, by the names /diagnostics reports them under.
+
+        ticks: ticks of the timing thread; overruns: slots that passed without a tick of
+        their own (the tick before ran long, or the process was held up), whose samples
+        the next tick published; backlog_ticks: ticks that used up their wall-time budget
+        before publishing all that was due; slips: backlogs over pacing.MAX_BACKLOG
+        dropped; impacts; commands_TOPIC: excitation and external_force messages
+        received; refused_commands_TOPIC: those refused (an excitation that its parameter
+        set refused among them), rejected_commands their sum; refused_parameter_sets_by_KIND:
+        sets from outside refused, by kind (``parameter_sets``, by parameters.REFUSAL_KINDS:
+        rclpy's checks and the validation), refused_parameter_sets their sum;
+        external_force_timeouts: holds ended by the watchdog; refused_joint_commands_by_KIND:
+        joint commands refused, by kind (joint_commands.REFUSAL_KINDS; their sum is
+        refused_commands_joint_commands); joint_commands_timeouts: joint commands ended by
+        their watchdog; lockstep_steps: periods advanced on a controller's word;
+        lockstep_timeouts: its silences that reached sim.lockstep_timeout.
+        """
+        return {
+            'ticks': pacer.ticks,
+            'overruns': pacer.overruns,
+            'backlog_ticks': pacer.backlog_ticks,
+            'slips': pacer.slips,
+            'impacts': impacts,
+            'rejected_commands': sum(self.refused.values()),
+            **{f'commands_{t}': n for t, n in self.received.items()},
+            **{f'refused_commands_{t}': n for t, n in self.refused.items()},
+            'refused_parameter_sets': sum(parameter_sets.values()),
+            **{f'refused_parameter_sets_by_{k}': n for k, n in parameter_sets.items()},
+            'external_force_timeouts': external_force_timeouts,
+            **{f'refused_joint_commands_by_{k}': n for k, n in self.refused_joint.items()},
+            'joint_commands_timeouts': joint_commands_timeouts,
+            'lockstep_steps': lockstep.steps,
+            'lockstep_timeouts': lockstep.timeouts,
+        }
 
 
 class SimulationDiagnostics:

@@ -41,32 +41,15 @@ The commands
 
 The parameters
     Declared, validated and committed by :mod:`pendimpact_ros.node.parameters`: a set
-    is checked by building the candidate :class:`~pendimpact_ros.core.params.Params` and
-    asking the simulator whether it can take it (``Simulator.check_params``) in the
-    state it will meet: the present one, or the initial state if a reset is queued
-    before it. If not it is refused with the reason and nothing changes. An accepted
-    set is queued and applied at the next tick. The ``excitation`` topic sets the
-    ``excitation.*`` parameters, so ``ros2 param get`` always tells what is in force.
+    is checked against the state it will meet (the present one, or the initial state
+    if a reset is queued before it) and applied at the next tick. The ``excitation``
+    topic sets the ``excitation.*`` parameters, so ``ros2 param get`` always tells what
+    is in force.
 
-The excitation phase
-    ``excitation`` takes [amplitude N, frequency rad/s] or [amplitude, frequency,
-    phase rad]. The excitation's phase theta is integrated (d theta/dt = Omega), which
-    keeps the force continuous through a change of frequency; an offset added to theta
-    would be a jump of the force, so a third element cannot mean that. It means *when*:
-    the new amplitude and frequency take effect the next time theta reaches that phase
-    (mod 2 pi), exactly, between samples if need be. With phase 0 or pi the force is
-    continuous through a change of amplitude too, since sin theta = 0 there; with any
-    phase the switch happens at a known point of the cycle, which is what a measured
-    frequency-response sweep wants. Until then the parameters keep their old values
-    (they tell what is in force); a later excitation message replaces a waiting switch.
-
-The external force
-    ``external_force`` (geometry_msgs/WrenchStamped, force.x [N]) holds for
-    ``external_force.timeout`` s of simulated time after its stamp (0 = until the next
-    message); then a watchdog sets it back to 0 at exactly that time. The stamp is read
-    as simulated time (a controller with ``use_sim_time:=true`` stamps so); a zero stamp
-    means "now". A message older than the timeout, or stamped in the future by more
-    than one publish period (a wall-clock stamp), is refused.
+The inputs
+    The excitation's phase switch, the external force's hold and the actuator's, each
+    of which can change at an exact simulated time between samples, are described and
+    kept in :mod:`pendimpact_ros.node.inputs`.
 
 The joint commands and lockstep
     ``joint_commands`` (sensor_msgs/JointState, ros2_control's topic-based hardware
@@ -95,12 +78,10 @@ The sinks
 from __future__ import annotations
 
 import functools
-import math
 import sys
 import time
 from typing import Any, Callable, Sequence, TypeVar
 
-from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from pendimpact_ros.cli.common import EXIT_OK, program_name, run_main
 from pendimpact_ros.core.errors import ConfigError, IntegrationError, PendimpactError
@@ -109,37 +90,34 @@ from pendimpact_ros.core.param_files import check_param_files
 from pendimpact_ros.core.params import NODE_NAME, Params
 from pendimpact_ros.core.records import Output
 from pendimpact_ros.core.simulator import Simulator, Status
-from pendimpact_ros.core.topics import SERVICE_EVENT_TOPICS
 from pendimpact_ros.node import messages as rm
 from pendimpact_ros.node import qos
 from pendimpact_ros.node.commands import (
     CommandQueue, Excitation, excitation_error, external_force_error, ExternalForce, Pause,
-    pause_reply, refusal, Reset, reset_reply, SetParams, Step, step_reply, TWO_PI)
-from pendimpact_ros.node.diagnostics import (
-    COMMAND_TOPICS, DIAGNOSTICS_PERIOD, SimulationDiagnostics)
+    pause_reply, Reset, reset_reply, SetParams, Step, step_refusal, step_reply, TWO_PI)
+from pendimpact_ros.node.diagnostics import CommandCounters, SimulationDiagnostics
 from pendimpact_ros.node.foxglove import open_session
+from pendimpact_ros.node.inputs import Inputs
 from pendimpact_ros.node.joint_commands import (
-    Actuator, check_joint_command, JointCommand, Refusal, REFUSAL_KINDS)
+    check_joint_command, JointCommand, Refusal)
 from pendimpact_ros.node.lockstep import Lockstep
 from pendimpact_ros.node.pacing import Pacer
 from pendimpact_ros.node.parameters import (
     declare_parameters, excitation_parameters, parameter_files, ParameterGate)
+from pendimpact_ros.node.publishing import Publishers
 from pendimpact_ros.node.refusals import undeclared_refusal
-from pendimpact_ros.node.tf_publisher import TfPublisher
+from pendimpact_ros.node.throttle import Throttle
 from pendimpact_ros.node.timing import AT_ONCE, StateLock, TimingThread
 from pendimpact_ros.sinks.factory import open_sinks
 from pendimpact_ros.sinks.fanout import Sink, SinkFanout
 import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.exceptions import InvalidTopicNameException, ParameterNotDeclaredException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.service_introspection import ServiceIntrospectionState
-from rosgraph_msgs.msg import Clock as ClockMsg
-from sensor_msgs.msg import Imu, JointState
-from std_msgs.msg import Float64MultiArray, String
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 
 #: At most one warning a second per kind of refused input.
@@ -160,25 +138,6 @@ def _locked(method: _Callback) -> _Callback:
         with self._lock:
             return method(self, *args, **kwargs)
     return locked  # type: ignore[return-value]
-
-
-class _Throttle:
-    """At most one message per key and period, saying how many were held back."""
-
-    def __init__(self, log: Callable[[str], None], period: float) -> None:
-        self._log = log
-        self._period = period
-        self._last: dict[str, float] = {}
-        self._held: dict[str, int] = {}
-
-    def __call__(self, key: str, text: str) -> None:
-        now = time.monotonic()
-        if now - self._last.get(key, -math.inf) < self._period:
-            self._held[key] = self._held.get(key, 0) + 1
-            return
-        held = self._held.pop(key, 0)
-        self._last[key] = now
-        self._log(text + (f' ({held} more like it since the last warning)' if held else ''))
 
 
 class SimNode(Node):
@@ -212,49 +171,19 @@ class SimNode(Node):
         self._pacer = Pacer(self._rate, float(params['sim.real_time_factor']),
                             paused=bool(params['sim.start_paused']))
         self._fresh_state = True            # the state at the current time is unpublished
-        self._force_stamp = 0.0             # simulated time the held force counts from
-        self._force_held = False
-        self._external = 0.0                # external_force's part of the force [N]
-        self._actuator = Actuator()         # joint_commands' part
+        self._inputs = Inputs()             # what pushes the main mass
         self._joints = joint_names(params.absorber_type)
         self._lockstep = Lockstep(bool(params['sim.lockstep']), wall=time.monotonic())
-        self._switch: Excitation | None = None  # waiting for its phase
         self._failure: str | None = None
 
         # Counters for diagnostics.
-        self._impacts = 0
-        self._commands = dict.fromkeys(COMMAND_TOPICS, 0)
-        self._rejected_commands = dict.fromkeys(COMMAND_TOPICS, 0)
-        self._refused_joint_commands = dict.fromkeys(REFUSAL_KINDS, 0)
-        self._force_timeouts = 0
+        self._counts = CommandCounters()
         self._diagnostics = SimulationDiagnostics(self.get_fully_qualified_name(),
                                                   wall=time.monotonic())
 
-        self._warn = _Throttle(self.get_logger().warning, WARNING_PERIOD)
-        self._state = rm.StateMessages(self._sim.params.absorber_type)
-        self._clock_msg = ClockMsg()
-        self._clock_published = -math.inf
-        self._clock_wall = -math.inf
+        self._warn = Throttle(self.get_logger().warning, WARNING_PERIOD)
 
-        # Without the default QoS-event handlers on the publishers: each one adds two
-        # entities to every wait of the executor, which at 1000 ticks a second costs
-        # more than the publishing. (An incompatible subscriber still gets rclpy's
-        # warning on its own side; the subscriptions below keep theirs.)
-        quiet = PublisherEventCallbacks(use_default_callbacks=False)
-        self._pub_joints = self.create_publisher(JointState, 'joint_states', qos.STATE,
-                                                 event_callbacks=quiet)
-        self._pub_accel = self.create_publisher(Imu, 'main_mass/accel', qos.STATE,
-                                                event_callbacks=quiet)
-        self._pub_impacts = self.create_publisher(Float64MultiArray, 'impacts', qos.IMPACTS,
-                                                  event_callbacks=quiet)
-        self._pub_fields = self.create_publisher(String, 'impacts/fields', qos.LATCHED,
-                                                 event_callbacks=quiet)
-        self._pub_urdf = self.create_publisher(String, 'robot_description', qos.LATCHED,
-                                               event_callbacks=quiet)
-        self._pub_clock = self.create_publisher(ClockMsg, '/clock', qos.CLOCK,
-                                                event_callbacks=quiet)
-        self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics',
-                                               qos.DIAGNOSTICS, event_callbacks=quiet)
+        self._out = Publishers(self, params, self._sinks)
         self.create_subscription(Float64MultiArray, 'excitation', self._on_excitation,
                                  qos.COMMANDS)
         self.create_subscription(WrenchStamped, 'external_force', self._on_force,
@@ -272,20 +201,13 @@ class SimNode(Node):
                                         qos_profile=qos.SERVICES),
                     self.create_service(Trigger, '~/step', self._on_step,
                                         qos_profile=qos.SERVICES)]
-        self._calls = dict.fromkeys(SERVICE_EVENT_TOPICS, 0)
-        introspection = str(params['services.introspection'])
-        if introspection != 'off':
-            state = getattr(ServiceIntrospectionState, introspection.upper())
-            for service, name in zip(services, SERVICE_EVENT_TOPICS.values()):
-                service.configure_introspection(self.get_clock(), qos.PROFILES[name], state)
+        self._out.introspect(services, str(params['services.introspection']))
         # The URDF's <ros2_control> block names the topics as resolved (namespace, remaps).
         self._topics = {'joint_commands': joint_commands.topic_name,
-                        'joint_states': self._pub_joints.topic_name}
+                        'joint_states': self._out.joints.topic_name}
         self._description = robot_description(params, topics=self._topics)
-        self._pub_fields.publish(rm.impact_fields_message())
-        self._pub_urdf.publish(String(data=self._description))
-        # Info, not a warning: a pip install has no tf2_msgs, and the rest works as usual.
-        self._tf = TfPublisher(self, params, self.get_logger().info, t=self._sim.t)
+        self._tf = self._out.announce(self._description, params, self._sim.t,
+                                      self.get_logger().info)
 
         self._gate = ParameterGate(self, params, check=self._check_params,
                                    commit=lambda p: self._queue.put(SetParams(p)))
@@ -324,17 +246,10 @@ class SimNode(Node):
         steps = self._queue.count(Step)
         return (self._pacer.k + steps) / self._rate if steps else self._sim.t
 
-    def _served(self, name: str, srv_type: Any, request: Any, response: Any,
-                t: float) -> None:
-        # What introspection publishes, for the sinks (a log holds every call in full).
-        self._calls[name] += 1
-        for event in rm.service_events(srv_type, request, response, t, self._calls[name]):
-            self._sinks.published(SERVICE_EVENT_TOPICS[name], event, t)
-
     @_locked
     def _on_excitation(self, msg: Float64MultiArray) -> None:
         self._sinks.command('excitation', msg, self._effect_time())
-        self._commands['excitation'] += 1
+        self._counts.received['excitation'] += 1
         values = list(msg.data)
         error = excitation_error(values, ','.join(d.label for d in msg.layout.dim))
         if error is None and len(values) == 2:
@@ -356,7 +271,7 @@ class SimNode(Node):
     def _on_force(self, msg: WrenchStamped) -> None:
         now = self._effect_time()
         self._sinks.command('external_force', msg, now)
-        self._commands['external_force'] += 1
+        self._counts.received['external_force'] += 1
         force = msg.wrench.force.x
         timeout = float(self._gate.accepted['external_force.timeout'])
         stamp = rm.stamp_seconds(msg.header.stamp)
@@ -372,13 +287,13 @@ class SimNode(Node):
     @_locked
     def _on_joint_command(self, msg: JointState) -> None:
         self._sinks.command('joint_commands', msg, self._effect_time())
-        self._commands['joint_commands'] += 1
+        self._counts.received['joint_commands'] += 1
         checked = check_joint_command(
             msg.name, msg.position, msg.velocity, msg.effort, rm.stamp_seconds(msg.header.stamp),
             joints=self._joints, now=self._sim.t, period=1.0 / self._rate,
             timeout=float(self._gate.accepted['joint_commands.timeout']))
         if isinstance(checked, Refusal):
-            self._refused_joint_commands[checked.kind] += 1
+            self._counts.refused_joint[checked.kind] += 1
             self._reject('joint_commands', f'{checked.kind}: {checked.reason}')
         elif self._lockstep.enabled:
             self._lockstep_step(checked)
@@ -395,7 +310,7 @@ class SimNode(Node):
         self._queue.put(Reset(tuple(self._gate.accepted['initial.state'])))
         response.success = True
         response.message = reset_reply(episode, t)
-        self._served('~/reset', Trigger, request, response, t)
+        self._out.served('~/reset', Trigger, request, response, t)
         return response
 
     @_locked
@@ -407,7 +322,7 @@ class SimNode(Node):
         self._queue.put(Pause(pause))
         response.success = True
         response.message = pause_reply(pause, t)
-        self._served('~/pause', SetBool, request, response, t)
+        self._out.served('~/pause', SetBool, request, response, t)
         return response
 
     @_locked
@@ -416,30 +331,23 @@ class SimNode(Node):
         t = self._effect_time()
         self._sinks.command('~/step', request, t)
         steps = self._queue.count(Step)
-        if self._lockstep.enabled and (self._failure is None or self._queue.count(Reset)):
+        failure = None if self._queue.count(Reset) else self._failure   # a reset clears it
+        refused = step_refusal(
+            paused=self._lockstep.enabled or self._queue.paused_after(self._paused),
+            failure=failure, steps=steps, most=MAX_QUEUED_STEPS)
+        if self._lockstep.enabled and failure is None:
             # In lockstep a step is the controller's word, paused or not: taken at once.
             self._lockstep_step(None)
             response.success = True
             response.message = step_reply(self._sim.t)
-        elif not self._queue.paused_after(self._paused) and not self._lockstep.enabled:
+        elif refused is not None:
             response.success = False
-            response.message = refusal('not_paused',
-                                       'not paused: call ~/pause with data: true first')
-        elif self._failure is not None and not self._queue.count(Reset):
-            response.success = False
-            response.message = refusal(
-                'failed', f'the simulation failed ({self._failure}): call ~/reset',
-                failure=self._failure)
-        elif steps >= MAX_QUEUED_STEPS:
-            response.success = False
-            response.message = refusal(
-                'busy', f'{steps} steps are queued already, the most the node takes before '
-                'a tick: call again after their replies', queued=steps)
+            response.message = refused
         else:
             self._queue.put(Step())
             response.success = True
             response.message = step_reply((self._pacer.k + steps + 1) / self._rate)
-        self._served('~/step', Trigger, request, response, t)
+        self._out.served('~/step', Trigger, request, response, t)
         return response
 
     def _check_params(self, params: Params) -> None:
@@ -448,7 +356,7 @@ class SimNode(Node):
         self._sim.check_params(params, state=None if reset is None else reset.state)
 
     def _reject(self, topic: str, reason: str) -> None:
-        self._rejected_commands[topic] += 1
+        self._counts.refused[topic] += 1
         self._warn(topic, f'{topic}: refused: {reason}')
 
     # -- the tick: apply, advance, publish ----------------------------------------
@@ -546,12 +454,11 @@ class SimNode(Node):
         self._publish_diagnostics()
 
     def _set_actuator(self, command: JointCommand) -> None:
-        self._actuator.command(command)
+        self._inputs.actuator.command(command)
         self._apply_forces()
 
     def _apply_forces(self) -> None:
-        # The engine's external force is the sum of the two inputs that push the main mass.
-        self._sim.set_external_force(self._external + self._actuator.force)
+        self._sim.set_external_force(self._inputs.force)
 
     def _apply_queue(self) -> None:
         for command in self._queue.take():
@@ -568,14 +475,12 @@ class SimNode(Node):
                     if k is not None:
                         self._advance_to_sample(k)
                 case ExternalForce(force=force, stamp=stamp):
-                    self._external = force
+                    self._inputs.hold_force(force, stamp)
                     self._apply_forces()
-                    self._force_stamp = stamp
-                    self._force_held = True
                 case JointCommand():
                     self._set_actuator(command)
                 case Excitation(phase=phase):
-                    self._switch = command if phase is not None else None
+                    self._inputs.switch = command if phase is not None else None
 
     def _apply_params(self, params: Params) -> None:
         old = self._sim.params
@@ -593,7 +498,7 @@ class SimNode(Node):
         description = robot_description(params, topics=self._topics)
         if description != self._description:
             self._description = description
-            self._pub_urdf.publish(String(data=description))
+            self._out.urdf(description)
             self._tf.geometry_changed(params, self._sim.t)
 
     def _apply_reset(self) -> None:
@@ -603,50 +508,24 @@ class SimNode(Node):
         self._fresh_state = True
         self._pacer.reset(self._sim.t)
 
-    def _next_event(self) -> tuple[float, str]:
-        """Return the simulated time and kind of the next switch or force timeout."""
-        t_joint = self._actuator.deadline(float(self._sim.params['joint_commands.timeout']),
-                                          self._sim.t)
-        t_other, kind = self._next_switch_or_force()
-        return (t_joint, 'joint') if t_joint < t_other else (t_other, kind)
-
-    def _next_switch_or_force(self) -> tuple[float, str]:
-        t_force = math.inf
-        timeout = float(self._sim.params['external_force.timeout'])
-        if self._force_held and timeout > 0.0:
-            t_force = max(self._force_stamp + timeout, self._sim.t)
-        t_switch = math.inf
-        if self._switch is not None:
-            omega = self._sim.excitation[1]
-            phase = self._switch.phase
-            assert phase is not None
-            t_switch = self._sim.t + (phase - self._sim.phase) % TWO_PI / omega
-        if t_switch <= t_force:
-            return t_switch, 'switch'
-        return t_force, 'force'
-
     def _run_to(self, t: float) -> bool:
         """Advance to simulated time ``t``, handling the events on the way; False: failed."""
         while True:
-            t_event, kind = self._next_event()
+            t_event, kind = self._inputs.next_event(
+                self._sim.params, self._sim.t, phase=self._sim.phase,
+                omega=self._sim.excitation[1])
             if t_event > t:
                 return self._advance(t)
             if not self._advance(t_event):
                 return False
             if kind == 'switch':
                 self._do_switch()
-            elif kind == 'joint':
-                self._actuator.expire(self._sim.t)
-                self._apply_forces()
             else:
-                self._external = 0.0
+                self._inputs.expire(kind, self._sim.t)
                 self._apply_forces()
-                self._force_held = False
-                self._force_timeouts += 1
 
     def _do_switch(self) -> None:
-        assert self._switch is not None
-        switch, self._switch = self._switch, None
+        switch = self._inputs.take_switch()
         result = self._set_own(excitation_parameters(switch.amplitude, switch.frequency))
         if result.successful:
             # The post-set callback queued it; apply it here, at the phase asked for.
@@ -673,50 +552,22 @@ class SimNode(Node):
         self._publish_diagnostics()
 
     def _publish(self, output: Output) -> None:
-        rows = output.samples.data.tolist()
-        if rows:
-            fill = self._state.fill
-            joints, accel = self._state.joint_state, self._state.imu
-            pub_joints, pub_accel = self._pub_joints.publish, self._pub_accel.publish
-            for row in rows:
-                fill(row)
-                pub_joints(joints)
-                pub_accel(accel)
-            self._tf.publish(output.samples, self._sim.params)
-        if len(output.impacts):
-            self._impacts += len(output.impacts)
-            for event in output.impacts:
-                self._pub_impacts.publish(rm.impact_message(event))
-        self._sinks.output(output, self._sim.params, self._sim.episode)
+        self._out.output(output, self._sim.params, self._sim.episode)
 
     def _publish_clock(self) -> None:
-        if not self._sim.params['sim.publish_clock']:
-            return
-        t = self._sim.t
-        wall = time.monotonic()
-        # While time stands still (paused, failed), once a second for late subscribers.
-        if t == self._clock_published and wall - self._clock_wall < DIAGNOSTICS_PERIOD:
-            return
-        rm.set_stamp(self._clock_msg.clock, t)
-        self._pub_clock.publish(self._clock_msg)
-        self._clock_published = t
-        self._clock_wall = wall
+        self._out.clock(self._sim.t, self._sim.params)
 
     # -- diagnostics --------------------------------------------------------------
 
     def _publish_diagnostics(self) -> None:
         wall = time.monotonic()
-        timeout = float(self._sim.params['joint_commands.timeout'])
-        inputs = {'external_force': f'{self._external:g}',
-                  'joint_commands_effort': f'{self._actuator.force:g}',
-                  'joint_commands_hold': self._actuator.describe(timeout)}
+        inputs = self._inputs.describe(float(self._sim.params['joint_commands.timeout']))
         array = self._diagnostics.build(wall, sim=self._sim, pacer=self._pacer,
                                         failure=self._failure, counters=self.counters,
                                         sinks=self._sinks.statuses(), inputs=inputs,
                                         lockstep=self._lockstep.state,
                                         lockstep_warning=self._lockstep.warning(wall))
-        self._pub_diag.publish(array)
-        self._sinks.published('/diagnostics', array, self._sim.t)
+        self._out.diagnostics(array, self._sim.t)
 
     # -- sinks and lifetime -------------------------------------------------------
 
@@ -732,42 +583,11 @@ class SimNode(Node):
 
     @property
     def counters(self) -> dict[str, int]:
-        """
-        Return the counts since the start, as /diagnostics reports them.
-
-        ticks: ticks of the timing thread; overruns: slots that passed without a tick of
-        their own (the tick before ran long, or the process was held up), whose samples
-        the next tick published; backlog_ticks: ticks that used up their wall-time budget
-        before publishing all that was due; slips: backlogs over pacing.MAX_BACKLOG
-        dropped; impacts; commands_TOPIC: excitation and external_force messages
-        received; refused_commands_TOPIC: those refused (an excitation that its parameter
-        set refused among them), rejected_commands their sum; refused_parameter_sets_by_KIND:
-        sets from outside refused, by kind (parameters.REFUSAL_KINDS: rclpy's checks and
-        the validation), refused_parameter_sets their sum; external_force_timeouts: holds
-        ended by the watchdog; refused_joint_commands_by_KIND: joint commands refused, by
-        kind (joint_commands.REFUSAL_KINDS; their sum is refused_commands_joint_commands);
-        joint_commands_timeouts: joint commands ended by their watchdog; lockstep_steps:
-        periods advanced on a controller's word; lockstep_timeouts: its silences that
-        reached sim.lockstep_timeout.
-        """
-        return {
-            'ticks': self._pacer.ticks,
-            'overruns': self._pacer.overruns,
-            'backlog_ticks': self._pacer.backlog_ticks,
-            'slips': self._pacer.slips,
-            'impacts': self._impacts,
-            'rejected_commands': sum(self._rejected_commands.values()),
-            **{f'commands_{t}': n for t, n in self._commands.items()},
-            **{f'refused_commands_{t}': n for t, n in self._rejected_commands.items()},
-            'refused_parameter_sets': sum(self._gate.refused.values()),
-            **{f'refused_parameter_sets_by_{k}': n for k, n in self._gate.refused.items()},
-            'external_force_timeouts': self._force_timeouts,
-            **{f'refused_joint_commands_by_{k}': n
-               for k, n in self._refused_joint_commands.items()},
-            'joint_commands_timeouts': self._actuator.timeouts,
-            'lockstep_steps': self._lockstep.steps,
-            'lockstep_timeouts': self._lockstep.timeouts,
-        }
+        """Return the counts since the start, as /diagnostics reports them (CommandCounters)."""
+        return self._counts.report(
+            self._pacer, impacts=self._out.impacts, parameter_sets=self._gate.refused,
+            external_force_timeouts=self._inputs.force_timeouts,
+            joint_commands_timeouts=self._inputs.actuator.timeouts, lockstep=self._lockstep)
 
     @property
     def _paused(self) -> bool:

@@ -473,7 +473,7 @@ def test_bad_excitation_commands_are_refused_and_counted(make_rig) -> None:
     assert rig.node.counters['rejected_commands'] == len(bad)
     assert rig.parameter('excitation.amplitude') == 0.5
     assert rig.parameter('excitation.frequency') == 1.5
-    assert rig.node._switch is None
+    assert rig.node._inputs.switch is None
 
 
 def test_external_force_is_held_for_its_timeout_then_dropped(make_rig) -> None:
