@@ -114,6 +114,7 @@ def test_a_size_split_keeps_files_near_the_limit(tmp_path: Path) -> None:
     assert sum(counts) == 200 * RATE
 
 
+@pytest.mark.faults
 def test_the_writers_index_does_not_grow_with_the_number_of_files(tmp_path: Path) -> None:
     """Object counts and traced memory over a long recording, split and not."""
     from mcap.records import ChunkIndex
@@ -196,6 +197,7 @@ def test_limits_must_be_non_negative(tmp_path: Path) -> None:
     assert not list(tmp_path.iterdir())
 
 
+@pytest.mark.faults
 def test_a_broken_last_file_is_named_and_recovered_alone(tmp_path: Path) -> None:
     path = tmp_path / 'run.mcap'
     record(path, Params(), [(t, t + 1.0) for t in range(6)], max_duration=2.0)
