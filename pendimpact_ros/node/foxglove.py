@@ -60,9 +60,10 @@ from pendimpact_ros.core.params import Params
 from pendimpact_ros.core.records import ImpactEvents, Output, to_nanoseconds
 from pendimpact_ros.core.topics import resolve, TOPICS
 from pendimpact_ros.node import qos
+from pendimpact_ros.node.foxglove_values import (
+    command_type, fill_message, foxglove_value, parameter_value, ros2msg_text, std_srv)
 from pendimpact_ros.sinks.worker import SinkStatus
 from rcl_interfaces.msg import Parameter as ParameterMsg
-from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -116,68 +117,6 @@ def state_decimation(publish_rate: float, max_rate: float) -> int:
     if max_rate <= 0.0:
         return 1
     return max(1, math.ceil(publish_rate / max_rate - 1e-9))
-
-
-def ros2msg_text(message_type: Any) -> str:
-    """Return the ``ros2msg`` text of a service request or response of plain fields."""
-    fields = message_type.get_fields_and_field_types()
-    return ''.join(f'{kind} {name}\n' for name, kind in fields.items())
-
-
-def foxglove_value(value: Any) -> Any:
-    """Return a parameter value as the SDK takes it (tuples as lists)."""
-    return list(value) if isinstance(value, (tuple, list)) else value
-
-
-def parameter_value(value: Any, *, float_hint: bool = False) -> ParameterValue:
-    """
-    Return an app's parameter value as the ROS message ``ros2 param set`` would send.
-
-    The type is the value's own (a whole number is an integer unless the app marked it a
-    float), so a wrong type meets rclpy's type check as it would from the command line.
-    """
-    if isinstance(value, bool):
-        return ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=value)
-    if isinstance(value, int) and not float_hint:
-        return ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=value)
-    if isinstance(value, (int, float)):
-        return ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=float(value))
-    if isinstance(value, str):
-        return ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value)
-    if isinstance(value, (list, tuple)):
-        items = list(value)
-        if items and all(isinstance(v, bool) for v in items):
-            return ParameterValue(type=ParameterType.PARAMETER_BOOL_ARRAY, bool_array_value=items)
-        if items and all(isinstance(v, str) for v in items):
-            return ParameterValue(type=ParameterType.PARAMETER_STRING_ARRAY,
-                                  string_array_value=items)
-        if all(isinstance(v, int) and not isinstance(v, bool) for v in items) and not float_hint:
-            return ParameterValue(type=ParameterType.PARAMETER_INTEGER_ARRAY,
-                                  integer_array_value=items)
-        if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in items):
-            return ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY,
-                                  double_array_value=[float(v) for v in items])
-    raise ValueError(f'{value!r} is not a parameter value ROS has a type for')
-
-
-def fill_message(message: Any, fields: Any, path: str = '') -> Any:
-    """Set the fields of an rclpy ``message`` from a JSON object; ValueError names a bad one."""
-    if not isinstance(fields, dict):
-        raise ValueError(f'{path or "the message"} must be a JSON object')
-    known = message.get_fields_and_field_types()
-    for name, value in fields.items():
-        where = f'{path}.{name}' if path else name
-        if name not in known:
-            raise ValueError(f'{type(message).__name__} has no field {where!r}')
-        current = getattr(message, name)
-        try:
-            if hasattr(current, 'get_fields_and_field_types'):
-                fill_message(current, value, where)
-            else:
-                setattr(message, name, value)
-        except (TypeError, AssertionError) as exc:
-            raise ValueError(f'{where}: {exc}') from None
-    return message
 
 
 class FoxgloveSession:
@@ -253,14 +192,14 @@ class FoxgloveSession:
         self._service_types: dict[str, Any] = {}
         services = []
         for name, kind in SERVICES.items():
-            srv = _std_srv(kind)
+            srv = std_srv(kind)
             full = f'{fqn}/{name}'
             self._service_types[full] = srv
             self._service_clients[full] = self._helper.create_client(srv, full)
             services.append(self._service(full, kind, srv))
         self._publishers = {
-            name: (self._helper.create_publisher(_command_type(name), name, qos.COMMANDS),
-                   _command_type(name)) for name in COMMAND_TOPICS}
+            name: (self._helper.create_publisher(command_type(name), name, qos.COMMANDS),
+                   command_type(name)) for name in COMMAND_TOPICS}
         self._advertised: dict[tuple[int, int], tuple[str, str]] = {}
         self._spinner = threading.Thread(target=self._spin, name='foxglove-ros', daemon=True)
         self._spinner.start()
@@ -576,22 +515,6 @@ class FoxgloveSession:
             self._executor.spin()
         except ExternalShutdownException:
             pass
-
-
-def _std_srv(kind: str) -> Any:
-    from std_srvs import srv
-
-    return getattr(srv, kind)
-
-
-def _command_type(name: str) -> Any:
-    if name == 'excitation':
-        from std_msgs.msg import Float64MultiArray
-
-        return Float64MultiArray
-    from geometry_msgs.msg import WrenchStamped
-
-    return WrenchStamped
 
 
 class _Listener:
