@@ -7,7 +7,7 @@ line checked against the node's parameters, a misspelt name refused with the nea
 one (ROS itself would ignore it silently), and a value rcl cannot parse refused in one
 line (rcl would end in a traceback); and the signals taken over, so that once
 the node has begun to stop, another SIGINT or SIGTERM changes nothing. Then the node
-runs (:func:`pendimpact_ros.node.sim_node.main`).
+runs (:func:`pendimpact_ros.node.process.main`).
 """
 
 from __future__ import annotations
@@ -80,8 +80,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     guard.install()
     try:
         # By name: node/ is rclpy's, checked apart (test/lint/test_mypy.py).
-        sim_node = importlib.import_module('pendimpact_ros.node.sim_node')
-        code: int = sim_node.main(None if argv is None else [prog, *args])
+        process = importlib.import_module('pendimpact_ros.node.process')
+        code: int = process.main(None if argv is None else [prog, *args])
         return code
     except KeyboardInterrupt:
         # A signal before the node was up (while importing or compiling): stopped as asked.

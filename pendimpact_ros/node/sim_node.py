@@ -1,92 +1,55 @@
 """
 The ``sim`` node: the engine in real time, as a ROS 2 virtual test rig.
 
-``ros2 run pendimpact_ros sim --ros-args --params-file config/paper_single.yaml`` starts
-node ``pendimpact_sim`` with the interface of docs/node.md (topics, services,
-parameters, QoS from :mod:`pendimpact_ros.node.qos`).
+Node ``pendimpact_sim`` with the interface of docs/node.md; the process around it (rclpy,
+the sinks, the stop) is :mod:`pendimpact_ros.node.process`.
 
 How time goes
     A timing thread of the node's own (:mod:`pendimpact_ros.node.timing`) sleeps to the
-    absolute deadline at which the next sample is due, on CLOCK_MONOTONIC, and runs the
-    tick, which publishes; the executor serves the callbacks only. At each tick a
-    :class:`~pendimpact_ros.node.pacing.Pacer` works out, from the slot the tick stands
-    for and ``sim.real_time_factor``, the sample times k / ``sim.publish_rate`` due; the
-    node advances the :class:`~pendimpact_ros.core.simulator.Simulator` to them and
-    publishes every sample and every impact it produced, each stamped with its own
-    simulated time. Simulated time therefore always rests on the sample grid between
-    ticks. Overruns, catching up within a wall-time budget, slips and free running are
-    described in :mod:`pendimpact_ros.node.pacing`. The thread starts with the first
-    spin of the executor, so that sinks added before it receive everything from t = 0.
+    absolute deadline of the next sample and runs the tick; the executor serves the
+    callbacks only. A :class:`~pendimpact_ros.node.pacing.Pacer` says which samples
+    k / ``sim.publish_rate`` are due (overruns, catching up, slips: there); the tick
+    advances the engine to them and publishes every sample and impact, each stamped with
+    its own simulated time, which therefore rests on the sample grid between ticks.
 
 Two threads
     The timing thread and the executor share the node's state through one reentrant
-    lock (:class:`~pendimpact_ros.node.timing.StateLock`): the thread holds it for a
-    whole tick, each callback for its whole body (``_locked``). So a callback sees the
-    state between two ticks, and the tick applies what the callbacks queued at a tick
-    boundary. rclpy's publish is thread-safe (rcl_publish is); every publisher here is
-    used by the tick alone.
+    lock (:class:`~pendimpact_ros.node.timing.StateLock`): the tick holds it whole, each
+    callback for its whole body (``_locked``), so a callback sees the state between two
+    ticks. rclpy's publish is thread-safe; every publisher is used by the tick alone.
 
-The commands
-    Subscription and service callbacks only check their input and queue it, as one of
-    the typed commands of :mod:`pendimpact_ros.node.commands`; the tick
-    applies the queue, in arrival order, at a step boundary before it advances, so all
-    mutation of the simulation happens in one place and at the simulated time at which
-    the command arrived (simulated time does not move between ticks), or after the
-    ``~/step`` calls queued before it: the sinks receive each command with that time
-    (a log can be replayed, docs/replay.md). Bad input is refused with a throttled
-    warning and counted in diagnostics; the simulation goes on unchanged. The services
-    answer at once, their ``message`` a JSON object with the reply's data by name
-    (docs/node.md), and publish their calls as service events
-    (``services.introspection``); the sinks receive every call's events in full.
-
-The parameters
-    Declared, validated and committed by :mod:`pendimpact_ros.node.parameters`: a set
-    is checked against the state it will meet (the present one, or the initial state
-    if a reset is queued before it) and applied at the next tick. The ``excitation``
-    topic sets the ``excitation.*`` parameters, so ``ros2 param get`` always tells what
-    is in force.
-
-The inputs
-    The excitation's phase switch, the external force's hold and the actuator's, each
-    of which can change at an exact simulated time between samples, are described and
-    kept in :mod:`pendimpact_ros.node.inputs`.
-
-The joint commands and lockstep
-    ``joint_commands`` (sensor_msgs/JointState, ros2_control's topic-based hardware
-    interface): ``effort`` on ``main_mass_joint`` is an actuator force on the main mass,
-    added to the excitation and the external force, checked and held as
-    :mod:`pendimpact_ros.node.joint_commands` says. With ``sim.lockstep`` each accepted
-    one (or a ``~/step`` call) advances one publish period at once, in its callback,
-    with what was queued before it applied first (:mod:`pendimpact_ros.node.lockstep`);
-    the tick then only applies the queue, watches the controller's silence and reports.
+The commands and parameters
+    Callbacks only check their input and queue it (:mod:`pendimpact_ros.node.commands`);
+    the tick applies the queue in arrival order at a step boundary, so all mutation of
+    the simulation happens in one place, at the simulated time the sinks receive with
+    each command (after the ``~/step`` calls queued before it: a log replays,
+    docs/replay.md). Bad input is refused, warned about (throttled) and counted; the
+    simulation goes on unchanged. Parameter sets: :mod:`pendimpact_ros.node.parameters`.
+    The inputs that change between samples (the excitation's phase switch, the held
+    forces) are kept in :mod:`pendimpact_ros.node.inputs`; joint commands are checked
+    by :mod:`pendimpact_ros.node.joint_commands`, and with ``sim.lockstep`` each one (or
+    a ``~/step``) advances one period in its callback (:mod:`pendimpact_ros.node.lockstep`).
 
 A failure
-    A non-finite state stops the simulation with an ERROR diagnostic; the node stays
-    up and ``~/reset`` recovers. ``~/reset`` restarts the mechanism from
-    ``initial.state`` with the excitation phase at 0 and keeps the inputs (the
-    excitation parameters, a held external force, a waiting excitation switch). Time
-    goes on: the new episode's first sample is the next sample time (no time is
-    sampled twice), so stamps only ever increase.
+    A non-finite state stops the simulation with an ERROR diagnostic; the node stays up
+    and ``~/reset`` restarts the mechanism from ``initial.state`` (excitation phase 0,
+    the inputs kept). Time goes on, so stamps only ever increase.
 
 The sinks
-    Whatever else consumes the run (an MCAP recorder, a live view) plugs in as a
-    :class:`~pendimpact_ros.sinks.fanout.Sink` with :meth:`SimNode.add_sink`: it
-    receives every core ``Output`` with the parameters in force and every command
-    received.
+    A recorder, a live view or the Foxglove session plugs in as a
+    :class:`~pendimpact_ros.sinks.fanout.Sink` with :meth:`SimNode.add_sink`: it receives
+    every core ``Output`` with the parameters in force, and every command.
 """
 
 from __future__ import annotations
 
 import functools
-import sys
 import time
 from typing import Any, Callable, Sequence, TypeVar
 
 from geometry_msgs.msg import WrenchStamped
-from pendimpact_ros.cli.common import EXIT_OK, program_name, run_main
-from pendimpact_ros.core.errors import ConfigError, IntegrationError, PendimpactError
+from pendimpact_ros.core.errors import ConfigError, IntegrationError
 from pendimpact_ros.core.geometry import joint_names, robot_description
-from pendimpact_ros.core.param_files import check_param_files
 from pendimpact_ros.core.params import NODE_NAME, Params
 from pendimpact_ros.core.records import Output
 from pendimpact_ros.core.simulator import Simulator, Status
@@ -96,7 +59,6 @@ from pendimpact_ros.node.commands import (
     CommandQueue, Excitation, excitation_error, external_force_error, ExternalForce, Pause,
     pause_reply, Reset, reset_reply, SetParams, Step, step_refusal, step_reply, TWO_PI)
 from pendimpact_ros.node.diagnostics import CommandCounters, SimulationDiagnostics
-from pendimpact_ros.node.foxglove import open_session
 from pendimpact_ros.node.inputs import Inputs
 from pendimpact_ros.node.joint_commands import (
     check_joint_command, JointCommand, Refusal)
@@ -108,12 +70,9 @@ from pendimpact_ros.node.publishing import Publishers
 from pendimpact_ros.node.refusals import undeclared_refusal
 from pendimpact_ros.node.throttle import Throttle
 from pendimpact_ros.node.timing import AT_ONCE, StateLock, TimingThread
-from pendimpact_ros.sinks.factory import open_sinks
 from pendimpact_ros.sinks.fanout import Sink, SinkFanout
-import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidTopicNameException, ParameterNotDeclaredException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -637,51 +596,3 @@ class SimNode(Node):
                 max_duration=float(p['record.max_duration'])))
         if p['rerun.mode'] != 'off':
             self.get_logger().info(f'Rerun view: {p["rerun.mode"]}')
-
-
-def main(args: Sequence[str] | None = None) -> int:
-    """
-    Run the node until SIGINT or SIGTERM; return the exit code (0 when stopped).
-
-    A ConfigError (invalid parameters) or RecorderError ends it with one line on stderr
-    and the exit code of every program of the package (:func:`pendimpact_ros.cli.common.run_main`).
-    """
-    return run_main(program_name('sim'), lambda: _run(args), overwrite='record.overwrite:=true')
-
-
-def _run(args: Sequence[str] | None) -> int:
-    check_param_files(sys.argv if args is None else args)
-    rclpy.init(args=None if args is None else list(args))
-    node: SimNode | None = None
-    try:
-        node = SimNode(param_files=parameter_files(sys.argv if args is None else args))
-        # record.path and rerun.*: before spinning, so that they receive it all from t = 0.
-        for sink in open_sinks(node.params, namespace=node.get_namespace(),
-                               description=node.description):
-            node.add_sink(sink)
-        session = open_session(node)       # foxglove.mode: the app's live session
-        if session is not None:
-            node.add_sink(session)
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except PendimpactError:
-        raise                       # for run_main, even if the context is shut down
-    except Exception:
-        # rclpy's signal handler shuts the context down at once, possibly in the middle of
-        # a tick, whose next publish then fails ("publisher's context is invalid") before
-        # Python gets round to raising KeyboardInterrupt. That is the shutdown asked for.
-        if rclpy.ok():
-            raise
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    if node is not None and node.timing_error is not None:
-        raise node.timing_error
-    return EXIT_OK
-
-
-if __name__ == '__main__':
-    sys.exit(main())

@@ -343,6 +343,7 @@ def test_sigint_stops_it_with_exit_code_0(rig: Rig) -> None:
 # handler shuts the context down there and then, so what the tick publishes next fails.
 SIGNAL_IN_A_TICK = """
 import os, signal, sys
+from pendimpact_ros.node import process
 from pendimpact_ros.node import sim_node as node
 
 class SignalInTick:
@@ -366,7 +367,7 @@ def init(self, **kwargs):
     self.add_sink(SignalInTick())
 
 node.SimNode.__init__ = init
-sys.exit(node.main())
+sys.exit(process.main())
 """
 
 
@@ -384,6 +385,7 @@ def test_a_signal_in_the_middle_of_a_tick_still_exits_with_0(tmp_path: Path, nam
 
 PRIORITY_IN_A_TICK = """
 import os, signal, sys, threading
+from pendimpact_ros.node import process
 from pendimpact_ros.node import sim_node as node
 
 class Policies:
@@ -410,7 +412,7 @@ def init(self, **kwargs):
     self.add_sink(Policies())
 
 node.SimNode.__init__ = init
-sys.exit(node.main())
+sys.exit(process.main())
 """
 
 
@@ -434,6 +436,7 @@ def test_a_realtime_priority_is_set_for_the_whole_node_or_refused_with_a_warning
 
 BUG_IN_A_TICK = """
 import sys
+from pendimpact_ros.node import process
 from pendimpact_ros.node import sim_node as node
 
 clock = node.SimNode._publish_clock
@@ -446,7 +449,7 @@ def publish_clock(self):
     clock(self)
 
 node.SimNode._publish_clock = publish_clock
-sys.exit(node.main())
+sys.exit(process.main())
 """
 
 
