@@ -42,8 +42,8 @@ print(doubled(1.0), sum(doubled.stats.cache_hits.values()))
 """
 
 
-@pytest.mark.skipif(not _jit.COMPILED, reason='numba is not installed or is disabled')
-def test_an_edit_of_a_callee_recompiles_its_caller_in_another_module(tmp_path: Path) -> None:
+def _package(tmp_path: Path) -> tuple[Path, dict[str, str]]:
+    """Write a package whose core/ has _jit and a caller of a callee in another module."""
     core = tmp_path / 'src' / 'pendimpact_ros' / 'core'
     core.mkdir(parents=True)
     (core.parent / '__init__.py').write_text('')
@@ -51,8 +51,13 @@ def test_an_edit_of_a_callee_recompiles_its_caller_in_another_module(tmp_path: P
     shutil.copy(_jit.__file__, core / '_jit.py')
     (core / 'callee.py').write_text(CALLEE.format(shift=1.0))
     (core / 'caller.py').write_text(CALLER)
-    env = dict(os.environ, PYTHONPATH=str(tmp_path / 'src'),
-               NUMBA_CACHE_DIR=str(tmp_path / 'cache'))
+    return core, dict(os.environ, PYTHONPATH=str(tmp_path / 'src'),
+                      NUMBA_CACHE_DIR=str(tmp_path / 'cache'))
+
+
+@pytest.mark.skipif(not _jit.COMPILED, reason='numba is not installed or is disabled')
+def test_an_edit_of_a_callee_recompiles_its_caller_in_another_module(tmp_path: Path) -> None:
+    core, env = _package(tmp_path)
 
     def run() -> tuple[float, int]:
         done = subprocess.run([sys.executable, '-P', '-c', RUN], env=env, capture_output=True,
@@ -83,15 +88,7 @@ def test_the_fingerprint_changes_with_any_module_of_core(tmp_path: Path) -> None
 
 @pytest.mark.skipif(not _jit.COMPILED, reason='numba is not installed or is disabled')
 def test_a_compilation_says_so_once_and_a_cache_hit_says_nothing(tmp_path: Path) -> None:
-    core = tmp_path / 'src' / 'pendimpact_ros' / 'core'
-    core.mkdir(parents=True)
-    (core.parent / '__init__.py').write_text('')
-    (core / '__init__.py').write_text('')
-    shutil.copy(_jit.__file__, core / '_jit.py')
-    (core / 'callee.py').write_text(CALLEE.format(shift=1.0))
-    (core / 'caller.py').write_text(CALLER)
-    env = dict(os.environ, PYTHONPATH=str(tmp_path / 'src'),
-               NUMBA_CACHE_DIR=str(tmp_path / 'cache'))
+    core, env = _package(tmp_path)
 
     def stderr() -> list[str]:
         done = subprocess.run([sys.executable, '-P', '-c', RUN], env=env, capture_output=True,
